@@ -1,0 +1,25 @@
+"""``pianoverse demo``: the README's main job."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("demo")
+    def demo(
+        recipe: Path = typer.Option(
+            Path("recipes/demo.yaml"), "--recipe", help="Demo recipe (stages and sizes)."
+        ),
+        out: Path | None = typer.Option(None, "--out", help="Output folder (default: the recipe's `out`)."),
+    ) -> None:
+        """Catalogue → specialists → RP1M → DAgger → RP1M++ → FMT → eval in/OOD → report, on built-in defaults."""
+        from pianoverse.demo import DemoError, run_demo
+
+        try:
+            run_demo(recipe, out)
+        except DemoError as e:
+            typer.secho(f"error: {e}", fg=typer.colors.RED, err=True)
+            raise typer.Exit(1) from None

@@ -1,0 +1,189 @@
+"""The RP1M piano task: robopianist's two-Shadow-hand task with OT fingering and RP1M's reward.
+
+We subclass :class:`robopianist.suite.tasks.piano_with_shadow_hands.PianoWithShadowHands` (dm_control composer)
+instead of forking the simulator. The PyPI robopianist 1.0.10 predates PR #24, so the OT fingering reward
+lives here and in :mod:`pianoverse.fingering.ot`.
+
+Reward [RP1M-paper Eq. 3, App. B.1], each term reported separately in :attr:`PianoverseTask.reward_terms`::
+
+    r = r_OT + r_press + r_sustain + 0.5 * r_collision + 5e-3 * r_energy
+
+* ``r_press`` and ``r_sustain`` are robopianist's own ``_compute_key_press_reward`` / ``_compute_sustain_reward``.
+* ``r_collision = 1 - 1[forearm collision]`` (0 or 1), from the same contact test robopianist's forearm reward
+  uses; robopianist's own forearm term already *is* ``0.5 * r_collision`` (it returns 0.5 or 0).
+* ``r_energy = -sum |actuator force| * |actuator velocity|`` over both hands. Robopianist's
+  ``_compute_energy_reward`` multiplies by ``-energy_penalty_coef`` itself (default 5e-3), so we build the parent
+  with ``energy_penalty_coef=1`` to get the raw ``r_energy`` and apply the 5e-3 once, here: the weighted term
+  equals robopianist's default energy reward exactly, with no double counting.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from dm_control import mjcf
+from mujoco_utils import collision_utils
+from robopianist.music import midi_file
+from robopianist.suite import composite_reward
+from robopianist.suite.tasks.piano_with_shadow_hands import PianoWithShadowHands
+
+from pianoverse.env.options import EnvOptions
+from pianoverse.fingering import ot
+
+REWARD_TERMS = ("ot", "press", "sustain", "collision", "energy")
+
+
+class PianoverseTask(PianoWithShadowHands):
+    """PianoWithShadowHands with RP1M's settings (options), fingertip observables and the OT fingering reward."""
+
+    def __init__(self, midi: midi_file.MidiFile, options: EnvOptions | None = None) -> None:
+        self._options = options or EnvOptions()
+        o = self._options
+        self._weights = {"ot": 1.0, "press": 1.0, "sustain": 1.0, "collision": o.collision_weight}
+        self._weights["energy"] = o.energy_weight
+        self._raw_terms: dict[str, float] = dict.fromkeys(REWARD_TERMS, 0.0)
+        self._assignment = ot.assign(np.zeros((ot.N_FINGERS, 3)), np.zeros((0, 3)), np.zeros(0, dtype=int))
+        self._initial_hand_pos: list[np.ndarray] | None = None
+        super().__init__(
+            midi=midi,
+            n_steps_lookahead=o.n_steps_lookahead,
+            trim_silence=o.trim_silence,
+            wrong_press_termination=o.wrong_press_termination,
+            initial_buffer_time=o.initial_buffer_time,
+            disable_fingering_reward=True,  # no human fingering reward nor observation (RP1M)
+            disable_forearm_reward=False,
+            disable_colorization=True,
+            disable_hand_collisions=o.disable_hand_collisions,
+            energy_penalty_coef=1.0,  # raw r_energy; the weight is applied once in _energy_term
+            randomize_hand_positions=o.randomize_hand_positions,
+            gravity_compensation=o.gravity_compensation,
+            change_color_on_activation=o.change_color_on_activation,
+            primitive_fingertip_collisions=o.primitive_fingertip_collisions,
+            reduced_action_space=o.reduced_action_space,
+            physics_timestep=o.physics_timestep,
+            control_timestep=o.control_timestep,
+        )
+        for hand in (self.right_hand, self.left_hand):
+            hand.observables.fingertip_positions.enabled = True
+        self._rh_root_geoms = [g.full_identifier for g in self.right_hand.root_body.geom]
+        self._lh_root_geoms = [g.full_identifier for g in self.left_hand.root_body.geom]
+
+    # Reward.
+
+    def _set_rewards(self) -> None:
+        self._reward_fn = composite_reward.CompositeReward(
+            ot_fingering_reward=self._ot_term,
+            key_press_reward=self._press_term,
+            sustain_reward=self._sustain_term,
+            collision_reward=self._collision_term,
+            energy_reward=self._energy_term,
+        )
+
+    def _ot_term(self, physics: mjcf.Physics) -> float:
+        on = np.flatnonzero(self._goal_current[:-1])
+        targets = ot.key_target_points(
+            physics.data.geom_xpos[self._key_geom_ids[on]], self._key_geom_size[on]
+        )
+        self._assignment = ot.assign(physics.data.site_xpos[self._fingertip_site_ids], targets, on)
+        return self._store("ot", ot.ot_reward(self._assignment))
+
+    def _press_term(self, physics: mjcf.Physics) -> float:
+        return self._store("press", float(self._compute_key_press_reward(physics)))
+
+    def _sustain_term(self, physics: mjcf.Physics) -> float:
+        return self._store("sustain", float(self._compute_sustain_reward(physics)))
+
+    def _collision_term(self, physics: mjcf.Physics) -> float:
+        return self._store("collision", 0.0 if self.forearm_collision(physics) else 1.0)
+
+    def forearm_collision(self, physics: mjcf.Physics) -> bool:
+        """robopianist's forearm test (``collision_utils.has_collision`` on the root-body geoms), vectorised.
+
+        robopianist matches contact geom *names* by prefix, so the forearm's ``.../unnamed_geom_1`` .. ``_3`` also
+        match ``unnamed_geom_10`` .. ``_39`` (most of the hand): its "forearm" reward really penalises most
+        hand-hand contacts. RP1M used that code, so the id masks of :meth:`_resolve_ids` reproduce exactly that
+        set; a test checks this against ``has_collision`` itself.
+        """
+        if physics.data.ncon == 0:
+            return False
+        contact = physics.data.contact
+        g1, g2 = contact.geom1, contact.geom2
+        close = contact.dist <= collision_utils._DEFAULT_COLLISION_MARGIN
+        rh, lh = self._rh_geom_mask, self._lh_geom_mask
+        return bool(np.any(close & ((rh[g1] & lh[g2]) | (rh[g2] & lh[g1]))))
+
+    def _energy_term(self, physics: mjcf.Physics) -> float:
+        return self._store("energy", float(self._compute_energy_reward(physics)))
+
+    def _store(self, name: str, raw: float) -> float:
+        self._raw_terms[name] = raw
+        return self._weights[name] * raw
+
+    # Composer hooks.
+
+    def initialize_episode(self, physics: mjcf.Physics, random_state: np.random.RandomState) -> None:
+        self._restore_hand_poses(physics)
+        super().initialize_episode(physics, random_state)
+        self._resolve_ids(physics)
+        self._raw_terms = dict.fromkeys(REWARD_TERMS, 0.0)
+        self._assignment = ot.assign(np.zeros((ot.N_FINGERS, 3)), np.zeros((0, 3)), np.zeros(0, dtype=int))
+
+    def _restore_hand_poses(self, physics: mjcf.Physics) -> None:
+        """Undo the last episode's ``randomize_hand_positions`` offset before drawing a new one.
+
+        robopianist shifts the hands with ``Entity.shift_pose``, which writes the attachment body's position
+        into the *model*; without recompiling the physics (robopianist's default, and ours) the offsets would add
+        up across episodes and the same seed would not give the same episode.
+        """
+        hands = (self.right_hand, self.left_hand)
+        if self._initial_hand_pos is None:
+            self._initial_hand_pos = [np.array(h.get_pose(physics)[0]) for h in hands]
+        for hand, pos in zip(hands, self._initial_hand_pos, strict=True):
+            hand.set_pose(physics, position=pos)
+
+    def _resolve_ids(self, physics: mjcf.Physics) -> None:
+        """Cache MuJoCo ids each episode, so the per-step OT and collision test read plain arrays, not bindings."""
+        key_geoms = [key.geom[0] for key in self.piano.keys]
+        self._key_geom_ids = np.asarray(physics.bind(key_geoms).element_id, dtype=np.int64)
+        self._key_geom_size = np.array(physics.model.geom_size[self._key_geom_ids])
+        sites = list(self.right_hand.fingertip_sites) + list(self.left_hand.fingertip_sites)
+        self._fingertip_site_ids = np.asarray(physics.bind(sites).element_id, dtype=np.int64)
+        names = [physics.model.id2name(i, "geom") or "" for i in range(physics.model.ngeom)]
+        self._rh_geom_mask = np.array([n.startswith(tuple(self._rh_root_geoms)) for n in names])
+        self._lh_geom_mask = np.array([n.startswith(tuple(self._lh_root_geoms)) for n in names])
+
+    # Accessors used by the gymnasium env and the metrics.
+
+    @property
+    def options(self) -> EnvOptions:
+        return self._options
+
+    @property
+    def reward_terms(self) -> dict[str, float]:
+        """The unweighted terms of the last reward (``r_ot``, ``r_press``, ... of the module docstring)."""
+        return dict(self._raw_terms)
+
+    @property
+    def reward_weights(self) -> dict[str, float]:
+        return dict(self._weights)
+
+    @property
+    def ot_assignment(self) -> ot.Assignment:
+        return self._assignment
+
+    @property
+    def goal_current(self) -> np.ndarray:
+        """The (89,) goal row the last step was scored against: 88 keys + sustain."""
+        return self._goal_current
+
+    @property
+    def n_song_steps(self) -> int:
+        """Steps in the song after trim / stretch / buffer: the episode ends after this many steps."""
+        return len(self._notes)
+
+    @property
+    def notes(self) -> list:
+        return self._notes
+
+    @property
+    def sustains(self) -> list:
+        return self._sustains
