@@ -1,0 +1,17 @@
+description: >-
+  DDIM U-Net baseline (DDPM training, 10 DDIM steps), small U-Net [64, 128] for 2 CPU cores. Run: pianoverse train recipes/train_ddim_cpu.yaml
+preset: ../policies/presets/ddim-cpu-small.json
+data_source: lerobot
+train:
+  dataset:
+    repo_id: pianoverse/rp1m-plus-plus-tiny
+  policy:
+    device: cpu
+    push_to_hub: false
+  batch_size: 64
+  steps: 2000
+  num_workers: 0
+  log_freq: 50
+  save_freq: 500
+  seed: 1000
+  output_dir: outputs/train/ddim_cpu

@@ -1,0 +1,77 @@
+"""``pianoverse policy``: push a trained policy to the Hub, download one, list the presets."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+PRESETS_DIR = Path(__file__).resolve().parents[3] / "policies" / "presets"
+
+policy_app = typer.Typer(
+    help="Policies (fmt, fm_unet, ddim_unet): Hub push/download, presets.", no_args_is_help=True
+)
+
+
+def _fail(message: str) -> None:
+    typer.secho(f"error: {message}", fg="red", err=True)
+    raise typer.Exit(2)
+
+
+@policy_app.command("push")
+def push(
+    folder: Path = typer.Argument(
+        ..., help="A pretrained_model folder (config.json, model.safetensors, processors)."
+    ),
+    repo_id: str = typer.Option(..., "--repo-id", help="ORG/NAME on the Hub."),
+    revision: str | None = typer.Option(None, "--revision", help="Branch to upload to (created if missing)."),
+    tag: str | None = typer.Option(None, "--tag", help="Tag the uploaded commit (e.g. v1.0)."),
+    private: bool = typer.Option(False, "--private", help="Create the repo private."),
+) -> None:
+    """Upload a policy folder with a model card filled from policies/MODEL_CARD_TEMPLATE.md."""
+    from huggingface_hub.errors import HfHubHTTPError
+
+    from pianoverse.policies.checkpoint import PolicyLoadError
+    from pianoverse.policies.hub import push_policy
+
+    try:
+        commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private)
+    except (PolicyLoadError, FileNotFoundError, HfHubHTTPError) as e:
+        _fail(str(e))
+    typer.echo(
+        f"pushed {folder} to {repo_id}@{revision or 'main'} (commit {commit}{', tag ' + tag if tag else ''})"
+    )
+
+
+@policy_app.command("download")
+def download(
+    repo_id: str = typer.Argument(..., help="ORG/NAME on the Hub."),
+    revision: str | None = typer.Option(None, "--revision", help="Branch, tag or commit."),
+    out: Path | None = typer.Option(None, "--out", help="Folder to write to (default: the Hub cache)."),
+) -> None:
+    """Fetch a pretrained policy: config, safetensors weights, processors and model card."""
+    from huggingface_hub.errors import HfHubHTTPError
+
+    from pianoverse.policies.checkpoint import PolicyLoadError
+    from pianoverse.policies.hub import download_policy
+
+    try:
+        path = download_policy(repo_id, revision=revision, out=out)
+    except (PolicyLoadError, HfHubHTTPError) as e:
+        _fail(str(e))
+    typer.echo(str(path))
+
+
+@policy_app.command("presets")
+def presets() -> None:
+    """List the policy presets (policies/presets/*.json) that recipes refer to."""
+    if not PRESETS_DIR.is_dir():
+        _fail(f"{PRESETS_DIR}: presets folder not found (a source checkout is needed)")
+    for p in sorted(PRESETS_DIR.glob("*.json")):
+        data = json.loads(p.read_text())
+        typer.echo(f"{p.stem:18s} {data.get('type', '?'):10s} {data.get('_comment', '')}")
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(policy_app, name="policy")

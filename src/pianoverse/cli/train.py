@@ -1,0 +1,31 @@
+"""``pianoverse train RECIPE.yaml [--resume] [--dry-run] [--key=value ...]`` (see pianoverse.training)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("train", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+    def train(
+        ctx: typer.Context,
+        recipe: Path = typer.Argument(..., help="Recipe YAML, e.g. recipes/train_fmt_cpu.yaml."),
+        resume: bool = typer.Option(False, "--resume", help="Continue from OUTPUT_DIR/checkpoints/last."),
+        dry_run: bool = typer.Option(
+            False, "--dry-run", help="Print the equivalent lerobot-train command and exit."
+        ),
+    ) -> None:
+        """Train a policy (fmt, fm_unet, ddim_unet) from a recipe; extra --key=value flags override it."""
+        from pianoverse.training import RecipeError, command_line, run
+
+        try:
+            if dry_run:
+                typer.echo(command_line(recipe, ctx.args, resume))
+                return
+            out = run(recipe, ctx.args, resume)
+        except RecipeError as e:
+            typer.secho(f"error: {e}", fg="red", err=True)
+            raise typer.Exit(2) from None
+        typer.echo(f"checkpoints in {out / 'checkpoints'}")

@@ -1,0 +1,141 @@
+"""``FMTConfig``: every hyper-parameter of the Flow Matching Transformer (LeRobot policy type ``fmt``).
+
+Defaults are the OmniPianist paper's FMT settings [OmniPianist, arXiv 2511.02504, via shared notes anchors.md §3]:
+12 layers, 12 heads, 768 wide, attention dropout 0.1, horizons prediction 4 / action 1 / observation 2,
+AdamW lr 1e-4, weight decay 1e-3, BF16 with FP32 attention, 10 Euler steps at inference.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamWConfig, CosineDecayWithWarmupSchedulerConfig
+
+from pianoverse.policies.common import check_layout_features
+
+# [OmniPianist §FMT] — anchors.md §3
+PAPER_N_LAYERS = 12
+PAPER_N_HEADS = 12
+PAPER_DIM = 768
+PAPER_ATTN_DROPOUT = 0.1
+PAPER_HORIZON, PAPER_N_ACTION_STEPS, PAPER_N_OBS_STEPS = 4, 1, 2
+PAPER_LR, PAPER_WEIGHT_DECAY = 1e-4, 1e-3
+PAPER_EULER_STEPS = 10
+DTYPES = ("float32", "bfloat16")
+
+
+def default_normalization() -> dict[str, NormalizationMode]:
+    """STATE mean/std; ENV identity; ACTION min/max to [-1, 1].
+
+    ENV (goal rows, key positions, sustain) is already in [0, 1] by construction (pianoverse.env.layout); the
+    goal is binary and most keys are never pressed in a small training set, so mean/std would divide an unseen
+    key press by LeRobot's eps=1e-8 on an out-of-distribution song. ACTION min/max matches the N(0, I) noise
+    scale and lets sampling clip to the action bounds.
+    """
+    return {
+        "STATE": NormalizationMode.MEAN_STD,
+        "ENV": NormalizationMode.IDENTITY,
+        "ACTION": NormalizationMode.MIN_MAX,
+    }
+
+
+@PreTrainedConfig.register_subclass("fmt")
+@dataclass
+class FMTConfig(PreTrainedConfig):
+    """Flow Matching Transformer. Time runs t=0 (noise) -> t=1 (actions); ``a_t = (1 - t) a0 + t a1``.
+
+    Alignment: the observation window is frames [t - n_obs_steps + 1, ..., t] and the predicted chunk is the
+    actions at frames [t, ..., t + horizon - 1] (the chunk starts at the current frame, unlike Diffusion
+    Policy's chunk that starts at the oldest observed frame). ``select_action`` runs the first
+    ``n_action_steps`` of each chunk. Chunk steps past the episode end are padded and masked out of the loss.
+    """
+
+    # Horizons
+    n_obs_steps: int = PAPER_N_OBS_STEPS
+    horizon: int = PAPER_HORIZON  # prediction horizon (chunk length)
+    n_action_steps: int = PAPER_N_ACTION_STEPS
+    # None -> n_action_steps - 1: every sampled start frame has all its executed actions inside the episode
+    drop_n_last_frames: int | None = None
+
+    # Architecture
+    dim: int = PAPER_DIM
+    n_layers: int = PAPER_N_LAYERS
+    n_heads: int = PAPER_N_HEADS
+    ff_mult: int = 4
+    dropout: float = PAPER_ATTN_DROPOUT  # attention and feed-forward dropout in the decoder
+    time_scale: float = 1000.0  # flow time t in [0, 1] is scaled by this before the sinusoidal embedding
+
+    # Flow matching inference
+    num_inference_steps: int = PAPER_EULER_STEPS
+    clip_sample: bool = True  # clamp sampled actions to [-1, 1] (the MIN_MAX-normalised action bounds)
+
+    # Precision: "bfloat16" = bf16 autocast with FP32 attention, on CUDA only (lerobot-train reads `dtype`)
+    dtype: str = "float32"
+
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=default_normalization)
+
+    # Optimiser preset (used by lerobot-train unless --use_policy_training_preset=false)
+    optimizer_lr: float = PAPER_LR
+    optimizer_betas: tuple[float, float] = (0.9, 0.999)
+    optimizer_eps: float = 1e-8
+    optimizer_weight_decay: float = PAPER_WEIGHT_DECAY
+    optimizer_grad_clip_norm: float = 10.0
+    # 0 = constant lr (the paper states no schedule); > 0 = linear warm-up, then constant
+    scheduler_warmup_steps: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.drop_n_last_frames is None:
+            self.drop_n_last_frames = self.n_action_steps - 1
+        if self.dtype not in DTYPES:
+            raise ValueError(f"fmt: dtype must be one of {DTYPES}, got {self.dtype!r}")
+        if self.dtype == "bfloat16" and not str(self.device).startswith("cuda"):
+            logging.warning(
+                "fmt: bfloat16 autocast is used on CUDA only; device %s runs float32", self.device
+            )
+            self.dtype = "float32"
+        if self.dim % self.n_heads:
+            raise ValueError(f"fmt: dim ({self.dim}) must be divisible by n_heads ({self.n_heads})")
+        if not 1 <= self.n_action_steps <= self.horizon:
+            raise ValueError(
+                f"fmt: need 1 <= n_action_steps ({self.n_action_steps}) <= horizon ({self.horizon})"
+            )
+        if self.n_obs_steps < 1 or self.num_inference_steps < 1:
+            raise ValueError("fmt: n_obs_steps and num_inference_steps must be >= 1")
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        return list(range(1 - self.n_obs_steps, 1))
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.horizon))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            betas=self.optimizer_betas,
+            eps=self.optimizer_eps,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig | None:
+        if self.scheduler_warmup_steps <= 0:
+            return None
+        # decay_lr == peak_lr turns the cosine schedule into warm-up + constant
+        return CosineDecayWithWarmupSchedulerConfig(
+            num_warmup_steps=self.scheduler_warmup_steps,
+            num_decay_steps=max(self.scheduler_warmup_steps + 1, 10 * self.scheduler_warmup_steps),
+            peak_lr=self.optimizer_lr,
+            decay_lr=self.optimizer_lr,
+        )
+
+    def validate_features(self) -> None:
+        check_layout_features(self, "fmt")

@@ -1,0 +1,186 @@
+"""Flow Matching Transformer (FMT) policy [OmniPianist, arXiv 2511.02504 §FMT].
+
+Noised action-chunk tokens (+ positional embeddings) pass through a non-causal transformer decoder
+(``nn.TransformerDecoder``, no target mask): self-attention over the chunk, cross-attention to the observation
+tokens and a flow-time token. The decoder predicts the velocity ``u = a1 - a0`` of the linear path.
+"""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor, nn
+
+from pianoverse.env import layout
+from pianoverse.policies.checkpoint import CheckedLoadingMixin
+from pianoverse.policies.common import (
+    ACTION_KEY,
+    ActionQueues,
+    ObservationTokenizer,
+    TimeEmbedding,
+    clips_to_unit_range,
+    euler_integrate,
+    flow_matching_pair,
+    masked_mse,
+    obs_window,
+    reduce_loss,
+)
+from pianoverse.policies.fmt.configuration_fmt import FMTConfig
+
+
+class FP32AttentionDecoderLayer(nn.TransformerDecoderLayer):
+    """Pre-norm decoder layer whose attention runs in float32 under bf16 autocast (the paper's "FP32 attention")."""
+
+    def _sa_block(self, x, attn_mask, key_padding_mask, is_causal=False):
+        with _fp32(x):
+            return super()._sa_block(x.float(), attn_mask, key_padding_mask, is_causal)
+
+    def _mha_block(self, x, mem, attn_mask, key_padding_mask, is_causal=False):
+        with _fp32(x):
+            return super()._mha_block(x.float(), mem.float(), attn_mask, key_padding_mask, is_causal)
+
+
+def _fp32(x: Tensor):
+    return (
+        torch.autocast(x.device.type, enabled=False)
+        if torch.is_autocast_enabled(x.device.type)
+        else nullcontext()
+    )
+
+
+class VelocityTransformer(nn.Module):
+    """(B, H, A) noised chunk, (B,) flow time, (B, M, D) condition tokens -> (B, H, A) velocity.
+
+    This is the FMT core without observation tokenisation, so it can be trained on any conditioning tokens
+    (the sampler test trains it on a 2-D toy target).
+    """
+
+    def __init__(
+        self,
+        action_dim: int,
+        horizon: int,
+        dim: int,
+        n_layers: int,
+        n_heads: int,
+        ff_mult: int,
+        dropout: float,
+        time_scale: float,
+    ):
+        super().__init__()
+        self.action_in = nn.Linear(action_dim, dim)
+        self.pos_emb = nn.Parameter(torch.zeros(1, horizon, dim))
+        nn.init.normal_(self.pos_emb, std=0.02)
+        self.time_emb = TimeEmbedding(dim, time_scale)
+        layer = FP32AttentionDecoderLayer(
+            d_model=dim,
+            nhead=n_heads,
+            dim_feedforward=ff_mult * dim,
+            dropout=dropout,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
+        )
+        self.decoder = nn.TransformerDecoder(layer, num_layers=n_layers, norm=nn.LayerNorm(dim))
+        self.action_out = nn.Linear(dim, action_dim)
+
+    def forward(self, x_t: Tensor, t: Tensor, cond: Tensor, pad: Tensor | None = None) -> Tensor:
+        """``pad`` (B, H) marks chunk steps past the episode end: no token attends to them (training only)."""
+        time_tok = self.time_emb(t)[:, None, :].to(cond.dtype)
+        memory = torch.cat([cond, time_tok], dim=1)
+        h = self.action_in(x_t) + self.pos_emb[:, : x_t.shape[1]]
+        h = self.decoder(h, memory, tgt_key_padding_mask=pad)  # no tgt_mask: non-causal over the chunk
+        return self.action_out(h)
+
+
+class FMTModel(nn.Module):
+    """Observation tokens (pianoverse layout) + :class:`VelocityTransformer`."""
+
+    def __init__(self, config: FMTConfig):
+        super().__init__()
+        self.tokenizer = ObservationTokenizer(config.dim, config.n_obs_steps)
+        self.velocity = VelocityTransformer(
+            layout.ACTION_DIM,
+            config.horizon,
+            config.dim,
+            config.n_layers,
+            config.n_heads,
+            config.ff_mult,
+            config.dropout,
+            config.time_scale,
+        )
+
+    def encode(self, state: Tensor, env: Tensor) -> Tensor:
+        return self.tokenizer(state, env)
+
+    def forward(self, x_t: Tensor, t: Tensor, cond: Tensor, pad: Tensor | None = None) -> Tensor:
+        return self.velocity(x_t, t, cond, pad)
+
+
+class FMTPolicy(CheckedLoadingMixin, PreTrainedPolicy):
+    """LeRobot glue: training loss, chunk sampling, closed-loop ``select_action`` with queues."""
+
+    config_class = FMTConfig
+    name = "fmt"
+
+    def __init__(self, config: FMTConfig, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.model = FMTModel(config)
+        self.queues = ActionQueues(config.n_obs_steps, config.n_action_steps)
+
+    def get_optim_params(self):
+        return self.parameters()
+
+    def reset(self) -> None:
+        self.queues.reset()
+
+    def _autocast(self):
+        dev = next(self.parameters()).device
+        if self.config.dtype == "bfloat16" and dev.type == "cuda":
+            return torch.autocast("cuda", dtype=torch.bfloat16)
+        return nullcontext()
+
+    def forward(
+        self,
+        batch: dict[str, Tensor],
+        reduction: str = "mean",
+        noise: Tensor | None = None,
+        time: Tensor | None = None,
+    ):
+        """Flow-matching loss ``|u(a_t, t | s) - (a1 - a0)|^2`` over the real chunk steps; (B,) with reduction='none'."""
+        state, env = obs_window(batch, self.config.n_obs_steps)
+        actions = batch[ACTION_KEY]
+        pad = batch.get(f"{ACTION_KEY}_is_pad")
+        b = actions.shape[0]
+        noise = torch.randn_like(actions) if noise is None else noise
+        time = torch.rand(b, device=actions.device) if time is None else time
+        x_t, target = flow_matching_pair(actions, noise, time)
+        with self._autocast():
+            # padded steps are masked out of the loss and out of the self-attention keys, so they have no effect
+            pred = self.model(x_t, time, self.model.encode(state, env), pad)
+        per_sample = masked_mse(pred, target, pad)
+        loss = reduce_loss(per_sample, pad, reduction)
+        return loss, {"fm_loss": float(reduce_loss(per_sample.detach(), pad, "mean"))}
+
+    @torch.no_grad()
+    def predict_action_chunk(
+        self, batch: dict[str, Tensor], noise: Tensor | None = None, num_inference_steps: int | None = None
+    ) -> Tensor:
+        """Euler-integrate from noise (t=0) to actions (t=1): (B, horizon, 39) in normalised action units."""
+        state, env = obs_window(batch, self.config.n_obs_steps)
+        steps = num_inference_steps or self.config.num_inference_steps
+        b = state.shape[0]
+        if noise is None:
+            noise = torch.randn(b, self.config.horizon, layout.ACTION_DIM, device=state.device)
+        with self._autocast():
+            cond = self.model.encode(state, env)
+            chunk = euler_integrate(lambda x, t: self.model(x, t, cond), noise.float(), steps)
+        return chunk.clamp(-1.0, 1.0) if clips_to_unit_range(self.config) else chunk
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """One (B, 39) action; a new chunk is sampled when the action queue is empty."""
+        return self.queues.select(batch, lambda b: self.predict_action_chunk(b, noise=noise))

@@ -1,0 +1,91 @@
+"""U-Net baselines: fm_unet / ddim_unet shapes and loss, the DDIM sampler, save/load."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from pianoverse.env import layout
+from pianoverse.policies.common import DDIMSchedule
+from pianoverse.policies.ddim_unet import DDIMUNetConfig, DDIMUNetPolicy
+from pianoverse.policies.fm_unet import FMUNetConfig, FMUNetPolicy
+from pianoverse.policies.unet1d import ConditionalUnet1D
+
+B, T, H, A = 2, 2, 4, layout.ACTION_DIM
+FEATURES = {
+    "input_features": {
+        layout.AGENT_POS.lerobot_key: PolicyFeature(FeatureType.STATE, (layout.AGENT_POS.size,)),
+        layout.ENVIRONMENT_STATE.lerobot_key: PolicyFeature(
+            FeatureType.ENV, (layout.ENVIRONMENT_STATE.size,)
+        ),
+    },
+    "output_features": {"action": PolicyFeature(FeatureType.ACTION, (A,))},
+}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def batch() -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    return {
+        layout.AGENT_POS.lerobot_key: torch.randn(B, T, layout.AGENT_POS.size, generator=g),
+        layout.ENVIRONMENT_STATE.lerobot_key: torch.rand(B, T, layout.ENVIRONMENT_STATE.size, generator=g),
+        "action": torch.rand(B, H, A, generator=g) * 2 - 1,
+        "action_is_pad": torch.tensor([[False] * 4, [False, False, False, True]]),
+    }
+
+
+@pytest.mark.parametrize(
+    ("config_cls", "policy_cls"), [(FMUNetConfig, FMUNetPolicy), (DDIMUNetConfig, DDIMUNetPolicy)]
+)
+def test_shapes_loss_and_save_load(tmp_path, config_cls, policy_cls):
+    torch.manual_seed(0)
+    policy = policy_cls(config_cls(device="cpu", down_dims=(16, 32), time_embed_dim=16, **FEATURES)).eval()
+    b = batch()
+    loss, info = policy.forward(b)
+    per_sample, _ = policy.forward(b, reduction="none")
+    assert loss.ndim == 0 and torch.isfinite(loss) and per_sample.shape == (B,)
+    assert f"{policy.name}_loss" in info
+    noise = torch.randn(B, H, A)
+    chunk = policy.predict_action_chunk(b, noise=noise)
+    assert chunk.shape == (B, H, A) and chunk.abs().max() <= 1.0  # clipped to the MIN_MAX action range
+    policy.save_pretrained(tmp_path)
+    loaded = policy_cls.from_pretrained(tmp_path)
+    torch.testing.assert_close(loaded.predict_action_chunk(b, noise=noise), chunk)
+    frame = {k: v[:, -1] for k, v in b.items() if k.startswith("observation")}
+    assert policy.select_action(frame).shape == (B, A)
+
+
+def test_unet_shapes_and_horizon_check():
+    net = ConditionalUnet1D(action_dim=3, global_cond_dim=5, down_dims=(16, 32, 64), time_embed_dim=8)
+    out = net(torch.randn(2, 8, 3), torch.rand(2), torch.randn(2, 5))
+    assert out.shape == (2, 8, 3)
+    with pytest.raises(ValueError, match="divisible"):
+        FMUNetConfig(device="cpu", horizon=6, down_dims=(16, 32, 64))
+
+
+def test_ddim_recovers_the_sample_with_an_exact_noise_model():
+    """With the exact epsilon of a known x0, deterministic DDIM lands on x0 for any number of steps."""
+    sched = DDIMSchedule(100, clip_sample=False)
+    assert sched.timesteps(10) == [90, 80, 70, 60, 50, 40, 30, 20, 10, 0]  # diffusers' "leading" spacing
+    ab = sched.alphas_cumprod
+    assert torch.all(ab[1:] < ab[:-1]) and 0 < ab[-1] < ab[0] < 1
+    x0 = torch.tensor([[[0.3, -0.7]]])
+
+    def exact_eps(x, k):
+        a = ab[k].view(-1, 1, 1)
+        return (x - a.sqrt() * x0) / (1 - a).sqrt()
+
+    for steps in (1, 5, 10):
+        out = sched.sample(exact_eps, torch.randn(1, 1, 2), steps)
+        torch.testing.assert_close(out, x0, atol=1e-4, rtol=0)
+    # the forward process at step k has the right signal scale
+    noisy = sched.add_noise(torch.ones(4000, 1, 1), torch.randn(4000, 1, 1), torch.full((4000,), 50))
+    assert noisy.mean().item() == pytest.approx(ab[50].sqrt().item(), abs=0.05)
