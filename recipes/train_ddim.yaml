@@ -2,7 +2,7 @@ description: >-
   DDIM U-Net baseline (DDPM training, 10 DDIM steps) with the Chi et al. 1-D U-Net [256, 512, 1024] on the same inputs, horizons and data as
   recipes/train_fmt.yaml (batch 10,000, 2,000 epochs). Needs a GPU. Run: pianoverse train recipes/train_ddim.yaml
 preset: ../policies/presets/ddim.json
-data_source: lerobot
+data_source: windowed           # pianoverse.data.WindowedFrames: the same windows as LeRobotDataset, from memory-mapped columns
 epochs: 2000
 train:
   dataset:

@@ -1,7 +1,7 @@
 description: >-
   DDIM U-Net baseline (DDPM training, 10 DDIM steps), small U-Net [64, 128] for 2 CPU cores. Run: pianoverse train recipes/train_ddim_cpu.yaml
 preset: ../policies/presets/ddim-cpu-small.json
-data_source: lerobot
+data_source: windowed           # pianoverse.data.WindowedFrames: the same windows as LeRobotDataset, from memory-mapped columns
 train:
   dataset:
     repo_id: pianoverse/rp1m-plus-plus-tiny

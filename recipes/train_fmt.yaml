@@ -4,7 +4,7 @@ description: >-
   2,000 epochs, AdamW lr 1e-4 weight decay 1e-3, BF16 autocast with FP32 attention, 10 Euler steps. Needs a GPU.
   Run:   pianoverse train recipes/train_fmt.yaml           (resume: add --resume; see the command: --dry-run)
 preset: ../policies/presets/fmt-base.json
-data_source: lerobot
+data_source: windowed           # pianoverse.data.WindowedFrames: the same windows as LeRobotDataset, from memory-mapped columns
 epochs: 2000                     # steps = ceil(2000 * frames / 10000), computed from the dataset's metadata
 train:
   dataset:

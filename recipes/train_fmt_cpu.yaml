@@ -2,7 +2,7 @@ description: >-
   Small Flow Matching Transformer that trains on 2 CPU cores (fmt-cpu-small: 4 layers x 4 heads x 128), same
   tokens, horizons and objective as the paper configuration. Run: pianoverse train recipes/train_fmt_cpu.yaml
 preset: ../policies/presets/fmt-cpu-small.json
-data_source: lerobot
+data_source: windowed           # pianoverse.data.WindowedFrames: the same windows as LeRobotDataset, from memory-mapped columns
 train:
   dataset:
     repo_id: pianoverse/rp1m-plus-plus-tiny

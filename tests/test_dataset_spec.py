@@ -1,0 +1,127 @@
+"""Dataset cards and build specs: the shipped cards load; every mistake names the file and the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pianoverse.data.spec import SpecError, load_card, load_spec
+
+REPO = Path(__file__).resolve().parents[1]
+CARDS = REPO / "dataset_cards"
+GOOD = {
+    "name": "t",
+    "version": "1.0.0",
+    "repo_id": "org/t",
+    "songs": {"ids": ["robopianist/CMajorScaleOneHand"]},
+    "specialists": {"dir": "specialists"},
+    "rollouts": {"per_song": 2},
+}
+
+
+@pytest.mark.parametrize("name", ["rp1m", "rp1m-plus-plus", "rp1m-plus-plus-tiny"])
+def test_shipped_cards_load(name: str) -> None:
+    card = load_card(CARDS / name)
+    assert card.spec.name == name
+    assert card.spec.codebase_version == "v3.0"
+    assert card.spec.version_tag == f"{name}-v{card.spec.version}"
+    assert "robotics" in card.front_matter["task_categories"]
+    assert card.front_matter["configs"][0]["data_files"] == "data/*/*.parquet"
+    assert "LeRobot" in card.front_matter["tags"]
+    assert "@inproceedings{zhao2024rp1m" in card.readme and "2511.02504" in card.readme
+
+
+def test_paper_scale_values() -> None:
+    rp1m = load_card(CARDS / "rp1m").spec
+    assert rp1m.rollouts.per_song == 500 and not rp1m.relabel.enabled
+    assert rp1m.specialists.train is not None and rp1m.specialists.train.steps == 8_000_000
+    plus = load_card(CARDS / "rp1m-plus-plus").spec
+    assert plus.relabel.enabled and plus.relabel.student.hidden_dims == [512, 512, 512]
+    tiny = load_card(CARDS / "rp1m-plus-plus-tiny").spec
+    assert tiny.relabel.enabled and len(tiny.songs.ids) == 3 and tiny.rollouts.per_song < 10
+    assert tiny.specialists.train is not None
+    card = load_card(CARDS / "rp1m-plus-plus-tiny")
+    assert card.resolve_path(tiny.specialists.train.recipe, "x").name == "specialist_droq_cpu_small.yaml"
+
+
+def test_fingerprint_is_stable_and_sensitive(tmp_path: Path) -> None:
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(yaml.safe_dump(GOOD))
+    b.write_text(yaml.safe_dump({**GOOD, "rollouts": {"per_song": 3}}))
+    assert load_spec(a).fingerprint() == load_spec(a).fingerprint()
+    assert load_spec(a).fingerprint() != load_spec(b).fingerprint()
+
+
+def _bad(tmp_path: Path, patch: dict) -> str:
+    data = {**GOOD, **patch}
+    path = tmp_path / "build.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(SpecError) as err:
+        load_spec(path)
+    assert str(path) in str(err.value)
+    return str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("patch", "field", "words"),
+    [
+        ({"rollouts": {"per_song": 0}}, "rollouts.per_song", ">= 1"),
+        ({"rollouts": {"per_song": "many"}}, "rollouts.per_song", "integer"),
+        ({"rollouts": {"per_sng": 3}}, "rollouts", "unknown field"),
+        ({"version": "1.0"}, "version", "semver"),
+        ({"codebase_version": "v2.1"}, "codebase_version", "v3.0"),
+        ({"repo_id": "no-slash"}, "repo_id", "ORG/NAME"),
+        ({"songs": {"ids": ["a"], "select": "demo"}}, "songs", "exactly one"),
+        ({"songs": {"ids": ["a", "a"]}}, "songs.ids", "duplicates"),
+        ({"specialists": {}}, "specialists", "exactly one"),
+        ({"specialists": {"dir": "x", "hub": "o/n"}}, "specialists", "exactly one"),
+        ({"specialists": {"train": {"recipe": "r.yaml", "steps": 0}}}, "specialists.train.steps", ">= 1"),
+        ({"relabel": {"enabled": True, "student": {"type": "transformer"}}}, "relabel.student.type", "mlp"),
+        ({"relabel": {"enabled": True, "rounds": 0}}, "relabel.rounds", ">= 1"),
+        ({"relabel": {"enabled": "yes"}}, "relabel.enabled", "true/false"),
+        ({"env": {"no_such_option": 1}}, "env", "no_such_option"),
+        ({"parquet": "csv"}, "parquet", "compact"),
+        ({"colour": "red"}, "(top level)", "unknown field"),
+    ],
+)
+def test_spec_errors_name_the_field(tmp_path: Path, patch: dict, field: str, words: str) -> None:
+    msg = _bad(tmp_path, patch)
+    assert f": {field}:" in msg, msg
+    assert words in msg, msg
+
+
+def test_not_yaml_and_missing(tmp_path: Path) -> None:
+    path = tmp_path / "build.yaml"
+    path.write_text("name: [unclosed\n")
+    with pytest.raises(SpecError, match="not valid YAML"):
+        load_spec(path)
+    with pytest.raises(SpecError, match="not found"):
+        load_spec(tmp_path / "nope.yaml")
+
+
+@pytest.mark.parametrize(
+    ("readme", "words"),
+    [
+        ("# no front matter\n", "must start with YAML front matter"),
+        ("---\nlicense: mit\n", "not closed"),
+        ("---\nlicense: mit\ntags: [x]\ntask_categories: [robotics]\n---\n", "lacks ['configs']"),
+        (
+            "---\nlicense: mit\ntags: [x]\nconfigs: []\ntask_categories: [text-generation]\n---\n",
+            "must include 'robotics'",
+        ),
+    ],
+)
+def test_card_readme_errors(tmp_path: Path, readme: str, words: str) -> None:
+    (tmp_path / "build.yaml").write_text(yaml.safe_dump(GOOD))
+    (tmp_path / "README.md").write_text(readme)
+    with pytest.raises(SpecError) as err:
+        load_card(tmp_path)
+    assert "README.md" in str(err.value) and words in str(err.value)
+
+
+def test_missing_recipe_is_named(tmp_path: Path) -> None:
+    card = load_card(CARDS / "rp1m-plus-plus-tiny")
+    with pytest.raises(SpecError, match="specialists.train.recipe: 'recipes/nope.yaml' not found"):
+        card.resolve_path("recipes/nope.yaml", "specialists.train.recipe")
