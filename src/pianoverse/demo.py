@@ -95,8 +95,12 @@ def stage_dataset(console: Console, cfg: DemoConfig) -> Path:
     if (root / "meta" / "info.json").is_file():
         console.print(f"reusing dataset {root}")
         return root
-    result = build(cfg.dataset_card, root, workers=cfg.workers)
-    console.print(f"built {root}: {result.summary if hasattr(result, 'summary') else ''}")
+    report = build(cfg.dataset_card, root, workers=cfg.workers).report
+    console.print(
+        f"built {root}: {report['episodes']['total']} episodes ({report['episodes']['expert']} expert, "
+        f"{report['episodes']['relabel']} relabelled), {report['frames']} frames, "
+        f"expert F1 median {report['expert_f1']['per_song']['median']:.3f}"
+    )
     return root
 
 
@@ -214,7 +218,8 @@ def run_demo(
         "eval": str(cfg.out / "eval" / "eval_info.json"),
         "report": str(cfg.out / "eval" / "report.md"),
         "f1": _group_f1(info),
-        "dataset_episodes": report.get("episodes"),
+        "dataset_episodes": report.get("episodes", {}).get("total"),
+        "specialist_f1_median": report.get("expert_f1", {}).get("per_song", {}).get("median"),
         "dataset_frames": report.get("frames"),
         "wall_s": round(time.monotonic() - t_all, 1),
     }

@@ -1,0 +1,34 @@
+# The comparison at CPU scale: same runner, same table, tiny everything. Runs end to end on 2 cores.
+# Needs the tiny RP1M++ build first (run from the repo root):
+#   pianoverse dataset build dataset_cards/rp1m-plus-plus-tiny --out runs/rp1m-plus-plus-tiny --workers 2
+#   pianoverse compare recipes/compare_cpu.yaml
+# The numbers are far below the paper's (minutes of training on 1-2 songs); they are real measurements.
+description: pianoverse comparison, CPU scale (rp1m-plus-plus-tiny)
+out: outputs/compare/cpu
+dataset:
+  repo_id: pianoverse/rp1m-plus-plus-tiny
+  root: runs/rp1m-plus-plus-tiny          # relative to the working directory
+models:
+  ddim: train_ddim_cpu.yaml
+  fm_unet: train_fm_unet_cpu.yaml
+  fmt: train_fmt_cpu.yaml
+train_sizes:                              # nested, like the paper's: 1 song c 2 songs
+  - name: tiny-1
+    songs: [robopianist/CMajorScaleOneHand]
+  - name: tiny-2
+    songs: [robopianist/CMajorScaleOneHand, robopianist/TwinkleTwinkleLittleStar]
+train_overrides:                          # very short training
+  steps: 200
+  save_freq: 200
+  log_freq: 100
+  batch_size: 32
+torch_threads: 1                          # 2 threads on 2 shared cores oversubscribe: ~25x slower U-Net steps
+baselines: [zero, random]                # untrained reference rows on the same eval splits
+eval:
+  splits:
+    in: robopianist/CMajorScaleOneHand                 # in every training set
+    ood: robopianist/CMajorChordProgressionTwoHands    # in the tiny set but trained on by no cell
+  episodes: 1
+  max_steps: 150
+  workers: 1
+  seed: 0

@@ -1,0 +1,124 @@
+"""``pianoverse eval`` (replay a policy over songs, write eval_info.json + report) and ``pianoverse compare``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+POLICY_HELP = "Checkpoint dir / Hub repo (LeRobot fmt, fm_unet, ...), a specialist dir, or 'zero' / 'random'."
+
+
+def _fail(msg: str) -> None:
+    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+Opt = typer.Option
+
+
+def eval_command(
+    policy: Annotated[str | None, Opt("--policy", help=POLICY_HELP)] = None,
+    songs: Annotated[
+        str | None, Opt("--songs", help="Splits (in, ood-100, train-12) and/or task ids, comma-separated.")
+    ] = None,
+    out: Annotated[
+        Path | None, Opt("--out", help="Output dir: eval_info.json, report.md/html, plots/.")
+    ] = None,
+    recipe: Annotated[
+        Path | None, Opt("--recipe", help="An eval recipe (recipes/eval.yaml); flags override it.")
+    ] = None,
+    episodes: Annotated[int | None, Opt("--episodes", help="Episodes per song (default 1).")] = None,
+    workers: Annotated[int | None, Opt("--workers", help="Parallel worker processes (default 1).")] = None,
+    max_steps: Annotated[
+        int | None, Opt("--max-steps", help="Cap each episode at this many control steps.")
+    ] = None,
+    video: Annotated[
+        bool | None, Opt("--video/--no-video", help="MP4 of episode 0 of the first songs.")
+    ] = None,
+    audio: Annotated[
+        bool | None, Opt("--audio/--no-audio", help="WAV of the played notes (fluidsynth).")
+    ] = None,
+    media_songs: Annotated[
+        int | None, Opt("--media-songs", help="Songs that get video/audio (default 2).")
+    ] = None,
+    seed: Annotated[int | None, Opt("--seed", help="Seed of episode 0 (episode i uses seed + i).")] = None,
+    device: Annotated[
+        str | None, Opt("--device", help="torch device for LeRobot policies (default cpu).")
+    ] = None,
+    backend: Annotated[str | None, Opt("--backend", help="Runner backend: local (processes) or ray.")] = None,
+    report: Annotated[bool, Opt("--report/--no-report", help="Write report.md/html with plots.")] = True,
+) -> None:
+    """Replay a policy in the MuJoCo piano env and score it (per-step key P/R/F1, sustain, onsets)."""
+    from rich.console import Console
+
+    from pianoverse.eval.config import EvalConfig
+
+    flags = {
+        **{"policy": policy, "songs": songs, "out": str(out) if out else None, "episodes": episodes},
+        **{
+            "workers": workers,
+            "max_steps": max_steps,
+            "video": video,
+            "audio": audio,
+            "media_songs": media_songs,
+        },
+        **{"seed": seed, "device": device, "backend": backend},
+    }
+    try:
+        cfg = EvalConfig.from_yaml(recipe) if recipe else EvalConfig()
+        cfg = cfg.override({k: v for k, v in flags.items() if v is not None})
+        cfg.check()
+        info = cfg.run(report=report)
+    except (ValueError, FileNotFoundError, TypeError, RuntimeError) as e:
+        _fail(str(e))
+    from rich.table import Table
+
+    from pianoverse.eval.report import summary_table
+
+    console = Console()
+
+    rows = [r[:9] for r in summary_table(info)]  # the F1 columns; the rest is in report.md
+    table = Table(title=f"eval of {cfg.policy}")
+    for col in ["split", "songs", "eps", "F1", "F1 med", "F1 std", "F1 IQR", "P", "R"]:
+        table.add_column(col, no_wrap=True)
+    for row in rows[1:]:
+        table.add_row(*row)
+    console.print(table)
+    console.print(
+        f"wrote {Path(cfg.out) / 'eval_info.json'}"
+        + (f" and {Path(cfg.out) / 'report.md'}" if report else "")
+    )
+
+
+def compare_command(
+    recipe: Annotated[
+        Path, typer.Argument(help="A comparison recipe (recipes/compare.yaml, compare_cpu.yaml).")
+    ],
+    out: Annotated[Path | None, Opt("--out", help="Output dir (default: the recipe's out).")] = None,
+    dataset_root: Annotated[
+        Path | None, Opt("--dataset-root", help="Local dataset folder (overrides the recipe's dataset.root).")
+    ] = None,
+) -> None:
+    """Train each model on each training-set size, evaluate in- and out-of-distribution, tabulate (resumable)."""
+    from pianoverse.compare import load_compare_recipe, run_compare
+
+    try:
+        cfg = load_compare_recipe(recipe)
+        if out is not None:
+            cfg.out = str(out)
+        if dataset_root is not None:
+            cfg.dataset["root"] = str(dataset_root)
+        result = run_compare(cfg)
+    except (ValueError, FileNotFoundError, RuntimeError) as e:
+        _fail(str(e))
+    typer.echo(result.markdown)
+    typer.echo(
+        f"wrote {result.files['md']}, {result.files['csv']}, {result.files['json']}, {result.files['png']}"
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.command("eval")(eval_command)
+    app.command("compare")(compare_command)

@@ -1,0 +1,529 @@
+"""``pianoverse compare RECIPE.yaml``: the OmniPianist scaling study as one resumable recipe.
+
+For every model (a training recipe: DDIM U-Net, FM U-Net, FMT) and every training-set size (a set of songs),
+train on the episodes of those songs in the RP1M++ dataset, then evaluate in-distribution and out-of-
+distribution. The result is one table (markdown + CSV + JSON) and a plot of F1 against the number of training
+songs, the shape of OmniPianist Fig. 8/9 (anchors.md §3: sizes 12..900, in = ETUDE-12, OOD = 100 new songs).
+
+Layout under ``out``::
+
+    cells/<model>__<size>/train_recipe.yaml   the derived training recipe (a normal ``pianoverse train`` recipe)
+    cells/<model>__<size>/train/              lerobot-train output (checkpoints/last/pretrained_model)
+    cells/<model>__<size>/eval_<name>/        eval_info.json + report for each eval split
+    cells/<model>__<size>/cell.json           written last: its presence means the cell is done (skipped on rerun)
+    compare.md / compare.csv / compare.json / f1_vs_songs.png
+
+Resume: a finished cell is skipped; an interrupted training resumes from its last checkpoint; a finished
+evaluation (eval_info.json present) is not rerun.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from pianoverse.eval.aggregate import load_eval_info, write_json_atomic
+
+RECIPE_KEYS = {
+    "description",
+    "out",
+    "dataset",
+    "models",
+    "train_sizes",
+    "train_overrides",
+    "eval",
+    "torch_threads",
+    "baselines",
+}
+EVAL_KEYS = {"splits", "episodes", "max_steps", "workers", "seed", "env", "backend"}
+CELL_FILE = "cell.json"
+CHECKPOINT = Path("checkpoints") / "last" / "pretrained_model"  # lerobot-train's layout
+
+
+class CompareError(ValueError):
+    """A comparison recipe that cannot run; the message names the file and the field."""
+
+
+@dataclass
+class TrainSize:
+    """One training-set size: a catalogue split (``train-300``), explicit songs, or the dataset's first N songs."""
+
+    name: str
+    split: str | None = None
+    songs: list[str] | None = None
+    first: int | None = None
+
+
+@dataclass
+class EvalSettings:
+    splits: dict[str, str] = field(default_factory=lambda: {"in": "in", "ood": "ood"})  # column -> selector
+    episodes: int = 1
+    max_steps: int | None = None
+    workers: int = 1
+    seed: int = 0
+    backend: str = "local"
+    env: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class CompareConfig:
+    path: Path
+    out: str
+    dataset: dict[str, Any]  # {repo_id, root?}: the RP1M++ version every cell trains on
+    models: dict[str, Path]  # model name -> training recipe file
+    train_sizes: list[TrainSize]
+    eval: EvalSettings
+    # dotted lerobot-train settings applied to every cell (e.g. steps, policy.dim)
+    train_overrides: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+    # torch intra-op threads for training and eval in this process; 1 on small shared CPUs, where two threads
+    # per process oversubscribe the cores (measured: DDIM U-Net step 0.22 s with 1 thread, 5.5 s with 2)
+    torch_threads: int | None = None
+    # untrained reference rows evaluated on the same splits (pianoverse.eval.policy.BASELINES: zero, random)
+    baselines: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Cell:
+    """One (model, training-set size) pair and where its files go."""
+
+    model: str
+    size: TrainSize
+    dir: Path
+
+    @property
+    def key(self) -> str:
+        return f"{self.model}__{self.size.name}"
+
+
+Trainer = Callable[[Cell, CompareConfig, list[str], list[int]], Path]  # -> checkpoint dir
+# (checkpoint, song selector, out dir, settings) -> eval info; must write out/eval_info.json
+Evaluator = Callable[[Path, str, Path, EvalSettings], dict[str, Any]]
+
+
+# ------------------------------------------------------------------ recipe
+
+
+def _size(entry: Any, src: str) -> TrainSize:
+    if isinstance(entry, str):
+        return TrainSize(name=entry, split=entry)
+    if not isinstance(entry, dict) or "name" not in entry:
+        raise CompareError(
+            f"{src}: each train_sizes entry is a split name or a mapping with 'name', got {entry!r}"
+        )
+    unknown = set(entry) - {"name", "split", "songs", "first"}
+    if unknown:
+        raise CompareError(f"{src}: train_sizes[{entry['name']}] has unknown keys {sorted(unknown)}")
+    given = [k for k in ("split", "songs", "first") if entry.get(k) is not None]
+    if len(given) != 1:
+        raise CompareError(f"{src}: train_sizes[{entry['name']}] needs exactly one of split / songs / first")
+    songs = entry.get("songs")
+    if isinstance(songs, str):
+        songs = [s.strip() for s in songs.split(",") if s.strip()]
+    first = entry.get("first")
+    if first is not None and (not isinstance(first, int) or first < 1):
+        raise CompareError(f"{src}: train_sizes[{entry['name']}].first must be a positive integer")
+    return TrainSize(str(entry["name"]), entry.get("split"), songs, first)
+
+
+def load_compare_recipe(path: str | Path) -> CompareConfig:
+    """Read and check a comparison recipe; relative paths are relative to the recipe file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such comparison recipe")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise CompareError(f"{path}: not valid YAML ({e})") from None
+    if not isinstance(raw, dict):
+        raise CompareError(f"{path}: expected a mapping with keys {sorted(RECIPE_KEYS)}")
+    unknown = set(raw) - RECIPE_KEYS
+    if unknown:
+        raise CompareError(f"{path}: unknown keys {sorted(unknown)}; allowed: {sorted(RECIPE_KEYS)}")
+    for key in ("out", "dataset", "models", "train_sizes"):
+        if not raw.get(key):
+            raise CompareError(f"{path}: '{key}' is required")
+    dataset = raw["dataset"]
+    if not isinstance(dataset, dict) or "repo_id" not in dataset:
+        raise CompareError(f"{path}: dataset must be a mapping with repo_id (and optionally root)")
+    if not isinstance(raw["models"], dict):
+        raise CompareError(f"{path}: models must map a model name to its training recipe")
+    models = {}
+    for name, recipe in raw["models"].items():
+        p = (path.parent / str(recipe)).resolve()
+        if not p.is_file():
+            raise CompareError(f"{path}: models.{name}: training recipe {recipe!r} not found (looked at {p})")
+        models[str(name)] = p
+    ev = raw.get("eval") or {}
+    unknown = set(ev) - EVAL_KEYS
+    if unknown:
+        raise CompareError(f"{path}: eval has unknown keys {sorted(unknown)}; allowed: {sorted(EVAL_KEYS)}")
+    settings = EvalSettings(**ev)
+    if not settings.splits:
+        raise CompareError(f"{path}: eval.splits must name at least one split (e.g. in: in, ood: ood-100)")
+    sizes = [_size(e, str(path)) for e in raw["train_sizes"]]
+    names = [s.name for s in sizes]
+    if len(set(names)) != len(names):
+        raise CompareError(f"{path}: train_sizes names must be unique, got {names}")
+    return CompareConfig(
+        path=path,
+        out=str(raw["out"]),
+        dataset=dict(dataset),
+        models=models,
+        train_sizes=sizes,
+        eval=settings,
+        train_overrides=dict(raw.get("train_overrides") or {}),
+        description=str(raw.get("description", "")),
+        torch_threads=_threads(raw.get("torch_threads"), path),
+        baselines=_baselines(raw.get("baselines"), path),
+    )
+
+
+def _baselines(value: Any, path: Path) -> list[str]:
+    from pianoverse.eval.policy import BASELINES
+
+    names = list(value or [])
+    bad = [b for b in names if b not in BASELINES]
+    if bad:
+        raise CompareError(f"{path}: baselines {bad} are not known; choose from {list(BASELINES)}")
+    return names
+
+
+def _threads(value: Any, path: Path) -> int | None:
+    if value is None:
+        return None
+    if not isinstance(value, int) or value < 1:
+        raise CompareError(f"{path}: torch_threads must be a positive integer or null, got {value!r}")
+    return value
+
+
+# ------------------------------------------------------------------ songs -> dataset episodes
+
+
+def dataset_episodes_by_song(dataset: dict[str, Any]) -> dict[str, list[int]]:
+    """Song id (the LeRobot task of an RP1M++ episode, see data/features.py) -> episode indices, in order."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    try:
+        meta = LeRobotDatasetMetadata(dataset["repo_id"], root=dataset.get("root"))
+    except Exception as e:  # missing local dataset, offline Hub miss
+        raise CompareError(
+            f"dataset {dataset['repo_id']} (root={dataset.get('root')}) cannot be opened: {e}"
+        ) from None
+    out: dict[str, list[int]] = {}
+    for ep in meta.episodes:
+        for task in ep["tasks"]:
+            out.setdefault(str(task), []).append(int(ep["episode_index"]))
+    return out
+
+
+def size_songs(size: TrainSize, by_song: dict[str, list[int]]) -> list[str]:
+    """The training songs of one size, checked against the dataset (a song with no episodes is an error)."""
+    if size.first is not None:
+        songs = list(by_song)[: size.first]
+        if len(songs) < size.first:
+            raise CompareError(
+                f"train size {size.name}: the dataset has only {len(songs)} songs, asked for {size.first}"
+            )
+        return songs
+    if size.songs is not None:
+        songs = list(size.songs)
+    else:
+        from pianoverse.eval.evaluate import resolve_songs
+
+        songs = [t for _, t in resolve_songs(str(size.split))]
+    missing = [s for s in songs if s not in by_song]
+    if missing:
+        raise CompareError(
+            f"train size {size.name}: {len(missing)} of {len(songs)} songs have no episodes in the dataset "
+            f"(first: {missing[:3]})"
+        )
+    return songs
+
+
+# ------------------------------------------------------------------ train / eval (real implementations)
+
+
+def _deep_set(d: dict[str, Any], dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    for k in keys[:-1]:
+        d = d.setdefault(k, {})
+    d[keys[-1]] = value
+
+
+def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Path:
+    """The model's training recipe, pointed at this cell's dataset slice and output dir."""
+    src = cfg.models[cell.model]
+    recipe = yaml.safe_load(src.read_text())
+    if recipe.get("preset"):
+        recipe["preset"] = str((src.parent / recipe["preset"]).resolve())
+    train = recipe.setdefault("train", {})
+    train["dataset"] = {**(train.get("dataset") or {}), **cfg.dataset, "episodes": episodes}
+    for k, v in cfg.train_overrides.items():
+        _deep_set(train, k, v)
+    train["output_dir"] = str((cell.dir / "train").resolve())
+    recipe["description"] = f"compare cell {cell.key} (from {src.name}): {len(episodes)} episodes"
+    path = cell.dir / "train_recipe.yaml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(".train_recipe.yaml.tmp")
+    tmp.write_text(yaml.safe_dump(recipe, sort_keys=False))
+    tmp.replace(path)
+    return path
+
+
+def lerobot_trainer(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[int]) -> Path:
+    """Train with ``pianoverse.training.run`` (= lerobot-train); resumes an interrupted run."""
+    from pianoverse import training
+
+    recipe = write_cell_recipe(cell, cfg, episodes)
+    out = cell.dir / "train"
+    last = out / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    done = cell.dir / "train_done.json"
+    if not done.is_file():
+        if out.exists() and not last.is_file():
+            shutil.rmtree(out)  # started but never checkpointed: nothing to resume
+        training.run(recipe, resume=last.is_file())
+        write_json_atomic({"songs": songs, "episodes": len(episodes)}, done)
+    ckpt = out / CHECKPOINT
+    if not (ckpt / "config.json").is_file():
+        raise CompareError(f"cell {cell.key}: training finished but {ckpt} has no config.json")
+    return ckpt
+
+
+def pianoverse_evaluator(ckpt: Path, selector: str, out: Path, settings: EvalSettings) -> dict[str, Any]:
+    from pianoverse.eval.evaluate import evaluate, resolve_songs
+
+    return evaluate(
+        policy=str(ckpt),
+        songs=resolve_songs(selector),
+        out_dir=out,
+        episodes=settings.episodes,
+        workers=settings.workers,
+        max_steps=settings.max_steps,
+        seed=settings.seed,
+        env_options=settings.env,
+        backend=settings.backend,
+        songs_label=selector,
+    )
+
+
+# ------------------------------------------------------------------ the cell loop
+
+
+def _split_summary(info: dict[str, Any]) -> dict[str, Any]:
+    piano = info["overall"]["piano"]
+    keep = ("f1", "precision", "recall", "onset_f1", "sustain_f1")
+    return {"n_songs": info["overall"]["n_songs"], **{k: piano[k] for k in keep}}
+
+
+def run_cell(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[int], trainer: Trainer,
+             evaluator: Evaluator) -> dict[str, Any]:  # fmt: skip
+    """Train (or resume) one cell, evaluate every split, write cell.json last."""
+    t0 = time.perf_counter()
+    ckpt = trainer(cell, cfg, songs, episodes)
+    train_s = time.perf_counter() - t0
+    evals = {}
+    for column, selector in cfg.eval.splits.items():
+        ev_dir = cell.dir / f"eval_{column}"
+        info_path = ev_dir / "eval_info.json"
+        info = (
+            load_eval_info(info_path) if info_path.is_file() else evaluator(ckpt, selector, ev_dir, cfg.eval)
+        )
+        evals[column] = {"selector": selector, **_split_summary(info)}
+    record = {
+        "model": cell.model,
+        "train_size": cell.size.name,
+        "n_train_songs": len(songs),
+        "n_train_episodes": len(episodes),
+        "train_songs": songs,
+        "checkpoint": str(ckpt),
+        "train_s": train_s,
+        "eval": evals,
+    }
+    write_json_atomic(record, cell.dir / CELL_FILE)
+    return record
+
+
+def run_baseline(name: str, cfg: CompareConfig, cell_dir: Path, evaluator: Evaluator) -> dict[str, Any]:
+    """An untrained reference ('zero', 'random') on every eval split; a table row with 0 training songs."""
+    done = cell_dir / CELL_FILE
+    if done.is_file():
+        return json.loads(done.read_text())
+    evals = {}
+    for column, selector in cfg.eval.splits.items():
+        ev_dir = cell_dir / f"eval_{column}"
+        info_path = ev_dir / "eval_info.json"
+        info = (
+            load_eval_info(info_path)
+            if info_path.is_file()
+            else evaluator(Path(name), selector, ev_dir, cfg.eval)
+        )
+        evals[column] = {"selector": selector, **_split_summary(info)}
+    record = {"model": name, "train_size": "none", "n_train_songs": 0, "n_train_episodes": 0, "train_songs": [],
+              "checkpoint": name, "train_s": 0.0, "eval": evals}  # fmt: skip
+    write_json_atomic(record, done)
+    return record
+
+
+@dataclass
+class CompareResult:
+    rows: list[dict[str, Any]]
+    markdown: str
+    files: dict[str, Path]
+
+
+def run_compare(
+    cfg: CompareConfig,
+    trainer: Trainer = lerobot_trainer,
+    evaluator: Evaluator = pianoverse_evaluator,
+    by_song: dict[str, list[int]] | None = None,
+) -> CompareResult:
+    """Every (model, size) cell in recipe order, skipping finished ones; then the table and the plot."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    if cfg.torch_threads:
+        import torch
+
+        torch.set_num_threads(cfg.torch_threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    by_song = dataset_episodes_by_song(cfg.dataset) if by_song is None else by_song
+    sizes = {s.name: size_songs(s, by_song) for s in cfg.train_sizes}  # all checked before any training
+    records = []
+    cells = [Cell(m, s, out / "cells" / f"{m}__{s.name}") for m in cfg.models for s in cfg.train_sizes]
+    for i, cell in enumerate(cells, 1):
+        done = cell.dir / CELL_FILE
+        if done.is_file():
+            console.print(f"[{i}/{len(cells)}] {cell.key}: done, skipped")
+            records.append(json.loads(done.read_text()))
+            continue
+        console.print(
+            f"[{i}/{len(cells)}] {cell.key}: train on {len(sizes[cell.size.name])} song(s), then eval"
+        )
+        songs = sizes[cell.size.name]
+        episodes = sorted(e for s in songs for e in by_song[s])
+        records.append(run_cell(cell, cfg, songs, episodes, trainer, evaluator))
+    for name in cfg.baselines:
+        records.append(run_baseline(name, cfg, out / "baselines" / name, evaluator))
+    return write_table(records, list(cfg.eval.splits), out, title=cfg.description or cfg.path.name)
+
+
+# ------------------------------------------------------------------ table and plot
+
+
+def table_rows(records: list[dict[str, Any]], columns: list[str]) -> list[dict[str, Any]]:
+    """One flat row per cell: model, size, songs, then mean/std/median/IQR of F1 (and P, R) per eval split."""
+    rows = []
+    for r in records:
+        row: dict[str, Any] = {"model": r["model"], "train_size": r["train_size"],
+                               "n_train_songs": r["n_train_songs"], "n_train_episodes": r["n_train_episodes"],
+                               "train_s": round(float(r["train_s"]), 1)}  # fmt: skip
+        for c in columns:
+            e = r["eval"].get(c, {})
+            row[f"{c}_n_songs"] = e.get("n_songs")
+            for stat in ("mean", "std", "median", "iqr"):
+                row[f"{c}_f1_{stat}"] = (e.get("f1") or {}).get(stat)
+            row[f"{c}_precision"] = (e.get("precision") or {}).get("mean")
+            row[f"{c}_recall"] = (e.get("recall") or {}).get("mean")
+            row[f"{c}_onset_f1"] = (e.get("onset_f1") or {}).get("mean")
+        rows.append(row)
+    return rows
+
+
+def _f(x: Any, d: int = 3) -> str:
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{d}f}"
+
+
+def markdown_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    head = ["model", "train set", "songs", "episodes"]
+    for c in columns:
+        head += [f"{c} F1 (mean ± std)", f"{c} F1 median", f"{c} P", f"{c} R"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["model"], r["train_size"], str(r["n_train_songs"]), str(r["n_train_episodes"])]
+        for c in columns:
+            cells += [f"{_f(r[f'{c}_f1_mean'])} ± {_f(r[f'{c}_f1_std'])} (n={r[f'{c}_n_songs']})",
+                      _f(r[f"{c}_f1_median"]), _f(r[f"{c}_precision"]), _f(r[f"{c}_recall"])]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_f1_vs_songs(rows: list[dict[str, Any]], columns: list[str], path: Path) -> Path:
+    """F1 against the number of training songs: one colour per model, one line style per eval split."""
+    from pianoverse.eval.report import _mpl, _save
+
+    plt = _mpl()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    base_rows = [r for r in rows if r["n_train_songs"] == 0]
+    rows = [r for r in rows if r["n_train_songs"] > 0]
+    for bi, r in enumerate(base_rows):
+        for ci, c in enumerate(columns):
+            if r[f"{c}_f1_mean"] is not None:
+                ax.axhline(r[f"{c}_f1_mean"], color="0.5", lw=1, ls=["-", "--", ":", "-."][ci % 4],
+                           alpha=0.6 + 0.2 * (bi % 2), label=f"{r['model']} · {c}")  # fmt: skip
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    styles = ["-o", "--s", ":^", "-.d"]
+    cmap = plt.get_cmap("tab10")
+    for mi, m in enumerate(models):
+        mr = sorted((r for r in rows if r["model"] == m), key=lambda r: r["n_train_songs"])
+        x = [r["n_train_songs"] for r in mr]
+        for ci, c in enumerate(columns):
+            y = [r[f"{c}_f1_mean"] if r[f"{c}_f1_mean"] is not None else float("nan") for r in mr]
+            e = [r[f"{c}_f1_std"] or 0.0 for r in mr]
+            ax.errorbar(x, y, yerr=e, fmt=styles[ci % len(styles)], color=cmap(mi % 10), capsize=3,
+                        label=f"{m} · {c}")  # fmt: skip
+    xs = sorted({r["n_train_songs"] for r in rows})
+    if xs and xs[-1] / max(1, xs[0]) >= 10:
+        ax.set_xscale("log")
+    ax.set_xticks(xs, [str(x) for x in xs])
+    ax.set_xlabel("training songs")
+    ax.set_ylabel("per-step key F1 (mean over songs ± std)")
+    vals = [r[f"{c}_f1_mean"] + (r[f"{c}_f1_std"] or 0) for r in rows + base_rows for c in columns
+            if r[f"{c}_f1_mean"] is not None]  # fmt: skip
+    ax.set_ylim(0, min(1.02, max(0.1, 1.2 * max(vals, default=1.0))))  # tiny CPU-scale F1 stays readable
+    ax.set_title("F1 vs training-set size")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def write_table(records: list[dict[str, Any]], columns: list[str], out: Path, title: str) -> CompareResult:
+    rows = table_rows(records, columns)
+    md = markdown_table(rows, columns)
+    out = Path(out)
+    files = {"md": out / "compare.md", "csv": out / "compare.csv", "json": out / "compare.json",
+             "png": out / "f1_vs_songs.png"}  # fmt: skip
+    text = (f"# {title}\n\nF1 = RoboPianist per-step key F1, mean over the songs of each eval split "
+            f"(± std over songs).\n\n{md}\n\n![F1 vs training songs](f1_vs_songs.png)\n")  # fmt: skip
+    tmp = files["md"].with_name(".compare.md.tmp")
+    tmp.write_text(text)
+    tmp.replace(files["md"])
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    tmp = files["csv"].with_name(".compare.csv.tmp")
+    tmp.write_text(buf.getvalue())
+    tmp.replace(files["csv"])
+    write_json_atomic({"columns": columns, "rows": rows, "cells": records}, files["json"])
+    plot_f1_vs_songs(rows, columns, files["png"])
+    return CompareResult(rows=rows, markdown=md, files=files)
+
+
+def config_dict(cfg: CompareConfig) -> dict[str, Any]:
+    d = asdict(cfg)
+    d["path"] = str(cfg.path)
+    d["models"] = {k: str(v) for k, v in cfg.models.items()}
+    return d

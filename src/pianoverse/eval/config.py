@@ -1,0 +1,98 @@
+"""``EvalConfig``: one flat dataclass that a recipe YAML, CLI flags and ``compare`` all fill in."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+BACKENDS = ("local", "ray")
+DEFAULT_MEDIA_SONGS = 2
+
+
+@dataclass
+class EvalConfig:
+    """What to evaluate, on which songs, and how (see ``recipes/eval.yaml`` for the documented fields)."""
+
+    policy: str = ""
+    songs: str = ""
+    out: str = ""
+    episodes: int = 1
+    workers: int = 1
+    max_steps: int | None = None
+    video: bool = False
+    audio: bool = False
+    media_songs: int = DEFAULT_MEDIA_SONGS
+    seed: int = 0
+    device: str = "cpu"
+    backend: str = "local"
+    env: dict[str, Any] = field(default_factory=dict)  # pianoverse.env.options.EnvOptions fields
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "eval config") -> EvalConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown field(s) {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+    @classmethod
+    def from_yaml(cls, path: Path) -> EvalConfig:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such eval recipe")
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise ValueError(f"{path}: not valid YAML ({e})") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a mapping of eval fields at the top level")
+        return cls.from_dict(data, str(path))
+
+    def override(self, values: dict[str, Any]) -> EvalConfig:
+        return replace(self, **values)
+
+    def check(self) -> None:
+        """Fail early with the field name, before any process is started."""
+        for name in ("policy", "songs", "out"):
+            if not getattr(self, name):
+                raise ValueError(f"eval needs --{name.replace('_', '-')} (or `{name}:` in the recipe)")
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.env:
+            from pianoverse.env.options import EnvOptions
+
+            EnvOptions.from_dict(self.env)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def run(self, report: bool = True) -> dict[str, Any]:
+        from pianoverse.eval.evaluate import evaluate, resolve_songs
+
+        self.check()
+        n_media = self.media_songs
+        return evaluate(
+            policy=self.policy,
+            songs=resolve_songs(self.songs),
+            out_dir=Path(self.out),
+            episodes=self.episodes,
+            workers=self.workers,
+            max_steps=self.max_steps,
+            video=n_media if self.video else 0,
+            audio=n_media if self.audio else 0,
+            seed=self.seed,
+            device=self.device,
+            env_options=self.env,
+            backend=self.backend,
+            report=report,
+            songs_label=self.songs,
+        )

@@ -1,0 +1,159 @@
+"""``evaluate()``: songs -> parallel rollouts -> ``eval_info.json`` (+ report). The library side of ``pianoverse eval``."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from pianoverse import __version__
+from pianoverse.eval.aggregate import EpisodeResult, build_eval_info, write_json_atomic
+from pianoverse.eval.policy import BASELINES, PolicySpec, detect_kind, resolve_dir, specialist_env_options
+from pianoverse.eval.rollout import SongJob, evaluate_song
+
+EVAL_INFO = "eval_info.json"
+# task_group of songs named directly (ids, robopianist/<Piece>, .mid) rather than by split
+DIRECT_GROUP = "songs"
+
+
+def _is_direct_task(item: str) -> bool:
+    """A song named directly: a segment id (``seg-...``), a robopianist piece or a MIDI file."""
+    return item.startswith(("seg-", "robopianist/")) or item.lower().endswith((".mid", ".midi", ".proto"))
+
+
+def resolve_songs(selector: str) -> list[tuple[str, str]]:
+    """``(task_group, task_id)`` pairs for a comma-separated list of catalogue splits and/or task ids.
+
+    A split (e.g. ``ood-100``, ``in``, ``train-12``) expands to its segments with the split as group; anything
+    else (segment id, ``robopianist/<Piece>``, ``.mid`` path) is one song in group ``songs``.
+    """
+    items = [s.strip() for s in selector.split(",") if s.strip()]
+    if not items:
+        raise ValueError("--songs is empty: give a split (e.g. ood-100) or task ids, comma-separated")
+    out: list[tuple[str, str]] = []
+    for item in items:
+        if _is_direct_task(item):
+            out.append((DIRECT_GROUP, item))
+            continue
+        segments = _select_split(item)
+        if not segments:
+            raise ValueError(f"--songs {item!r}: the split selects no songs")
+        out.extend((item, s) for s in segments)
+    return list(dict.fromkeys(out))
+
+
+def _select_split(name: str) -> list[str]:
+    """Segment ids of split / subset ``name`` of the default catalogue (``pianoverse.music``)."""
+    from pianoverse.music.catalog import catalog
+
+    try:
+        return [s.id for s in catalog().select(name)]
+    except KeyError as e:
+        raise ValueError(f"--songs {name!r}: {e.args[0] if e.args else e}") from None
+    except ValueError as e:
+        raise ValueError(f"--songs {name!r}: {e}") from None
+
+
+def evaluate(
+    policy: str,
+    songs: list[tuple[str, str]],
+    out_dir: Path,
+    episodes: int = 1,
+    workers: int = 1,
+    max_steps: int | None = None,
+    video: int = 0,
+    audio: int = 0,
+    seed: int = 0,
+    device: str = "cpu",
+    env_options: dict[str, Any] | None = None,
+    backend: str = "local",
+    report: bool = True,
+    songs_label: str | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``policy`` on ``songs``; ``video`` / ``audio`` = how many songs get media for their episode 0."""
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"--max-steps must be >= 1, got {max_steps}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    spec = PolicySpec(policy, device=device)
+    if policy not in BASELINES:
+        detect_kind(resolve_dir(policy))  # a bad --policy fails here, before any worker starts
+    # a specialist replays the env settings it was trained with (e.g. tempo stretch); explicit options win
+    env_options = {**specialist_env_options(policy), **(env_options or {})}
+    jobs = [
+        SongJob(
+            task_group=g,
+            task_id=t,
+            policy=spec,
+            out_dir=str(out_dir.resolve()),
+            episodes=episodes,
+            seed=seed,
+            max_steps=max_steps,
+            video_episodes=1 if i < video else 0,
+            audio_episodes=1 if i < audio else 0,
+            env_options=dict(env_options or {}),
+        )
+        for i, (g, t) in enumerate(songs)
+    ]
+    t0 = time.perf_counter()
+    per_song, failed = _run(jobs, workers, backend)
+    eval_s = time.perf_counter() - t0
+    if not per_song:
+        detail = "; ".join(f"{f['task_id']}: {f['error'].splitlines()[0]}" for f in failed[:3])
+        raise RuntimeError(f"every song failed to evaluate ({len(failed)}): {detail}")
+    results: list[EpisodeResult] = [r for song in per_song for r in song]
+    meta = {
+        "version": __version__,
+        "policy": policy,
+        "songs": songs_label or ",".join(t for _, t in songs),
+        "episodes": episodes,
+        "max_steps": max_steps,
+        "seed": seed,
+        "workers": workers,
+        "env_options": dict(env_options or {}),
+        "step_s": sum(r.step_s for r in results),
+        "n_steps": sum(r.n_steps for r in results),
+        "failed": failed,
+    }
+    info = build_eval_info(results, eval_s, meta)
+    write_json_atomic(info, out_dir / EVAL_INFO)
+    if report:
+        from pianoverse.eval.aggregate import load_eval_info
+        from pianoverse.eval.report import write_report
+
+        write_report(load_eval_info(out_dir / EVAL_INFO), out_dir)
+    return info
+
+
+def _run(
+    jobs: list[SongJob], workers: int, backend: str
+) -> tuple[list[list[EpisodeResult]], list[dict[str, str]]]:
+    """One song per task through :func:`pianoverse.runners.run_tasks` (processes or Ray).
+
+    A song that fails (bad MIDI, crashed worker) is reported and left out; the others still count.
+    """
+    from rich.progress import Progress
+
+    from pianoverse.runners import run_tasks
+
+    if workers <= 1 and backend == "local":  # in-process: no spawn cost, policy loaded once
+        done, failed = [], []
+        with Progress(transient=True) as bar:
+            task = bar.add_task(f"eval {len(jobs)} song(s)", total=len(jobs))
+            for job in jobs:
+                try:
+                    done.append(evaluate_song(job))
+                except (ValueError, FileNotFoundError, RuntimeError) as e:
+                    failed.append({"task_group": job.task_group, "task_id": job.task_id, "error": str(e)})
+                bar.advance(task)
+        return done, failed
+    with Progress(transient=True) as bar:
+        task = bar.add_task(f"eval {len(jobs)} song(s) on {workers} workers", total=len(jobs))
+        results = run_tasks(evaluate_song, jobs, workers=workers, backend=backend,
+                            on_result=lambda _r: bar.advance(task))  # fmt: skip
+    done = [r.value for r in results if r.ok]
+    failed = [{"task_group": r.item.task_group, "task_id": r.item.task_id, "error": r.error or ""}
+              for r in results if not r.ok]  # fmt: skip
+    return done, failed

@@ -1,0 +1,231 @@
+"""Load whatever ``--policy`` names and wrap it in one tiny interface the rollout loop uses.
+
+Accepted: ``zero`` / ``random`` (baselines), a LeRobot policy checkpoint (dir or Hub repo id whose
+``config.json`` has a LeRobot ``"type"`` such as ``fmt`` or ``fm_unet``), or an RL specialist dir
+(``pianoverse.rl.load_specialist``). Every adaptor takes the env's raw Dict observation and returns a
+float32 action of shape ``(ACTION_DIM,)`` in ``[-1, 1]``.
+
+A :class:`PolicySpec` is a small picklable description; each worker process loads its own copy.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from pianoverse.env.layout import ACTION_DIM
+
+BASELINES = ("zero", "random")
+
+
+class PolicyAdapter(Protocol):
+    """What the rollout loop needs from a policy."""
+
+    name: str
+
+    def reset(self, seed: int) -> None: ...
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
+
+
+class ZeroPolicy:
+    """Action 0 everywhere: the hands hold their neutral pose. F1 baseline for 'does nothing'."""
+
+    name = "zero"
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.zeros(ACTION_DIM, dtype=np.float32)
+
+
+class RandomPolicy:
+    """Uniform actions in [-1, 1]; seeded by the episode seed so a rerun reproduces the same numbers."""
+
+    name = "random"
+
+    def __init__(self) -> None:
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, seed: int) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self._rng.uniform(-1.0, 1.0, ACTION_DIM).astype(np.float32)
+
+
+class LeRobotPolicyAdapter:
+    """Runs a LeRobot ``PreTrainedPolicy`` with its pre/post processors, one env (batch of 1).
+
+    Mirrors one step of ``lerobot_eval.rollout``: ``preprocess_observation`` -> ``task`` -> preprocessor
+    -> ``select_action`` -> postprocessor, so numbers match ``lerobot-eval`` on the same env.
+    """
+
+    def __init__(self, policy: Any, preprocessor: Any, postprocessor: Any, name: str, task: str = "") -> None:
+        self.policy = policy
+        self.preprocessor = preprocessor
+        self.postprocessor = postprocessor
+        self.name = name
+        self.task = task
+        policy.eval()
+
+    def reset(self, seed: int) -> None:
+        """New episode: clear the policy's queues and seed torch with the episode seed (reproducible noise)."""
+        import torch
+
+        torch.manual_seed(seed)
+        self.policy.reset()
+        for proc in (self.preprocessor, self.postprocessor):
+            if hasattr(proc, "reset"):
+                proc.reset()
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        import torch
+        from lerobot.envs.utils import preprocess_observation
+
+        batch = preprocess_observation({k: np.asarray(v) for k, v in obs.items()})
+        batch["task"] = [self.task]
+        batch = self.preprocessor(batch)
+        with torch.inference_mode():
+            action = self.policy.select_action(batch)
+        action = self.postprocessor(action)
+        out = action.detach().cpu().numpy().reshape(-1).astype(np.float32)
+        return np.clip(out, -1.0, 1.0)
+
+
+class SpecialistAdapter:
+    """An RL specialist (``pianoverse.rl.load_specialist``) acting deterministically (its mean action)."""
+
+    def __init__(self, specialist: Any, name: str) -> None:
+        self.specialist = specialist
+        self.name = name
+
+    def reset(self, seed: int) -> None:
+        if hasattr(self.specialist, "reset"):
+            self.specialist.reset()
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        action = self.specialist.act(obs, deterministic=True)
+        return np.asarray(action, dtype=np.float32).reshape(-1)
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """Picklable reference to a policy: a baseline name, a local dir or a Hub repo id."""
+
+    ref: str
+    device: str = "cpu"
+
+    @property
+    def label(self) -> str:
+        return self.ref if self.ref in BASELINES else Path(self.ref).name or self.ref
+
+
+def resolve_dir(ref: str) -> Path:
+    """Local dir as is; otherwise a Hub repo id via the local cache (HF_HUB_OFFLINE is respected)."""
+    path = Path(ref).expanduser()
+    if path.exists():
+        if not path.is_dir():
+            raise ValueError(f"--policy {ref}: is a file; expected a checkpoint directory (with config.json)")
+        return path
+    if ref.count("/") != 1 or ref.startswith((".", "/", "~")):
+        raise FileNotFoundError(f"--policy {ref}: no such directory, and not a Hub repo id (owner/name)")
+    from huggingface_hub import snapshot_download
+
+    try:
+        return Path(snapshot_download(repo_id=ref))
+    except Exception as e:  # offline cache miss, unknown repo, ...
+        raise FileNotFoundError(f"--policy {ref}: not a local dir and the Hub download failed: {e}") from None
+
+
+def read_config(path: Path) -> dict[str, Any]:
+    cfg_path = path / "config.json"
+    if not cfg_path.is_file():
+        raise FileNotFoundError(
+            f"{cfg_path}: missing; a policy dir needs config.json (LeRobot or specialist)"
+        )
+    try:
+        cfg = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{cfg_path}: not valid JSON ({e})") from None
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{cfg_path}: expected a JSON object")
+    return cfg
+
+
+def _lerobot_policy_types() -> set[str]:
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    from pianoverse.policies import register_all
+
+    register_third_party_plugins()  # installed plugins (lerobot_policy_fmt, ...) register their types
+    register_all()  # and pianoverse's own types, also when the plugin dists are not installed
+    return set(PreTrainedConfig.get_known_choices())
+
+
+def detect_kind(path: Path) -> str:
+    """``"lerobot"`` or ``"specialist"``, from the contents of ``config.json``."""
+    cfg = read_config(path)
+    ptype = cfg.get("type")
+    if isinstance(ptype, str) and ptype in _lerobot_policy_types():
+        return "lerobot"
+    if "droq" in cfg or cfg.get("kind") == "specialist":  # pianoverse.rl.SpecialistConfig has a "droq" block
+        return "specialist"
+    if isinstance(ptype, str):
+        raise ValueError(
+            f"{path / 'config.json'}: policy type {ptype!r} is not registered with LeRobot "
+            f"(is its plugin, e.g. lerobot_policy_{ptype}, installed?)"
+        )
+    raise ValueError(
+        f"{path / 'config.json'}: neither a LeRobot policy config ('type') nor a specialist config"
+    )
+
+
+def load_lerobot(path: Path, device: str = "cpu", task: str = "") -> LeRobotPolicyAdapter:
+    """``PreTrainedPolicy.from_pretrained`` + ``make_pre_post_processors`` (shared notes §1.5-1.6)."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+    _lerobot_policy_types()
+    cfg = PreTrainedConfig.from_pretrained(str(path))
+    cfg.device = device
+    policy = get_policy_class(cfg.type).from_pretrained(str(path), config=cfg)
+    policy.to(device)
+    overrides = {"device_processor": {"device": device}}
+    pre, post = make_pre_post_processors(cfg, pretrained_path=str(path), preprocessor_overrides=overrides)
+    return LeRobotPolicyAdapter(policy, pre, post, name=f"{cfg.type}:{path.name}", task=task)
+
+
+def specialist_env_options(ref: str) -> dict[str, Any]:
+    """The env options a specialist was trained with (its config.json ``env``), so eval replays the same task."""
+    if ref in BASELINES:
+        return {}
+    path = resolve_dir(ref)
+    if detect_kind(path) != "specialist":
+        return {}
+    env = read_config(path).get("env") or {}
+    return dict(env) if isinstance(env, dict) else {}
+
+
+def load_policy(spec: PolicySpec) -> PolicyAdapter:
+    """Build the adaptor ``spec`` names; errors name the dir and what is wrong with it."""
+    if spec.ref == "zero":
+        return ZeroPolicy()
+    if spec.ref == "random":
+        return RandomPolicy()
+    path = resolve_dir(spec.ref)
+    kind = detect_kind(path)
+    if kind == "lerobot":
+        return load_lerobot(path, spec.device)
+    try:
+        from pianoverse.rl import load_specialist
+    except ImportError:  # the rl package re-export may not be there; the module is the source
+        from pianoverse.rl.specialist import load_specialist
+
+    return SpecialistAdapter(load_specialist(path), name=f"specialist:{path.name}")

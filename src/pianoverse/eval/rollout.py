@@ -1,0 +1,224 @@
+"""Replay a policy in the piano env over a list of songs, one worker process per song at a time.
+
+Per step we record which keys the piano reports as pressed and which keys the score asks for (the goal row
+the step is scored against), exactly the two arrays RoboPianist's ``MidiEvaluationWrapper`` compares
+(anchors.md §1.5). The metrics themselves come from :mod:`pianoverse.metrics`; this module only collects.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pianoverse.env.layout import CONTROL_HZ, N_KEYS
+from pianoverse.eval.aggregate import EpisodeResult
+from pianoverse.eval.policy import PolicyAdapter, PolicySpec, load_policy
+
+ENV_ID = "pianoverse/Piano-v0"
+ROLLOUT_DIR = "rollouts"
+MEDIA_DIR = "media"
+
+
+@dataclass(frozen=True)
+class SongJob:
+    """Everything a worker needs to evaluate one song (picklable: plain values only)."""
+
+    task_group: str
+    task_id: str
+    policy: PolicySpec
+    out_dir: str
+    episodes: int = 1
+    seed: int = 0
+    max_steps: int | None = None
+    video_episodes: int = 0  # render the first N episodes of this song to MP4
+    audio_episodes: int = 0  # synthesise the played notes of the first N episodes (fluidsynth)
+    env_options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class EpisodeTrace:
+    """What one episode played, step by step (bool arrays of shape (T, 88) and (T,))."""
+
+    played_keys: np.ndarray
+    target_keys: np.ndarray
+    played_sustain: np.ndarray
+    target_sustain: np.ndarray
+    rewards: np.ndarray
+    success: bool
+    frames: list[np.ndarray] | None = None
+    control_hz: float = float(CONTROL_HZ)
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.played_keys.shape[0])
+
+    def save(self, path: Path) -> Path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.tmp.npz")
+        np.savez_compressed(
+            tmp,
+            played_keys=self.played_keys,
+            target_keys=self.target_keys,
+            played_sustain=self.played_sustain,
+            target_sustain=self.target_sustain,
+            rewards=self.rewards,
+            control_hz=np.float64(self.control_hz),
+        )
+        os.replace(tmp, path)
+        return path
+
+
+def make_env(
+    task: str, env_options: dict[str, Any] | None = None, max_steps: int | None = None, render: bool = False
+):
+    """``gym.make('pianoverse/Piano-v0', task=...)``; ``max_steps`` caps the episode through the env's own option,
+    so the last step still carries ``is_success`` and ``episode_metrics``."""
+    import gymnasium as gym
+
+    import pianoverse.env  # noqa: F401  (registers pianoverse/Piano-v0)
+
+    options = dict(env_options or {})
+    if max_steps is not None:
+        options["max_episode_steps"] = int(max_steps)
+    return gym.make(ENV_ID, task=task, options=options, render_mode="rgb_array" if render else None)
+
+
+def run_episode(env: Any, policy: PolicyAdapter, seed: int, render: bool = False) -> EpisodeTrace:
+    """One episode until terminated / truncated, recording the env's per-step key activations and goal."""
+    from pianoverse.metrics import RolloutRecorder
+
+    policy.reset(seed)
+    obs, _ = env.reset(seed=seed)
+    dt = float(getattr(getattr(env.unwrapped, "options", None), "control_timestep", 1.0 / CONTROL_HZ))
+    recorder = RolloutRecorder(dt=dt)
+    frames = [env.render()] if render else None
+    rewards: list[float] = []
+    success = False
+    while True:
+        action = policy.act(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        recorder.add_info(info)
+        rewards.append(float(reward))
+        if frames is not None:
+            frames.append(env.render())
+        if terminated or truncated:
+            success = bool(info.get("is_success", False))
+            break
+    a = recorder.arrays()
+    return EpisodeTrace(
+        played_keys=a["key_activation"].reshape(-1, N_KEYS),
+        target_keys=a["goal_keys"].reshape(-1, N_KEYS),
+        played_sustain=a["sustain_activation"],
+        target_sustain=a["goal_sustain"],
+        rewards=np.asarray(rewards, dtype=np.float64),
+        success=success,
+        frames=frames,
+        control_hz=1.0 / dt,
+    )
+
+
+def episode_metrics(trace: EpisodeTrace) -> dict[str, float]:
+    """Piano metrics of one episode, computed by :mod:`pianoverse.metrics` (one definition for the project)."""
+    from pianoverse import metrics
+
+    return metrics.episode_metrics(
+        trace.target_keys,
+        trace.played_keys,
+        trace.target_sustain,
+        trace.played_sustain,
+        dt=1.0 / trace.control_hz,
+    )
+
+
+_POLICY_CACHE: dict[PolicySpec, PolicyAdapter] = {}
+
+
+def _policy(spec: PolicySpec) -> PolicyAdapter:
+    """Load each policy once per worker process (checkpoints are read once, not once per song)."""
+    if spec not in _POLICY_CACHE:
+        _POLICY_CACHE[spec] = load_policy(spec)
+    return _POLICY_CACHE[spec]
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def evaluate_song(job: SongJob) -> list[EpisodeResult]:
+    """Run ``job.episodes`` episodes of one song; write traces (+ media) under ``job.out_dir``."""
+    policy = _policy(job.policy)
+    out = Path(job.out_dir)
+    stem = f"{_safe(job.task_group)}_{_safe(job.task_id)}"
+    results: list[EpisodeResult] = []
+    env = make_env(job.task_id, job.env_options, job.max_steps, render=job.video_episodes > 0)
+    if hasattr(policy, "task"):  # what lerobot-eval puts in batch["task"]: the env's task_description
+        policy.task = getattr(env.unwrapped, "task_description", job.task_id)
+    try:
+        for ep in range(job.episodes):
+            seed = job.seed + ep
+            render = ep < job.video_episodes
+            t0 = time.perf_counter()
+            trace = run_episode(env, policy, seed=seed, render=render)
+            step_s = time.perf_counter() - t0
+            rollout_rel = Path(ROLLOUT_DIR) / f"{stem}_ep{ep}.npz"
+            trace.save(out / rollout_rel)
+            video = audio = None
+            if render or ep < job.audio_episodes:
+                video, audio = _write_media(
+                    trace, env, out / MEDIA_DIR / f"{stem}_ep{ep}", render, ep < job.audio_episodes
+                )
+            results.append(
+                EpisodeResult(
+                    task_group=job.task_group,
+                    task_id=job.task_id,
+                    episode=ep,
+                    seed=seed,
+                    n_steps=trace.n_steps,
+                    sum_reward=float(trace.rewards.sum()),
+                    max_reward=float(trace.rewards.max()) if trace.n_steps else float("nan"),
+                    success=trace.success,
+                    metrics=episode_metrics(trace),
+                    step_s=step_s,
+                    rollout_path=str(rollout_rel),
+                    video_path=video,
+                    audio_path=audio,
+                )
+            )
+    finally:
+        env.close()
+    return results
+
+
+def _write_media(
+    trace: EpisodeTrace, env: Any, stem: Path, video: bool, audio: bool
+) -> tuple[str | None, str | None]:
+    """MP4 of the rendered frames (with the played notes muxed in when ``audio``), WAV + MIDI of what was played.
+
+    Reuses :mod:`pianoverse.env.media`: the sound is the piano's own MIDI output rendered by FluidSynth.
+    """
+    from pianoverse.env import media
+
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    wav = None
+    if audio:
+        messages = media.played_messages(env.unwrapped)
+        media.write_midi(messages, stem.with_suffix(".mid"))
+        wav = media.write_wav(
+            media.synthesize(messages, trace.n_steps / trace.control_hz), stem.with_suffix(".wav")
+        )
+    mp4 = None
+    if video and trace.frames:
+        if wav is None:
+            mp4 = media.write_video(trace.frames, stem.with_suffix(".mp4"), round(trace.control_hz))
+        else:
+            silent = media.write_video(
+                trace.frames, stem.with_name(stem.name + "_silent.mp4"), round(trace.control_hz)
+            )
+            mp4 = media.mux(silent, wav, stem.with_suffix(".mp4"))
+            silent.unlink()
+    return (str(mp4) if mp4 else None), (str(wav) if wav else None)

@@ -1,0 +1,186 @@
+"""The comparison runner: recipe checks, songs -> episodes, the cell loop, resume, and the table maths.
+
+The trainer and evaluator are injected here (the shipped defaults train with lerobot-train and evaluate in
+MuJoCo); one test still runs the real evaluator on a real policy ("zero") through the cell loop.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pianoverse.compare import (
+    CompareError,
+    load_compare_recipe,
+    pianoverse_evaluator,
+    run_compare,
+    size_songs,
+    write_cell_recipe,
+)
+from pianoverse.eval.aggregate import PIANO_METRICS, EpisodeResult, build_eval_info, write_json_atomic
+
+REPO = Path(__file__).resolve().parents[1]
+BY_SONG = {"s1": [0, 1], "s2": [2], "s3": [3, 4, 5]}
+
+
+def _recipe(tmp_path: Path, **extra) -> Path:
+    train = tmp_path / "train_x.yaml"
+    train.write_text(yaml.safe_dump({"preset": "preset.json", "train": {"dataset": {"repo_id": "x/y"}, "steps": 5,
+                                     "output_dir": "ignored"}}))  # fmt: skip
+    (tmp_path / "preset.json").write_text(json.dumps({"type": "fmt"}))
+    raw = {
+        "out": str(tmp_path / "out"),
+        "dataset": {"repo_id": "pianoverse/tiny", "root": "/data/tiny"},
+        "models": {"ddim": "train_x.yaml", "fmt": "train_x.yaml"},
+        "train_sizes": [{"name": "one", "first": 1}, {"name": "two", "songs": "s1,s3"}],
+        "train_overrides": {"steps": 7, "policy.dim": 32},
+        "eval": {"splits": {"in": "s1", "ood": "s2"}, "episodes": 1, "max_steps": 5},
+        "baselines": ["zero"],
+    }
+    raw.update(extra)
+    path = tmp_path / "compare.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+class FakeTrainer:
+    """Records the calls; 'trains' by writing a checkpoint marker, so the test sees what each cell was given."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, list[str], list[int]]] = []
+
+    def __call__(self, cell, cfg, songs, episodes):
+        self.calls.append((cell.key, songs, episodes))
+        return Path("zero")
+
+
+def fake_evaluator(quality: dict[str, float]):
+    """F1 per song = a known value for each (checkpoint call order, split) so the table can be checked."""
+    calls = []
+
+    def evaluate(ckpt, selector, out, settings):
+        calls.append((str(out), selector))
+        f1 = quality[out.parent.name + "/" + out.name]
+        res = []
+        for i, song in enumerate(selector.split(",")):
+            m = dict.fromkeys(PIANO_METRICS, 0.5)
+            m["f1"] = f1 + 0.1 * i
+            res.append(EpisodeResult(selector, song, 0, 0, 5, 1.0, 1.0, False, m))
+        info = build_eval_info(res, 1.0)
+        write_json_atomic(info, out / "eval_info.json")  # the evaluator contract: eval_info.json in out
+        return info
+
+    evaluate.calls = calls
+    return evaluate
+
+
+def test_recipe_errors_name_the_file(tmp_path):
+    path = _recipe(tmp_path, bogus=1)
+    with pytest.raises(CompareError, match=r"compare.yaml: unknown keys \['bogus'\]"):
+        load_compare_recipe(path)
+    path = _recipe(tmp_path, models={"fmt": "missing.yaml"})
+    with pytest.raises(CompareError, match="models.fmt: training recipe 'missing.yaml' not found"):
+        load_compare_recipe(path)
+    path = _recipe(tmp_path, train_sizes=[{"name": "a", "first": 1, "songs": ["s1"]}])
+    with pytest.raises(CompareError, match="exactly one of split / songs / first"):
+        load_compare_recipe(path)
+    with pytest.raises(CompareError, match=r"baselines \['best'\] are not known"):
+        load_compare_recipe(_recipe(tmp_path, baselines=["best"]))
+    with pytest.raises(CompareError, match="torch_threads must be a positive integer"):
+        load_compare_recipe(_recipe(tmp_path, torch_threads=0))
+
+
+def test_size_songs_and_cell_recipe(tmp_path):
+    cfg = load_compare_recipe(_recipe(tmp_path))
+    one, two = cfg.train_sizes
+    assert size_songs(one, BY_SONG) == ["s1"]
+    assert size_songs(two, BY_SONG) == ["s1", "s3"]
+    with pytest.raises(CompareError, match="no episodes in the dataset"):
+        size_songs(type(two)(name="bad", songs=["nope"]), BY_SONG)
+    from pianoverse.compare import Cell
+
+    cell = Cell("fmt", two, tmp_path / "cell")
+    recipe = yaml.safe_load(write_cell_recipe(cell, cfg, [0, 1, 3, 4, 5]).read_text())
+    assert recipe["train"]["dataset"] == {
+        "repo_id": "pianoverse/tiny",
+        "root": "/data/tiny",
+        "episodes": [0, 1, 3, 4, 5],
+    }
+    assert recipe["train"]["steps"] == 7 and recipe["train"]["policy"]["dim"] == 32
+    assert recipe["train"]["output_dir"] == str((tmp_path / "cell" / "train").resolve())
+    assert Path(recipe["preset"]).is_file()  # made absolute: the cell recipe lives elsewhere
+    from pianoverse.training import load_recipe
+
+    assert load_recipe(tmp_path / "cell" / "train_recipe.yaml").preset == {"type": "fmt"}
+
+
+def test_cell_loop_table_and_resume(tmp_path):
+    cfg = load_compare_recipe(_recipe(tmp_path))
+    quality = {"ddim__one/eval_in": 0.5, "ddim__one/eval_ood": 0.1, "ddim__two/eval_in": 0.6,
+               "ddim__two/eval_ood": 0.2, "fmt__one/eval_in": 0.7, "fmt__one/eval_ood": 0.2,
+               "fmt__two/eval_in": 0.8, "fmt__two/eval_ood": 0.4, "zero/eval_in": 0.05, "zero/eval_ood": 0.03}  # fmt: skip
+    trainer, evaluator = FakeTrainer(), fake_evaluator(quality)
+    result = run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG)
+    assert [c[0] for c in trainer.calls] == ["ddim__one", "ddim__two", "fmt__one", "fmt__two"]
+    assert trainer.calls[1][1:] == (["s1", "s3"], [0, 1, 3, 4, 5])
+    rows = {(r["model"], r["train_size"]): r for r in result.rows}
+    assert rows[("fmt", "two")]["in_f1_mean"] == pytest.approx(0.8)
+    assert rows[("fmt", "two")]["ood_f1_mean"] == pytest.approx(0.4)
+    assert rows[("ddim", "one")]["n_train_songs"] == 1 and rows[("ddim", "two")]["n_train_episodes"] == 5
+    assert "| fmt | two | 2 | 5 | 0.800 ± 0.000 (n=1)" in result.markdown
+    assert rows[("zero", "none")]["n_train_songs"] == 0 and rows[("zero", "none")][
+        "ood_f1_mean"
+    ] == pytest.approx(0.03)
+    with open(result.files["csv"]) as f:
+        assert len(list(csv.DictReader(f))) == 5
+    assert json.loads(result.files["json"].read_text())["columns"] == ["in", "ood"]
+    assert result.files["png"].read_bytes()[:4] == b"\x89PNG"
+
+    # rerun: every cell is done, nothing is trained or evaluated again
+    n_eval = len(evaluator.calls)
+    again = run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG)
+    assert len(trainer.calls) == 4 and len(evaluator.calls) == n_eval
+    assert again.rows == result.rows
+
+    # an interrupted cell (no cell.json) with a finished eval re-evaluates nothing but the missing split
+    cell = Path(cfg.out) / "cells" / "fmt__two"
+    (cell / "cell.json").unlink()
+    import shutil
+
+    shutil.rmtree(cell / "eval_ood")
+    run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG)
+    assert len(trainer.calls) == 5 and evaluator.calls[n_eval:] == [(str(cell / "eval_ood"), "s2")]
+
+
+def test_real_evaluator_in_the_cell_loop(tmp_path):
+    """One cell whose 'checkpoint' is the zero baseline, evaluated for real in the MuJoCo env."""
+    cfg = load_compare_recipe(_recipe(tmp_path, models={"fmt": "train_x.yaml"}, train_sizes=[{"name": "one", "first": 1}], baselines=[],
+                                      eval={"splits": {"in": "robopianist/TwinkleTwinkleRousseau"},
+                                            "max_steps": 8}))  # fmt: skip
+    result = run_compare(cfg, trainer=FakeTrainer(), evaluator=pianoverse_evaluator, by_song=BY_SONG)
+    info = json.loads((Path(cfg.out) / "cells" / "fmt__one" / "eval_in" / "eval_info.json").read_text())
+    assert info["per_task"][0]["metrics"]["n_steps"] == [8]
+    assert result.rows[0]["in_f1_mean"] == pytest.approx(info["overall"]["piano"]["f1"]["mean"])
+    assert result.rows[0]["in_precision"] == pytest.approx(1.0)  # zero policy: no presses
+
+
+def test_shipped_recipes_load():
+    paper = load_compare_recipe(REPO / "recipes" / "compare.yaml")
+    assert list(paper.models) == ["ddim", "fm_unet", "fmt"]
+    assert [s.split for s in paper.train_sizes] == ["train-12", "train-150", "train-300", "train-500", "train-700",
+                                                    "train-900"]  # fmt: skip
+    assert paper.eval.splits == {"in": "train-12", "ood": "ood-100"} and paper.eval.max_steps == 550
+    cpu = load_compare_recipe(REPO / "recipes" / "compare_cpu.yaml")
+    assert [len(s.songs) for s in cpu.train_sizes] == [1, 2]
+    assert set(cpu.train_sizes[0].songs) <= set(cpu.train_sizes[1].songs)  # nested, like the paper's sets
+    assert cpu.eval.splits["ood"] not in cpu.train_sizes[1].songs
+    assert cpu.torch_threads == 1 and paper.torch_threads is None
+    from pianoverse.eval.config import EvalConfig
+
+    ev = EvalConfig.from_yaml(REPO / "recipes" / "eval.yaml")
+    ev.check()
+    assert ev.episodes == 1

@@ -1,0 +1,43 @@
+"""The demo recipe: it parses, points at real files, and picks in-distribution and held-out songs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pianoverse.demo import DEFAULT_RECIPE, DemoConfig, DemoError, demo_songs
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(ROOT)
+    cfg = DemoConfig.load(DEFAULT_RECIPE)
+    assert (cfg.dataset_card / "build.yaml").is_file()
+    assert cfg.train_recipe.is_file()
+    assert cfg.train_steps > 0 and cfg.ood_count > 0
+
+
+def test_bad_recipe_names_the_file(tmp_path: Path) -> None:
+    bad = tmp_path / "demo.yaml"
+    bad.write_text("out: x\ntrain: {}\n")
+    with pytest.raises(DemoError, match=str(bad)):
+        DemoConfig.load(bad)
+    with pytest.raises(DemoError, match="not found"):
+        DemoConfig.load(tmp_path / "missing.yaml")
+
+
+def test_demo_songs_split_in_and_ood(monkeypatch: pytest.MonkeyPatch) -> None:
+    from pianoverse.music import catalog
+
+    monkeypatch.chdir(ROOT)
+    cfg = DemoConfig.load(DEFAULT_RECIPE)
+    songs = demo_songs(cfg)
+    groups = [g for g, _ in songs]
+    assert groups.count("ood") == cfg.ood_count and groups.count("in") >= 1
+    by_id = {s.id: s for s in catalog().segments}
+    for group, task in songs:
+        if group == "ood":
+            assert by_id[task].split == "ood"
+    assert len({t for _, t in songs}) == len(songs)
