@@ -170,13 +170,17 @@ def stage_eval(console: Console, cfg: DemoConfig, policy: Path) -> dict[str, Any
     return info
 
 
-def _group_f1(info: dict[str, Any]) -> dict[str, float]:
+def _group_f1(info: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Per split: mean / median key-press F1 over songs, and note-onset F1 (from eval_info's ``piano`` block)."""
     out = {}
     for group, summary in info.get("per_group", {}).items():
-        for key in ("f1", "avg_f1", "mean_f1"):
-            if key in summary:
-                out[group] = float(summary[key])
-                break
+        piano = summary["piano"]
+        out[group] = {
+            "f1_mean": round(piano["f1"]["mean"], 4),
+            "f1_median": round(piano["f1"]["median"], 4),
+            "onset_f1_mean": round(piano["onset_f1"]["mean"], 4),
+            "n_songs": summary.get("n_songs"),
+        }
     return out
 
 
@@ -219,7 +223,9 @@ def run_demo(
         "report": str(cfg.out / "eval" / "report.md"),
         "f1": _group_f1(info),
         "dataset_episodes": report.get("episodes", {}).get("total"),
-        "specialist_f1_median": report.get("expert_f1", {}).get("per_song", {}).get("median"),
+        "specialist_f1_median": round(
+            report.get("expert_f1", {}).get("per_song", {}).get("median", float("nan")), 4
+        ),
         "dataset_frames": report.get("frames"),
         "wall_s": round(time.monotonic() - t_all, 1),
     }
@@ -227,8 +233,14 @@ def run_demo(
     console.rule("[bold]demo done")
     for key in ("dataset", "dataset_report", "policy", "eval", "report"):
         console.print(f"{key:>15}: {summary[key]}")
+    for group, f1 in summary["f1"].items():
+        console.print(
+            f"{'FMT F1 ' + group:>15}: mean {f1['f1_mean']:.3f} · median {f1['f1_median']:.3f} · "
+            f"onset F1 {f1['onset_f1_mean']:.3f} over {f1['n_songs']} songs"
+        )
     console.print(
-        f"{'F1':>15}: {summary['f1']}  (episodes {summary['dataset_episodes']}, frames {summary['dataset_frames']})"
+        f"{'dataset':>15}: {summary['dataset_episodes']} episodes, {summary['dataset_frames']} frames; "
+        f"specialist F1 median {summary['specialist_f1_median']}"
     )
     console.print(f"{'wall time':>15}: {summary['wall_s']} s")
     return summary
