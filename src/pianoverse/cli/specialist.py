@@ -1,0 +1,242 @@
+"""``pianoverse specialist``: train, evaluate, fan out and share per-song DroQ specialists.
+
+Thin: each command parses flags into a :class:`pianoverse.rl.specialist.SpecialistConfig` (a recipe YAML plus
+overrides) and calls the library.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+specialist_app = typer.Typer(
+    name="specialist",
+    help="Per-song DroQ specialists (RP1M recipe): train, train-many, eval, push, pull.",
+    no_args_is_help=True,
+)
+
+# Huge, resume-only files stay local unless asked for.
+CHECKPOINT_PATTERNS = ["checkpoints/*", "checkpoints/**"]
+
+
+def _fail(msg: str) -> None:
+    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+def _config(recipe: Path | None, **overrides: Any):
+    from pianoverse.rl.specialist import ConfigError, SpecialistConfig, config_from_dict, load_recipe
+
+    try:
+        if recipe is not None:
+            return load_recipe(recipe, **overrides)
+        base = SpecialistConfig().to_dict()
+        base.update({k: v for k, v in overrides.items() if v is not None})
+        return config_from_dict(base, "command-line flags")
+    except ConfigError as e:
+        _fail(str(e))
+
+
+def resolve_songs(selector: str) -> list[str]:
+    """Song ids for a SELECTOR: explicit tasks (robopianist/<Piece>, .mid paths) as given, anything else through
+    ``pianoverse.music.catalog().select`` (split names, sources, segment ids); plain ids if music is missing."""
+    tokens = [s.strip() for s in selector.split(",") if s.strip()]
+    if not tokens:
+        _fail("--songs is empty; give a split name, a source or comma-separated song ids")
+    if all(t.startswith("robopianist/") or t.lower().endswith((".mid", ".midi")) for t in tokens):
+        return tokens
+    try:
+        from pianoverse.music import catalog
+    except ImportError:
+        return tokens
+    try:
+        picked = catalog().select(selector)
+    except (LookupError, ValueError) as e:
+        _fail(f"--songs {selector!r}: {e}")
+    if not picked:
+        _fail(f"--songs {selector!r} selects no songs")
+    return [getattr(s, "id", s) for s in picked]
+
+
+@specialist_app.command("train")
+def train_command(
+    out: Annotated[
+        Path,
+        typer.Option("--out", help="Run directory (config.json, model.safetensors, curve, checkpoints)."),
+    ],
+    song: Annotated[
+        str | None,
+        typer.Option(
+            "--song", help="Segment id, robopianist/<Piece> or a .mid path (default: the recipe's)."
+        ),
+    ] = None,
+    recipe: Annotated[
+        Path | None,
+        typer.Option("--recipe", help="Recipe YAML (default: RP1M's, = recipes/specialist_droq.yaml)."),
+    ] = None,
+    steps: Annotated[int | None, typer.Option("--steps", help="Total env steps (RP1M: 8M).")] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="Run seed (torch, numpy and env resets).")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue from the last checkpoint in --out.")
+    ] = False,
+    max_wall_time: Annotated[
+        float | None, typer.Option("--max-wall-time", help="Stop (checkpointed) after this many seconds.")
+    ] = None,
+) -> None:
+    """Train one specialist with a progress bar, periodic evaluation and atomic checkpoints."""
+    from rich.console import Console
+
+    from pianoverse.rl.specialist import ConfigError, train
+
+    cfg = _config(recipe, song=song, steps=steps, seed=seed, max_wall_time_s=max_wall_time)
+    if not cfg.song and cfg.env_id.startswith("pianoverse/"):
+        _fail("no song: pass --song or set 'song' in the recipe")
+    try:
+        res = train(cfg, out, resume=resume)
+    except (ConfigError, FileExistsError, ValueError) as e:
+        _fail(str(e))
+    Console().print_json(json.dumps(res.metrics))
+
+
+@specialist_app.command("eval")
+def eval_command(
+    path: Annotated[Path, typer.Argument(help="A specialist directory (config.json + model.safetensors).")],
+    episodes: Annotated[int, typer.Option("--episodes", help="Episodes (seeds seed..seed+N-1).")] = 1,
+    song: Annotated[
+        str | None, typer.Option("--song", help="Evaluate on another song than the one it was trained on.")
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the first episode.")] = 0,
+    stochastic: Annotated[
+        bool, typer.Option("--stochastic", help="Sample actions instead of the mean action.")
+    ] = False,
+) -> None:
+    """Roll out a trained specialist (mean action) and print return and key precision / recall / F1."""
+    import dataclasses
+
+    import numpy as np
+    from rich.console import Console
+    from rich.table import Table
+
+    from pianoverse.rl.specialist import ConfigError, evaluate, load_specialist, make_env
+
+    try:
+        sp = load_specialist(path)
+    except (FileNotFoundError, ConfigError, ValueError) as e:
+        _fail(str(e))
+    cfg = dataclasses.replace(sp.config, song=song) if song else sp.config
+    env = make_env(cfg)
+    rng = np.random.default_rng(seed)
+    m = evaluate(lambda o: sp.act(o, deterministic=not stochastic, rng=rng), env, episodes, seed)
+    env.close()
+    table = Table(title=f"{path} on {cfg.song or cfg.env_id} ({episodes} episode(s))")
+    for k in m:
+        table.add_column(k)
+    table.add_row(*(f"{v:.4f}" for v in m.values()))
+    Console().print(table)
+
+
+@specialist_app.command("train-many")
+def train_many_command(
+    songs: Annotated[str, typer.Option("--songs", help="Split name, source, or comma-separated song ids.")],
+    out: Annotated[Path, typer.Option("--out", help="Root dir: one subdir per song + manifest.json.")],
+    workers: Annotated[int, typer.Option("--workers", help="Parallel songs (one core each).")] = 1,
+    backend: Annotated[str, typer.Option("--backend", help="local (process pool) or ray.")] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option("--address", help="Ray cluster address (ray backend; default: start a local one)."),
+    ] = None,
+    steps: Annotated[int | None, typer.Option("--steps", help="Env steps per song.")] = None,
+    recipe: Annotated[Path | None, typer.Option("--recipe", help="Recipe YAML shared by all songs.")] = None,
+    retries: Annotated[int, typer.Option("--retries", help="Extra tries for a failing song.")] = 1,
+    seed: Annotated[int | None, typer.Option("--seed", help="Run seed for every song.")] = None,
+) -> None:
+    """Train many specialists at once; rerunning skips finished songs and resumes unfinished ones."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from pianoverse.rl.specialist import ConfigError, train_many
+    from pianoverse.runners import TaskError
+
+    cfg = _config(recipe, steps=steps, seed=seed)
+    ids = resolve_songs(songs)
+    try:
+        manifest = train_many(
+            ids, cfg, out, workers=workers, backend=backend, retries=retries, address=address
+        )
+    except (ConfigError, TaskError) as e:
+        _fail(str(e))
+    table = Table(title=f"{out / 'manifest.json'}")
+    for col in ("song", "status", "attempts", "f1", "error"):
+        table.add_column(col)
+    failed = 0
+    for sid in ids:
+        e = manifest["songs"][sid]
+        f1 = (e.get("metrics") or {}).get("f1")
+        err = (e.get("error") or "").strip().splitlines()
+        table.add_row(sid, e["status"], str(e.get("attempts", 0)), "-" if f1 is None else f"{f1:.3f}",
+                      err[0][:80] if err else "")  # fmt: skip
+        failed += e["status"] != "done"
+    Console().print(table)
+    if failed:
+        raise typer.Exit(1)
+
+
+@specialist_app.command("push")
+def push_command(
+    path: Annotated[Path, typer.Argument(help="A specialist directory.")],
+    repo_id: Annotated[str, typer.Option("--repo-id", help="Hub model repo, ORG/NAME.")],
+    private: Annotated[bool, typer.Option("--private", help="Create the repo as private.")] = False,
+    with_checkpoints: Annotated[
+        bool, typer.Option("--with-checkpoints", help="Also upload checkpoints/ (replay: GBs).")
+    ] = False,
+) -> None:
+    """Upload a specialist (config, weights, curve, metrics) to a Hub model repo."""
+    from huggingface_hub import HfApi
+
+    from pianoverse.rl.specialist import load_specialist
+
+    try:
+        load_specialist(path)  # refuse to push something that does not load
+    except (FileNotFoundError, ValueError) as e:
+        _fail(str(e))
+    api = HfApi()
+    api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
+    info = api.upload_folder(
+        folder_path=str(path),
+        repo_id=repo_id,
+        repo_type="model",
+        commit_message="Upload pianoverse DroQ specialist",
+        ignore_patterns=None if with_checkpoints else CHECKPOINT_PATTERNS,
+    )
+    typer.echo(f"pushed {path} -> {repo_id} ({getattr(info, 'oid', info)})")
+
+
+@specialist_app.command("pull")
+def pull_command(
+    repo_id: Annotated[str, typer.Argument(help="Hub model repo, ORG/NAME.")],
+    out: Annotated[Path, typer.Option("--out", help="Directory to download the specialist into.")],
+    revision: Annotated[str | None, typer.Option("--revision", help="Branch, tag or commit.")] = None,
+) -> None:
+    """Download a specialist from the Hub and check that it loads."""
+    from huggingface_hub import snapshot_download
+
+    from pianoverse.rl.specialist import load_specialist
+
+    snapshot_download(repo_id, repo_type="model", revision=revision, local_dir=str(out),
+                      ignore_patterns=CHECKPOINT_PATTERNS)  # fmt: skip
+    try:
+        sp = load_specialist(out)
+    except (FileNotFoundError, ValueError) as e:
+        _fail(f"pulled {repo_id} but it does not load: {e}")
+    typer.echo(
+        f"pulled {repo_id} -> {out} (song {sp.config.song!r}, obs {sp.obs_dim}, action {sp.action_dim})"
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(specialist_app, name="specialist")

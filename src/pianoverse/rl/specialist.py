@@ -1,0 +1,670 @@
+"""One DroQ specialist per song: config, the train / evaluate / checkpoint / resume loop, save and load.
+
+A run directory holds::
+
+    config.json          the SpecialistConfig (loadable as a recipe)
+    model.safetensors    actor + critics, with the observation/action sizes in the header metadata
+    curve.json/.csv      steps -> training return, eval return, eval key P/R/F1
+    metrics.json         final metrics (written last: its presence means "done")
+    checkpoints/         step_<n>/{state.pt, replay.npz} + LATEST, written atomically at episode ends
+
+Exact resume: checkpoints are taken only at episode boundaries and every episode resets the env with a seed
+derived from (run seed, episode index), so the state of a run at a checkpoint is its networks, optimisers,
+temperature, replay buffer, torch and numpy RNG states and counters, all of which are saved. Evaluation uses
+the mean action on a separate env and touches neither RNG, so a resumed CPU run reproduces an uninterrupted one
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from pianoverse.rl.droq import DroQ, DroQConfig
+from pianoverse.rl.replay import ReplayBuffer
+
+PIANO_ENV_ID = "pianoverse/Piano-v0"
+OBS_KEYS = ("agent_pos", "environment_state")  # flat obs = concat in this order (env/layout.py)
+RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
+EVAL_INTERVAL = 10_000  # [RP-paper Table 3: eval every 10k steps, 1 episode, mean action]
+EVAL_SEED_OFFSET = 1_000_003  # eval episodes use seeds disjoint from training episodes
+CHECKPOINT_DIR, LATEST = "checkpoints", "LATEST"
+
+
+class ConfigError(ValueError):
+    """A recipe / config.json that does not match :class:`SpecialistConfig` (message names file and field)."""
+
+
+@dataclass
+class SpecialistConfig:
+    """Everything one specialist run needs; a recipe YAML, config.json and CLI flags set these fields."""
+
+    song: str = ""  # segment id, "robopianist/<Piece>" or a .mid path; "" for envs without a task
+    env_id: str = PIANO_ENV_ID
+    env: dict[str, Any] = field(
+        default_factory=dict
+    )  # keyword arguments of gymnasium.make (EnvOptions fields)
+    steps: int = RP1M_STEPS
+    seed: int = 0
+    droq: DroQConfig = field(default_factory=DroQConfig)
+    eval_interval: int = EVAL_INTERVAL
+    eval_episodes: int = 1
+    checkpoint_interval: int = 100_000  # a checkpoint at the first episode end after this many steps
+    keep_checkpoints: int = 1
+    max_wall_time_s: float = (
+        0.0  # > 0: checkpoint and stop at the first episode end after this many s (per call)
+    )
+    torch_threads: int = 1
+    # The piano env reports the song's end as `terminated`, but dm_control gives that step discount 1 and
+    # robopianist-rl bootstraps through it (it is a time limit, not an absorbing failure). True = do the same.
+    # Must be False when `terminated` means failure (env option wrong_press_termination, most gymnasium envs).
+    bootstrap_terminal: bool = True
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["droq"]["hidden_dims"] = list(self.droq.hidden_dims)
+        return d
+
+
+def config_from_dict(data: dict[str, Any], source: str = "config") -> SpecialistConfig:
+    """Build a config from a (nested) mapping; unknown or mistyped fields raise ConfigError naming ``source``."""
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{source}: expected a mapping of SpecialistConfig fields, got {type(data).__name__}"
+        )
+    top = {f.name for f in dataclasses.fields(SpecialistConfig)}
+    unknown = sorted(set(data) - top)
+    if unknown:
+        raise ConfigError(f"{source}: unknown field(s) {unknown}; known: {sorted(top)}")
+    data = dict(data)
+    droq_data = data.pop("droq", {}) or {}
+    if not isinstance(droq_data, dict):
+        raise ConfigError(f"{source}: 'droq' must be a mapping")
+    known_droq = {f.name for f in dataclasses.fields(DroQConfig)}
+    unknown = sorted(set(droq_data) - known_droq)
+    if unknown:
+        raise ConfigError(f"{source}: unknown droq field(s) {unknown}; known: {sorted(known_droq)}")
+    if "env" in data and not isinstance(data["env"], dict):
+        raise ConfigError(f"{source}: 'env' must be a mapping of env options")
+    try:
+        cfg = SpecialistConfig(droq=DroQConfig(**droq_data), **data)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{source}: {e}") from None
+    for name, typ in (("steps", int), ("seed", int), ("eval_interval", int), ("checkpoint_interval", int)):
+        if not isinstance(getattr(cfg, name), typ) or isinstance(getattr(cfg, name), bool):
+            raise ConfigError(f"{source}: {name} must be an integer, got {getattr(cfg, name)!r}")
+    if cfg.steps < 1 or cfg.eval_interval < 1 or cfg.checkpoint_interval < 1:
+        raise ConfigError(f"{source}: steps, eval_interval and checkpoint_interval must be >= 1")
+    if cfg.bootstrap_terminal and cfg.env.get("wrong_press_termination"):
+        raise ConfigError(
+            f"{source}: wrong_press_termination makes `terminated` a failure; set bootstrap_terminal: false"
+        )
+    return cfg
+
+
+def load_recipe(path: str | Path, **overrides: Any) -> SpecialistConfig:
+    """Read a YAML recipe (or config.json) and apply non-None top-level overrides (CLI flags)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: recipe file not found")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML/JSON: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return config_from_dict(data, str(path))
+
+
+# --- env helpers --------------------------------------------------------------------------------------------
+
+
+def make_env(cfg: SpecialistConfig):
+    """gymnasium.make(env_id, task=song, **env) — importing pianoverse.env registers the piano env."""
+    import gymnasium as gym
+
+    if cfg.env_id.startswith("pianoverse/"):
+        import pianoverse.env  # noqa: F401  (registers pianoverse/Piano-v0)
+    kwargs = dict(cfg.env)
+    if cfg.song:
+        kwargs["task"] = cfg.song
+    return gym.make(cfg.env_id, **kwargs)
+
+
+def flatten_obs(obs: Any) -> np.ndarray:
+    """The flat float32 observation: concat(agent_pos, environment_state) for the piano env's Dict obs."""
+    if isinstance(obs, dict):
+        keys = [k for k in OBS_KEYS if k in obs] + sorted(k for k in obs if k not in OBS_KEYS)
+        return np.concatenate([np.asarray(obs[k], dtype=np.float32) for k in keys], axis=-1)
+    return np.asarray(obs, dtype=np.float32)
+
+
+def obs_dim_of(space) -> int:
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Dict):
+        return sum(int(np.prod(s.shape)) for s in space.spaces.values())
+    return int(np.prod(space.shape))
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """A distinct, reproducible reset seed per training episode (what makes resume exact)."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+class ActionScaler:
+    """Maps the actor's [-1, 1] output onto the env's Box bounds (identity for the piano env)."""
+
+    def __init__(self, low: np.ndarray, high: np.ndarray) -> None:
+        self.low, self.high = np.asarray(low, np.float32), np.asarray(high, np.float32)
+
+    def __call__(self, a: np.ndarray) -> np.ndarray:
+        return self.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)
+
+
+# --- evaluation ---------------------------------------------------------------------------------------------
+
+
+def key_metrics(infos: list[dict[str, Any]]) -> dict[str, float]:
+    """Per-step key precision / recall / F1 of one episode (averaged over timesteps, RoboPianist's metric).
+
+    The piano env puts :func:`pianoverse.metrics.episode_metrics` into the last step's info; when a caller
+    stopped early, the metrics are recomputed from the per-step key data with the same function. Returns {} for
+    envs without key-press data (the small gymnasium envs of the tests).
+    """
+    if not infos:
+        return {}
+    m = infos[-1].get("episode_metrics")
+    if m is None and "goal_keys" in infos[0]:
+        from pianoverse.metrics import RolloutRecorder
+
+        rec = RolloutRecorder()
+        for info in infos:
+            rec.add_info(info)
+        m = rec.compute()
+    if m is None:
+        return {}
+    return {k: float(m[k]) for k in ("precision", "recall", "f1", "sustain_f1") if k in m}
+
+
+def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, seed: int) -> dict[str, float]:
+    """Roll out ``policy`` (flat obs -> env action) for ``episodes``; mean return, length and key P/R/F1."""
+    rets, lens, mets = [], [], []
+    for k in range(episodes):
+        obs, _ = env.reset(seed=seed + k)
+        infos, ret, done = [], 0.0, False
+        while not done:
+            obs, r, term, trunc, info = env.step(policy(flatten_obs(obs)))
+            ret += float(r)
+            infos.append(info)
+            done = term or trunc
+        rets.append(ret)
+        lens.append(len(infos))
+        mets.append(key_metrics(infos))
+    out = {"eval_return": float(np.mean(rets)), "eval_length": float(np.mean(lens))}
+    for name in mets[0]:
+        out[name] = float(np.mean([m[name] for m in mets]))
+    return out
+
+
+# --- files --------------------------------------------------------------------------------------------------
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(tmp, 0o644)  # mkstemp creates 0600 files
+    os.replace(tmp, path)
+
+
+def _atomic_write_json(path: Path, obj: Any) -> None:
+    _atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def _write_curve(out: Path, curve: list[dict[str, float]]) -> None:
+    _atomic_write_json(out / "curve.json", curve)
+    cols: list[str] = []
+    for row in curve:
+        cols += [c for c in row if c not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols)
+    w.writeheader()
+    w.writerows(curve)
+    _atomic_write_text(out / "curve.csv", buf.getvalue())
+
+
+def save_model(out: Path, agent: DroQ, low: np.ndarray, high: np.ndarray) -> None:
+    """model.safetensors: actor.* and critic.* tensors; sizes and action bounds in the header."""
+    from safetensors.torch import save_file
+
+    tensors = {f"actor.{k}": v.contiguous() for k, v in agent.actor.state_dict().items()}
+    tensors |= {f"critic.{k}": v.contiguous() for k, v in agent.critic.state_dict().items()}
+    tensors["log_alpha"] = agent.log_alpha.detach().clone().reshape(1)
+    meta = {
+        "format": "pianoverse-droq-specialist/1",
+        "obs_dim": str(agent.obs_dim),
+        "action_dim": str(agent.act_dim),
+        "action_low": json.dumps([float(x) for x in low]),
+        "action_high": json.dumps([float(x) for x in high]),
+    }
+    fd, tmp = tempfile.mkstemp(dir=out, prefix=".model.safetensors.")
+    os.close(fd)
+    save_file(tensors, tmp, metadata=meta)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, out / "model.safetensors")
+
+
+def latest_checkpoint(out: Path) -> Path | None:
+    marker = out / CHECKPOINT_DIR / LATEST
+    if not marker.is_file():
+        return None
+    ckpt = out / CHECKPOINT_DIR / marker.read_text().strip()
+    return ckpt if (ckpt / "state.pt").is_file() else None
+
+
+def _save_checkpoint(out: Path, state: dict[str, Any], replay: ReplayBuffer, keep: int) -> Path:
+    """Write checkpoints/step_<n> via a temp dir + os.replace, then point LATEST at it, then prune."""
+    root = out / CHECKPOINT_DIR
+    root.mkdir(parents=True, exist_ok=True)
+    name = f"step_{state['step']:010d}"
+    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{name}."))
+    torch.save(state, tmp / "state.pt")
+    np.savez(tmp / "replay.npz", **replay.state_dict())
+    final = root / name
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    _atomic_write_text(root / LATEST, name + "\n")
+    done = sorted(p for p in root.glob("step_*") if p.is_dir())
+    for old in done[: max(len(done) - max(keep, 1), 0)]:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+# --- training -----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class TrainResult:
+    out: Path
+    step: int
+    metrics: dict[str, Any]
+
+
+def train(
+    cfg: SpecialistConfig,
+    out: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after_steps: int | None = None,
+) -> TrainResult:
+    """Train one specialist into ``out``; ``resume`` continues from its last checkpoint.
+
+    ``stop_after_steps`` ends the process-local loop early at the first episode end after that many steps
+    (it is how tests and wall-time limits simulate a killed run); the result is then not marked done.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(max(cfg.torch_threads, 1))
+    ckpt = latest_checkpoint(out) if resume else None
+    if resume and (out / "metrics.json").exists():
+        # A finished run: resume means "make sure it is done", unless more steps were asked for.
+        done = json.loads((out / "metrics.json").read_text())
+        if done.get("step", 0) >= cfg.steps:
+            return TrainResult(out, done["step"], done)
+    if not resume and latest_checkpoint(out) is not None:
+        raise FileExistsError(f"{out} already holds a run (checkpoints/); pass --resume or use another --out")
+
+    env = make_env(cfg)
+    obs_dim, act_dim = obs_dim_of(env.observation_space), int(np.prod(env.action_space.shape))
+    scale = ActionScaler(env.action_space.low, env.action_space.high)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    agent = DroQ(obs_dim, act_dim, cfg.droq)
+    # np.zeros pages are only committed when written, so a 1M buffer costs memory as it fills.
+    replay = ReplayBuffer(cfg.droq.replay_size, obs_dim, act_dim, cfg.droq.obs_dtype)
+    step, episode, wall_before = 0, 0, 0.0
+    curve: list[dict[str, float]] = []
+    pending_returns: list[float] = []
+    last_ckpt_step = 0
+    last_eval: dict[str, float] = {}
+
+    if ckpt is not None:
+        st = torch.load(ckpt / "state.pt", weights_only=True)
+        old = st["config"]
+        for key in ("droq", "env_id", "env", "song", "seed"):
+            if old[key] != cfg.to_dict()[key]:
+                raise ConfigError(f"{ckpt}: cannot resume, '{key}' differs from the checkpoint's config")
+        agent.load_training_state(st["agent"])
+        with np.load(ckpt / "replay.npz") as z:
+            replay.load_state_dict({k: z[k] for k in z.files})
+        torch.set_rng_state(st["torch_rng"])
+        rng.bit_generator.state = st["numpy_rng"]
+        step, episode, wall_before = st["step"], st["episode"], st["wall_s"]
+        curve, pending_returns, last_eval = st["curve"], st["pending_returns"], st["last_eval"]
+        last_ckpt_step = step
+    _atomic_write_json(out / "config.json", cfg.to_dict())
+
+    eval_env = None
+    t0 = time.monotonic()
+    start_step = step
+    target = cfg.steps if stop_after_steps is None else min(cfg.steps, stop_after_steps)
+    bar = _Progress(cfg.steps, step, enabled=progress, song=cfg.song or cfg.env_id)
+
+    def policy(flat: np.ndarray) -> np.ndarray:
+        a = agent.act(torch.from_numpy(flat)[None], deterministic=True)[0].numpy()
+        return scale(a)
+
+    stop_reason = "steps"
+    with bar:
+        while step < target:
+            obs, _ = env.reset(seed=episode_seed(cfg.seed, episode))
+            obs = flatten_obs(obs)
+            ep_ret, done = 0.0, False
+            while not done:
+                if step < cfg.droq.warmup_steps:
+                    a = rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
+                else:
+                    a = agent.act(torch.from_numpy(obs)[None], deterministic=False)[0].numpy()
+                next_obs, r, term, trunc, _info = env.step(scale(a))
+                next_obs = flatten_obs(next_obs)
+                step += 1
+                done = bool(term or trunc) or step >= cfg.steps
+                replay.add(obs, a, float(r), next_obs, bool(term) and not cfg.bootstrap_terminal, done)
+                obs, ep_ret = next_obs, ep_ret + float(r)
+                if step >= cfg.droq.warmup_steps and step % cfg.droq.update_interval == 0:
+                    for _ in range(cfg.droq.updates_per_interval):
+                        agent.update(replay.sample(cfg.droq.batch_size, rng))
+                if step % cfg.eval_interval == 0 or step == cfg.steps:
+                    eval_env = eval_env or make_env(cfg)
+                    last_eval = evaluate(policy, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET + cfg.seed)
+                    row = {"step": step, "train_return": _mean(pending_returns), **last_eval}
+                    row |= {"temperature": agent.alpha.item(), "wall_s": wall_before + time.monotonic() - t0}
+                    curve.append(row)
+                    pending_returns = []
+                    _write_curve(out, curve)
+                    bar.log(row)
+                bar.update(
+                    step, ep_ret, last_eval.get("f1"), (step - start_step) / (time.monotonic() - t0 + 1e-9)
+                )
+            episode += 1
+            pending_returns.append(ep_ret)
+            wall = wall_before + time.monotonic() - t0
+            # The limit is per invocation, so `--resume` of a wall-time-stopped run gets a fresh budget.
+            out_of_time = cfg.max_wall_time_s > 0 and time.monotonic() - t0 >= cfg.max_wall_time_s
+            if out_of_time:
+                stop_reason = "max_wall_time_s"
+            if step - last_ckpt_step >= cfg.checkpoint_interval or step >= target or out_of_time:
+                state = {
+                    "config": cfg.to_dict(),
+                    "agent": agent.training_state(),
+                    "torch_rng": torch.get_rng_state(),
+                    "numpy_rng": rng.bit_generator.state,
+                    "step": step,
+                    "episode": episode,
+                    "wall_s": wall,
+                    "curve": curve,
+                    "pending_returns": pending_returns,
+                    "last_eval": last_eval,
+                }
+                _save_checkpoint(out, state, replay, cfg.keep_checkpoints)
+                save_model(out, agent, env.action_space.low, env.action_space.high)
+                last_ckpt_step = step
+            if out_of_time:
+                break
+    env.close()
+    if eval_env is not None:
+        eval_env.close()
+
+    metrics = {
+        "song": cfg.song,
+        "step": step,
+        "episodes": episode,
+        "wall_s": wall_before + time.monotonic() - t0,
+        "steps_per_s": (step - start_step) / max(time.monotonic() - t0, 1e-9),
+        "stop_reason": stop_reason,
+        **last_eval,
+    }
+    if step >= cfg.steps or stop_reason == "max_wall_time_s":
+        _atomic_write_json(out / "metrics.json", metrics)
+    return TrainResult(out, step, metrics)
+
+
+def _mean(xs: list[float]) -> float | None:
+    return float(np.mean(xs)) if xs else None  # None, not NaN: curve.json stays strict JSON
+
+
+class _Progress:
+    """A rich progress bar with steps/s, last episode return and last eval F1 (no-op when disabled)."""
+
+    def __init__(self, total: int, done: int, enabled: bool, song: str) -> None:
+        self.enabled = enabled
+        if not enabled:
+            return
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.p = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn(
+                "{task.fields[sps]:>6.1f} steps/s  return {task.fields[ret]:>8.2f}  F1 {task.fields[f1]}"
+            ),
+            TimeRemainingColumn(),
+            refresh_per_second=2,
+        )
+        self.task = self.p.add_task(song, total=total, completed=done, sps=0.0, ret=0.0, f1="-")
+        self._last = 0.0
+
+    def __enter__(self) -> _Progress:
+        if self.enabled:
+            self.p.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.enabled:
+            self.p.__exit__(*exc)
+
+    def log(self, row: dict[str, float]) -> None:
+        """One line per evaluation (shown above the bar; the only output when stdout is not a terminal)."""
+        if self.enabled:
+            self.p.console.print(
+                " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items())
+            )
+
+    def update(self, step: int, ret: float, f1: float | None, sps: float) -> None:
+        if not self.enabled or time.monotonic() - self._last < 0.5:
+            return
+        self._last = time.monotonic()
+        self.p.update(self.task, completed=step, sps=sps, ret=ret, f1="-" if f1 is None else f"{f1:.3f}")
+
+
+# --- loading a trained specialist ---------------------------------------------------------------------------
+
+
+class Specialist:
+    """A trained specialist's actor: ``act(obs)`` maps one (or a batch of) env observation(s) to env actions."""
+
+    def __init__(
+        self, config: SpecialistConfig, actor: torch.nn.Module, low: np.ndarray, high: np.ndarray
+    ) -> None:
+        self.config, self.actor = config, actor.eval()
+        self.scale = ActionScaler(low, high)
+        self.obs_dim, self.action_dim = actor.trunk[0].in_features, actor.mean.out_features
+
+    @torch.no_grad()
+    def act(self, obs: Any, deterministic: bool = True, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Mean action (``deterministic``) or a sample; ``rng`` makes sampling reproducible per rollout."""
+        flat = flatten_obs(obs)
+        single = flat.ndim == 1
+        x = torch.from_numpy(np.atleast_2d(flat))
+        if x.shape[-1] != self.obs_dim:
+            raise ValueError(f"observation has {x.shape[-1]} dims, this specialist expects {self.obs_dim}")
+        if deterministic:
+            a = self.actor.mode(x)
+        elif rng is None:
+            a = self.actor.sample(x)[0]
+        else:
+            h = self.actor.trunk(x)
+            std = self.actor.log_std(h).clamp(self.actor.log_std_min, self.actor.log_std_max).exp()
+            noise = torch.from_numpy(rng.standard_normal(std.shape).astype(np.float32))
+            a = torch.tanh(self.actor.mean(h) + std * noise)
+        a = self.scale(a.numpy())
+        return a[0] if single else a
+
+
+def load_specialist(path: str | Path) -> Specialist:
+    """Load ``config.json`` + ``model.safetensors`` from a specialist directory."""
+    from safetensors import safe_open
+
+    from pianoverse.rl.droq import Actor
+
+    path = Path(path)
+    for name in ("config.json", "model.safetensors"):
+        if not (path / name).is_file():
+            raise FileNotFoundError(f"{path}: not a specialist directory (missing {name})")
+    try:
+        cfg = config_from_dict(json.loads((path / "config.json").read_text()), str(path / "config.json"))
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{path / 'config.json'}: invalid JSON: {e}") from None
+    with safe_open(str(path / "model.safetensors"), framework="pt") as f:
+        meta = f.metadata() or {}
+        if meta.get("format") != "pianoverse-droq-specialist/1":
+            raise ValueError(
+                f"{path / 'model.safetensors'}: not a pianoverse DroQ specialist (format={meta.get('format')})"
+            )
+        actor_sd = {k[len("actor.") :]: f.get_tensor(k) for k in f.keys() if k.startswith("actor.")}
+    actor = Actor(int(meta["obs_dim"]), int(meta["action_dim"]), cfg.droq)
+    actor.load_state_dict(actor_sd)
+    return Specialist(
+        cfg, actor, np.array(json.loads(meta["action_low"])), np.array(json.loads(meta["action_high"]))
+    )
+
+
+def song_dirname(song: str) -> str:
+    """A filesystem-safe subdirectory name for a song id ("robopianist/X" -> "robopianist__X")."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in song.replace("/", "__"))
+    return safe.strip(".") or "song"
+
+
+def train_song_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Picklable per-song job for :func:`pianoverse.runners.run_tasks`: resumes if a checkpoint exists."""
+    torch.set_num_threads(1)
+    cfg = config_from_dict(task["config"], f"train-many config for {task['config'].get('song')!r}")
+    out = Path(task["out"])
+    res = train(cfg, out, resume=latest_checkpoint(out) is not None, progress=False)
+    return res.metrics
+
+
+# --- many songs ---------------------------------------------------------------------------------------------
+
+MANIFEST = "manifest.json"
+
+
+def _read_manifest(out: Path) -> dict[str, Any]:
+    path = out / MANIFEST
+    if not path.exists():
+        return {"songs": {}}
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ConfigError(
+            f"{path}: corrupt manifest ({e}); move it away to rebuild it from the song dirs"
+        ) from None
+    if not isinstance(data, dict) or not isinstance(data.get("songs"), dict):
+        raise ConfigError(f"{path}: not a train-many manifest (no 'songs' mapping)")
+    return data
+
+
+def train_many(
+    songs: list[str],
+    cfg: SpecialistConfig,
+    out: str | Path,
+    workers: int = 1,
+    backend: str = "local",
+    retries: int = 1,
+    address: str | None = None,
+    fn: Callable[[dict[str, Any]], Any] = train_song_task,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train one specialist per song into ``out/<song_dirname>``, recording each outcome in ``manifest.json``.
+
+    Songs whose directory already has ``metrics.json`` (a finished run) are skipped; unfinished ones resume from
+    their checkpoint. A failing song is retried ``retries`` times, then marked ``failed`` with its error; the
+    others go on. Returns the manifest.
+    """
+    from pianoverse.runners import run_tasks
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = _read_manifest(out)
+    entries: dict[str, Any] = manifest["songs"]
+    todo = []
+    for song in dict.fromkeys(songs):  # de-duplicate, keep order
+        d = out / song_dirname(song)
+        if (d / "metrics.json").is_file():
+            prev = entries.get(song, {})
+            entries[song] = {
+                **prev,
+                "dir": d.name,
+                "status": "done",
+                "metrics": prev.get("metrics") or json.loads((d / "metrics.json").read_text()),
+            }
+            continue
+        song_cfg = dataclasses.replace(cfg, song=song)
+        entries[song] = {
+            "dir": d.name,
+            "status": "pending",
+            "attempts": entries.get(song, {}).get("attempts", 0),
+        }
+        todo.append({"song": song, "out": str(d), "config": song_cfg.to_dict()})
+    _atomic_write_json(out / MANIFEST, manifest)
+
+    from rich.progress import Progress
+
+    with Progress(disable=not progress) as bar:
+        task = bar.add_task(f"{len(todo)} songs ({len(songs) - len(todo)} already done)", total=len(todo))
+
+        def on_attempt_failed(res) -> None:
+            e = entries[res.item["song"]]
+            e.update(status="retrying", attempts=e.get("attempts", 0) + 1, error=res.error)
+            _atomic_write_json(out / MANIFEST, manifest)
+
+        def on_result(res) -> None:
+            e = entries[res.item["song"]]
+            e["attempts"] = e.get("attempts", 0) + 1
+            if res.ok:
+                e.update(status="done", metrics=res.value)
+                e.pop("error", None)
+            else:
+                e.update(status="failed", error=res.error)
+            _atomic_write_json(out / MANIFEST, manifest)
+            bar.advance(task)
+
+        run_tasks(
+            fn,
+            todo,
+            workers=workers,
+            backend=backend,
+            retries=retries,
+            address=address,
+            on_result=on_result,
+            on_attempt_failed=on_attempt_failed,
+        )
+    return manifest

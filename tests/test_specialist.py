@@ -1,0 +1,248 @@
+"""The specialist loop: determinism, exact resume, save/load, recipes, the CLI, the piano env and the Hub."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+import typer
+from safetensors.torch import load_file
+from typer.testing import CliRunner
+
+from pianoverse.cli.specialist import register
+from pianoverse.rl.droq import DroQConfig
+from pianoverse.rl.specialist import (
+    ConfigError,
+    SpecialistConfig,
+    config_from_dict,
+    load_recipe,
+    load_specialist,
+    train,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+EP = 50  # Pendulum-v1 episodes cut to 50 steps (gymnasium TimeLimit) to keep the tests fast
+
+
+def _tiny(**kw) -> SpecialistConfig:
+    """Pendulum, 16-unit networks: a full DroQ run of a few hundred steps in about a second."""
+    droq = DroQConfig(
+        hidden_dims=(16, 16), batch_size=8, warmup_steps=20, replay_size=1000, update_interval=1
+    )
+    base = dict(env_id="Pendulum-v1", env={"max_episode_steps": EP}, steps=2 * EP, eval_interval=EP,
+                checkpoint_interval=EP, droq=droq, bootstrap_terminal=False)  # fmt: skip
+    base.update(kw)
+    return SpecialistConfig(**base)
+
+
+def _weights(run: Path) -> dict[str, torch.Tensor]:
+    return load_file(str(run / "model.safetensors"))
+
+
+def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_two_runs_with_one_seed_give_identical_weights(tmp_path):
+    train(_tiny(), tmp_path / "a", progress=False)
+    train(_tiny(), tmp_path / "b", progress=False)
+    train(_tiny(seed=1, steps=EP), tmp_path / "c", progress=False)
+    assert _same(_weights(tmp_path / "a"), _weights(tmp_path / "b"))
+    assert not _same(_weights(tmp_path / "a"), _weights(tmp_path / "c"))
+
+
+def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path):
+    cfg = _tiny(steps=3 * EP)
+    train(cfg, tmp_path / "straight", progress=False)
+    killed = train(cfg, tmp_path / "resumed", progress=False, stop_after_steps=EP)
+    assert killed.step == EP and not (tmp_path / "resumed" / "metrics.json").exists()
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(cfg, tmp_path / "resumed", progress=False)
+    res = train(cfg, tmp_path / "resumed", resume=True, progress=False)
+    assert res.step == 3 * EP
+    assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "resumed"))
+
+    def ckpt(run: Path) -> dict:
+        return torch.load(run / "checkpoints" / "step_0000000150" / "state.pt", weights_only=True)
+
+    def curve(run: Path) -> list[dict]:
+        rows = json.loads((run / "curve.json").read_text())
+        return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+    a, b = ckpt(tmp_path / "straight"), ckpt(tmp_path / "resumed")
+    assert _same(a["agent"]["critic_opt"]["state"][0], b["agent"]["critic_opt"]["state"][0])
+    assert torch.equal(
+        a["agent"]["target_critic"]["qs.1.0.weight"], b["agent"]["target_critic"]["qs.1.0.weight"]
+    )
+    assert curve(tmp_path / "straight") == curve(tmp_path / "resumed")
+    # Resuming a finished run is a no-op that reports it.
+    assert train(cfg, tmp_path / "resumed", resume=True, progress=False).step == 3 * EP
+
+
+def test_save_load_round_trip_and_outputs(tmp_path):
+    cfg = _tiny()
+    train(cfg, tmp_path / "run", progress=False)
+    run = tmp_path / "run"
+    for name in ("config.json", "model.safetensors", "curve.json", "curve.csv", "metrics.json"):
+        assert (run / name).is_file(), name
+    assert config_from_dict(json.loads((run / "config.json").read_text())) == cfg
+    curve = json.loads((run / "curve.json").read_text())
+    assert [r["step"] for r in curve] == [EP, 2 * EP]
+    assert (run / "curve.csv").read_text().splitlines()[0].startswith("step,train_return,eval_return")
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["step"] == 2 * EP and metrics["eval_return"] == curve[-1]["eval_return"]
+    w = _weights(run)
+    assert any(k.startswith("actor.") for k in w) and any(k.startswith("critic.qs.1.") for k in w)
+
+    sp = load_specialist(run)
+    env = gym.make("Pendulum-v1")
+    obs, _ = env.reset(seed=0)
+    a = sp.act(obs)
+    assert a.shape == (1,) and -2.0 <= a[0] <= 2.0  # rescaled to Pendulum's [-2, 2]
+    batch = np.stack([obs, obs * 0.5])
+    assert sp.act(batch).shape == (2, 1)
+    assert np.array_equal(sp.act(obs), sp.act(obs))
+    s1 = sp.act(obs, deterministic=False, rng=np.random.default_rng(5))
+    s2 = sp.act(obs, deterministic=False, rng=np.random.default_rng(5))
+    assert np.array_equal(s1, s2)
+    with pytest.raises(ValueError, match="expects 3"):
+        sp.act(np.zeros(5, np.float32))
+    with pytest.raises(FileNotFoundError, match="missing"):
+        load_specialist(tmp_path)
+
+
+def test_recipes_map_onto_the_config(tmp_path):
+    rp1m = load_recipe(REPO / "recipes" / "specialist_droq.yaml")
+    default = SpecialistConfig()
+    assert rp1m.droq == default.droq  # the dataclass defaults are RP1M's recipe
+    assert (rp1m.steps, rp1m.droq.discount, rp1m.droq.update_interval) == (8_000_000, 0.88, 2)
+    assert rp1m.env["stretch"] == 1.25 and rp1m.env["max_episode_steps"] == 550
+    from pianoverse.env.options import EnvOptions
+
+    EnvOptions.from_dict(rp1m.env)  # every env key is a real env option
+    for name in ("specialist_droq_cpu_small.yaml", "specialist_learning_curve.yaml"):
+        cfg = load_recipe(REPO / "recipes" / name, steps=123)
+        assert cfg.steps == 123 and cfg.droq.discount == 0.88
+        EnvOptions.from_dict(cfg.env)
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("steps: 10\ndroq:\n  discont: 0.9\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml.*discont"):
+        load_recipe(bad)
+    bad.write_text("stepz: 10\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml.*stepz"):
+        load_recipe(bad)
+    bad.write_text("steps: [1\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_recipe(bad)
+    with pytest.raises(ConfigError, match="not found"):
+        load_recipe(tmp_path / "missing.yaml")
+    with pytest.raises(ConfigError, match="bootstrap_terminal"):
+        config_from_dict({"env": {"wrong_press_termination": True}})
+
+
+def _cli() -> typer.Typer:
+    app = typer.Typer()
+    register(app)
+
+    @app.callback()
+    def _root() -> None:
+        """test root"""
+
+    return app
+
+
+def test_cli_train_resume_and_eval(tmp_path):
+    recipe = tmp_path / "tiny.yaml"
+    cfg = _tiny().to_dict()
+    import yaml
+
+    recipe.write_text(yaml.safe_dump(cfg))
+    runner = CliRunner()
+    out = tmp_path / "run"
+    r = runner.invoke(
+        _cli(), ["specialist", "train", "--recipe", str(recipe), "--out", str(out), "--steps", str(EP)]
+    )
+    assert r.exit_code == 0, r.output
+    assert json.loads((out / "config.json").read_text())["steps"] == EP
+    r = runner.invoke(_cli(), ["specialist", "train", "--recipe", str(recipe), "--out", str(out), "--steps", str(2 * EP),
+                               "--resume"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert json.loads((out / "metrics.json").read_text())["step"] == 2 * EP
+    r = runner.invoke(_cli(), ["specialist", "eval", str(out), "--episodes", "2"])
+    assert r.exit_code == 0, r.output
+    assert "eval_return" in r.output
+    r = runner.invoke(
+        _cli(), ["specialist", "train", "--recipe", str(tmp_path / "nope.yaml"), "--out", str(out)]
+    )
+    assert r.exit_code == 2 and "recipe file not found" in r.output
+    r = runner.invoke(_cli(), ["specialist", "eval", str(tmp_path)])
+    assert r.exit_code == 2 and "not a specialist directory" in r.output
+
+
+def test_piano_env_specialist_reports_key_f1(tmp_path):
+    """A few steps on the real piano env: Dict obs flattened to 1144-d, eval F1 from pianoverse.metrics."""
+    droq = DroQConfig(hidden_dims=(16, 16), batch_size=8, warmup_steps=10, replay_size=100)
+    cfg = SpecialistConfig(song="robopianist/CMajorScaleTwoHands", steps=24, eval_interval=24, droq=droq,
+                           env={"max_episode_steps": 12})  # fmt: skip
+    res = train(cfg, tmp_path / "piano", progress=False)
+    assert res.step == 24
+    assert 0.0 <= res.metrics["f1"] <= 1.0 and "precision" in res.metrics and "recall" in res.metrics
+    sp = load_specialist(tmp_path / "piano")
+    assert (sp.obs_dim, sp.action_dim) == (1144, 39)
+    from pianoverse.env import layout
+
+    obs = {"agent_pos": np.zeros(layout.AGENT_POS.size, np.float32),
+           "environment_state": np.zeros(layout.ENVIRONMENT_STATE.size, np.float32)}  # fmt: skip
+    a = sp.act(obs)
+    assert a.shape == (39,) and np.all(np.abs(a) <= 1.0)
+
+
+def test_train_song_task_is_the_picklable_per_song_job(tmp_path):
+    import pickle
+
+    from pianoverse.rl.specialist import train_song_task
+
+    task = {"song": "", "out": str(tmp_path / "s"), "config": _tiny(steps=EP).to_dict()}
+    task = pickle.loads(pickle.dumps(task))
+    m = train_song_task(task)
+    assert m["step"] == EP and (tmp_path / "s" / "metrics.json").is_file()
+    before = _weights(tmp_path / "s")
+    assert train_song_task(task)["step"] == EP  # a retry of a finished song does not retrain it
+    assert _same(before, _weights(tmp_path / "s"))
+
+
+def test_cli_train_many_rejects_a_bad_backend(tmp_path):
+    args = [
+        "specialist",
+        "train-many",
+        "--songs",
+        "robopianist/CMajorScaleTwoHands,robopianist/TwinkleTwinkleRousseau",
+    ]
+    r = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path), "--backend", "slurm"])
+    assert r.exit_code == 2 and "unknown backend 'slurm'" in r.output
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert set(manifest["songs"]) == {"robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau"}
+
+
+def test_hub_push_pull_round_trip(tmp_path):
+    from pianoverse.hub import local_hub, use_endpoint
+
+    train(_tiny(steps=EP), tmp_path / "run", progress=False)
+    runner = CliRunner()
+    with local_hub(tmp_path / "hub") as endpoint, use_endpoint(endpoint):
+        r = runner.invoke(
+            _cli(), ["specialist", "push", str(tmp_path / "run"), "--repo-id", "pianoverse-test/spec"]
+        )
+        assert r.exit_code == 0, r.output
+        r = runner.invoke(
+            _cli(), ["specialist", "pull", "pianoverse-test/spec", "--out", str(tmp_path / "pulled")]
+        )
+        assert r.exit_code == 0, r.output
+    assert not (tmp_path / "pulled" / "checkpoints").exists()  # resume state stays local by default
+    assert _same(_weights(tmp_path / "run"), _weights(tmp_path / "pulled"))
+    assert load_specialist(tmp_path / "pulled").config == load_specialist(tmp_path / "run").config
