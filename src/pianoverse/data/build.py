@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.atomic import atomic_write_bytes, atomic_write_json
 from pianoverse.data import features as F
 from pianoverse.data.spec import BuildSpec, Card, SpecError, load_card
 
@@ -75,22 +76,8 @@ def song_dirname(song: str) -> str:
 # --- shards -------------------------------------------------------------------------------------------------
 
 
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def atomic_json(path: Path, obj: Any) -> None:
-    _atomic_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_json(path, obj, indent=2, sort_keys=True)
 
 
 def save_shard(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
@@ -98,7 +85,7 @@ def save_shard(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) 
     global _new_shards
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays, **{SHARD_META: np.array(json.dumps(meta, sort_keys=True))})
-    _atomic_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue())
     _new_shards += 1
     limit = os.environ.get(FAIL_AFTER_ENV)
     if limit and _new_shards >= int(limit):
@@ -588,11 +575,11 @@ def write_dataset(
     table = pa.Table.from_pylist(rows, schema=schema)
     buf = pa.BufferOutputStream()
     pq.write_table(table, buf, compression="zstd")
-    _atomic_bytes(root / F.EPISODES_TABLE, buf.getvalue().to_pybytes())
+    atomic_write_bytes(root / F.EPISODES_TABLE, buf.getvalue().to_pybytes())
     atomic_json(root / F.BUILD_FILE, build_info(card, built, skipped))
     from pianoverse.data.report import render_card
 
-    _atomic_bytes(root / "README.md", render_card(card, root, rows).encode())
+    atomic_write_bytes(root / "README.md", render_card(card, root, rows).encode())
     verify_mod.write_checksums(root)
 
 

@@ -21,10 +21,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from pianoverse.atomic import atomic_write_bytes
 from pianoverse.data import features as F
 from pianoverse.data.build import (
     Expert,
-    _atomic_bytes,
     derive_seed,
     load_shard,
     run_episode,
@@ -104,7 +104,7 @@ def train_student(
 def _save_student(path: Path, student: Student, loss: float) -> None:
     buf = io.BytesIO()
     torch.save({"state_dict": student.state_dict(), "train_loss": loss}, buf)
-    _atomic_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def _load_student(path: Path, cfg: StudentSpec) -> tuple[Student, float]:

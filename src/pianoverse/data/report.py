@@ -246,10 +246,11 @@ def render_report_md(rep: dict[str, Any]) -> str:
 
 
 def write_report(root: Path, rep: dict[str, Any]) -> None:
-    from pianoverse.data.build import _atomic_bytes, atomic_json
+    from pianoverse.atomic import atomic_write_bytes
+    from pianoverse.data.build import atomic_json
 
     atomic_json(root / "build_report.json", rep)
-    _atomic_bytes(root / "build_report.md", render_report_md(rep).encode())
+    atomic_write_bytes(root / "build_report.md", render_report_md(rep).encode())
 
 
 def _licence_counts(root: Path) -> dict[str, int]:

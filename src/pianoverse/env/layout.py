@@ -17,7 +17,9 @@ N_STEPS_LOOKAHEAD = 10  # RP1M / robopianist-rl look-ahead; the goal holds the c
 GOAL_ROWS = N_STEPS_LOOKAHEAD + 1
 GOAL_ROW_SIZE = N_KEYS + 1  # 88 keys + sustain, robopianist's native row layout
 N_FINGERTIPS = 10  # right thumb..little, then left thumb..little (robopianist's fingering index order)
-HAND_JOINTS_PER_HAND = 23  # 24 Shadow joints - THJ5, THJ1, LFJ5 (reduced space) = 21 hinges, + 2 forearm slides
+HAND_JOINTS_PER_HAND = (
+    23  # 24 Shadow joints - THJ5, THJ1, LFJ5 (reduced space) = 21 hinges, + 2 forearm slides
+)
 ACTION_DIM = 39  # 2 x (17 hand actuators + 2 forearm slides) + sustain (reduced action space)
 CONTROL_HZ = 20
 
@@ -78,7 +80,11 @@ AGENT_POS = _blocks(
     "agent_pos",
     "observation.state",
     [
-        ("fingertip_positions", 3 * N_FINGERTIPS, "world xyz (m) of the 10 fingertips, right thumb..little then left"),
+        (
+            "fingertip_positions",
+            3 * N_FINGERTIPS,
+            "world xyz (m) of the 10 fingertips, right thumb..little then left",
+        ),
         ("rh_joints", HAND_JOINTS_PER_HAND, "right hand joint positions (rad) + forearm tx, ty (m)"),
         ("lh_joints", HAND_JOINTS_PER_HAND, "left hand joint positions (rad) + forearm tx, ty (m)"),
     ],
@@ -88,7 +94,11 @@ ENVIRONMENT_STATE = _blocks(
     "environment_state",
     "observation.environment_state",
     [
-        ("goal", GOAL_ROWS * GOAL_ROW_SIZE, "11 look-ahead rows x (88 keys to press + sustain), binary, row 0 = now"),
+        (
+            "goal",
+            GOAL_ROWS * GOAL_ROW_SIZE,
+            "11 look-ahead rows x (88 keys to press + sustain), binary, row 0 = now",
+        ),
         ("piano_state", N_KEYS, "key joint positions, normalised to [0, 1] (1 = fully pressed)"),
         ("sustain_state", 1, "sustain pedal state in [0, 1]"),
     ],
@@ -119,6 +129,12 @@ def table() -> list[dict[str, object]]:
     for block in (AGENT_POS, ENVIRONMENT_STATE):
         for s in block.slices:
             rows.append(
-                {"feature": block.lerobot_key, "name": s.name, "start": s.start, "size": s.size, "meaning": s.meaning}
+                {
+                    "feature": block.lerobot_key,
+                    "name": s.name,
+                    "start": s.start,
+                    "size": s.size,
+                    "meaning": s.meaning,
+                }
             )
     return rows

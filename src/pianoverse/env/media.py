@@ -9,7 +9,6 @@ the ``TimGM6mb.sf2`` soundfont robopianist ships. Every file is written to a tem
 from __future__ import annotations
 
 import copy
-import json
 import os
 import shutil
 import subprocess
@@ -19,6 +18,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from pianoverse.atomic import atomic_write_json
 
 SAMPLE_RATE = 44100
 _TICKS_PER_BEAT = 480
@@ -34,16 +35,7 @@ def _tmp_for(path: Path) -> Path:
 
 def write_json(obj: object, path: str | os.PathLike) -> Path:
     """Atomic JSON write (NaN becomes null, so strict readers can load it)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(_nan_to_none(obj), indent=2, sort_keys=True)
-    tmp = _tmp_for(path)
-    try:
-        tmp.write_text(text + "\n")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return atomic_write_json(path, _nan_to_none(obj), indent=2, sort_keys=True)
 
 
 def _nan_to_none(obj: object) -> object:

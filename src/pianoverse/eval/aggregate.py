@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections import defaultdict
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from pianoverse.atomic import atomic_write_json
 
 # Headline first: RoboPianist's per-step key-press F1 (anchors.md §1.5) is what the tables quote.
 PIANO_METRICS: tuple[str, ...] = (
@@ -167,18 +167,7 @@ def _json_safe(obj: Any) -> Any:
 
 def write_json_atomic(obj: Any, path: Path) -> Path:
     """Write JSON via a temp file + ``os.replace`` so a crash never leaves a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(_json_safe(obj), f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_json(path, _json_safe(obj), indent=2)
 
 
 def load_eval_info(path: Path) -> dict[str, Any]:

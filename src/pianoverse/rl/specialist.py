@@ -34,6 +34,7 @@ import numpy as np
 import torch
 import yaml
 
+from pianoverse.atomic import atomic_write_json, atomic_write_text
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.replay import ReplayBuffer
 
@@ -225,20 +226,8 @@ def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, see
 # --- files --------------------------------------------------------------------------------------------------
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)  # mkstemp creates 0600 files
-    os.replace(tmp, path)
-
-
-def _atomic_write_json(path: Path, obj: Any) -> None:
-    _atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
-
-
 def _write_curve(out: Path, curve: list[dict[str, float]]) -> None:
-    _atomic_write_json(out / "curve.json", curve)
+    atomic_write_json(out / "curve.json", curve)
     cols: list[str] = []
     for row in curve:
         cols += [c for c in row if c not in cols]
@@ -246,7 +235,7 @@ def _write_curve(out: Path, curve: list[dict[str, float]]) -> None:
     w = csv.DictWriter(buf, fieldnames=cols)
     w.writeheader()
     w.writerows(curve)
-    _atomic_write_text(out / "curve.csv", buf.getvalue())
+    atomic_write_text(out / "curve.csv", buf.getvalue())
 
 
 def save_model(out: Path, agent: DroQ, low: np.ndarray, high: np.ndarray) -> None:
@@ -290,7 +279,7 @@ def _save_checkpoint(out: Path, state: dict[str, Any], replay: ReplayBuffer, kee
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
-    _atomic_write_text(root / LATEST, name + "\n")
+    atomic_write_text(root / LATEST, name + "\n")
     done = sorted(p for p in root.glob("step_*") if p.is_dir())
     for old in done[: max(len(done) - max(keep, 1), 0)]:
         shutil.rmtree(old, ignore_errors=True)
@@ -359,7 +348,7 @@ def train(
         step, episode, wall_before = st["step"], st["episode"], st["wall_s"]
         curve, pending_returns, last_eval = st["curve"], st["pending_returns"], st["last_eval"]
         last_ckpt_step = step
-    _atomic_write_json(out / "config.json", cfg.to_dict())
+    atomic_write_json(out / "config.json", cfg.to_dict())
 
     eval_env = None
     t0 = time.monotonic()
@@ -442,7 +431,7 @@ def train(
         **last_eval,
     }
     if step >= cfg.steps or stop_reason == "max_wall_time_s":
-        _atomic_write_json(out / "metrics.json", metrics)
+        atomic_write_json(out / "metrics.json", metrics)
     return TrainResult(out, step, metrics)
 
 
@@ -634,7 +623,7 @@ def train_many(
             "attempts": entries.get(song, {}).get("attempts", 0),
         }
         todo.append({"song": song, "out": str(d), "config": song_cfg.to_dict()})
-    _atomic_write_json(out / MANIFEST, manifest)
+    atomic_write_json(out / MANIFEST, manifest)
 
     from rich.progress import Progress
 
@@ -644,7 +633,7 @@ def train_many(
         def on_attempt_failed(res) -> None:
             e = entries[res.item["song"]]
             e.update(status="retrying", attempts=e.get("attempts", 0) + 1, error=res.error)
-            _atomic_write_json(out / MANIFEST, manifest)
+            atomic_write_json(out / MANIFEST, manifest)
 
         def on_result(res) -> None:
             e = entries[res.item["song"]]
@@ -654,7 +643,7 @@ def train_many(
                 e.pop("error", None)
             else:
                 e.update(status="failed", error=res.error)
-            _atomic_write_json(out / MANIFEST, manifest)
+            atomic_write_json(out / MANIFEST, manifest)
             bar.advance(task)
 
         run_tasks(
