@@ -168,3 +168,35 @@ def test_shipped_recipes_resolve(name, tmp_path):
         ):
             assert flag in args, flag
         assert recipe.epochs == 2000
+
+
+def test_windowed_data_source_trains_on_an_episode_subset(dataset, tmp_path, monkeypatch):
+    """dataset.episodes with data_source windowed: lerobot-train's sampler only reaches the chosen episodes."""
+    from types import SimpleNamespace
+
+    from lerobot.datasets import EpisodeAwareSampler
+
+    import pianoverse.data.loader as loader
+    from pianoverse.policies.fmt import FMTConfig
+    from pianoverse.training import windowed_datasets
+
+    monkeypatch.setattr(loader, "DEFAULT_CACHE_DIR", tmp_path / "frame_cache")
+    cfg = SimpleNamespace(
+        dataset=SimpleNamespace(
+            repo_id="local/tiny", root=str(dataset), revision=None, episodes=[1], eval_split=None
+        ),
+        policy=FMTConfig(device="cpu"),
+    )
+    train_set, _ = windowed_datasets(cfg)
+    assert len(train_set) == 30 and train_set.episodes == [1]
+    sampler = EpisodeAwareSampler(
+        train_set.meta.episodes["dataset_from_index"],
+        train_set.meta.episodes["dataset_to_index"],
+        episode_indices_to_use=train_set.episodes,
+        shuffle=True,
+        absolute_to_relative_idx=train_set.absolute_to_relative_idx,
+    )
+    items = list(sampler)
+    assert sorted(items) == list(range(30))
+    batch = train_set.__getitems__(items[:8])
+    assert set(batch["episode_index"].tolist()) == {1}

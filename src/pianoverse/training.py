@@ -56,13 +56,15 @@ class _MetaWithCollate:
 class WindowedTrainSet:
     """:class:`pianoverse.data.loader.WindowedFrames` with the attributes lerobot_train.train() reads."""
 
-    def __init__(self, frames: Any, meta: Any):
+    def __init__(self, frames: Any, meta: Any, episodes: list[int] | None = None):
         from pianoverse.data.loader import passthrough_collate
 
         self.frames, self.meta = frames, _MetaWithCollate(meta)
         self.collate_fn = passthrough_collate
-        self.episodes = None
-        self.absolute_to_relative_idx = None
+        # lerobot-train's EpisodeAwareSampler yields absolute rows: map them onto our items for a subset
+        self.episodes = episodes
+        rows = frames.rows
+        self.absolute_to_relative_idx = None if rows is None else {int(r): i for i, r in enumerate(rows)}
         self.num_frames, self.num_episodes = len(frames), meta.total_episodes
 
     def __len__(self) -> int:
@@ -76,19 +78,20 @@ class WindowedTrainSet:
 
 
 def windowed_datasets(cfg: Any) -> tuple[WindowedTrainSet, None]:
-    """Data source ``windowed``: the policy's windows from WindowedFrames (whole dataset, no eval split)."""
+    """Data source ``windowed``: the policy's windows from WindowedFrames (all or ``dataset.episodes``; no eval split)."""
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
     from pianoverse.data.loader import WindowedFrames
 
-    if cfg.dataset.episodes is not None or cfg.dataset.eval_split:
-        raise RecipeError(
-            "data_source 'windowed' trains on the whole dataset: unset dataset.episodes/eval_split"
-        )
+    if cfg.dataset.eval_split:
+        raise RecipeError("data_source 'windowed' has no eval split: unset dataset.eval_split")
     meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
-    frames = WindowedFrames(meta.root, delta_timestamps=resolve_delta_timestamps(cfg.policy, meta))
-    return WindowedTrainSet(frames, meta), None
+    episodes = None if cfg.dataset.episodes is None else sorted({int(e) for e in cfg.dataset.episodes})
+    frames = WindowedFrames(
+        meta.root, delta_timestamps=resolve_delta_timestamps(cfg.policy, meta), episodes=episodes
+    )
+    return WindowedTrainSet(frames, meta, episodes), None
 
 
 DATA_SOURCES["windowed"] = windowed_datasets

@@ -538,6 +538,11 @@ class WindowedFrames(torch.utils.data.Dataset):
             ranges = sorted((int(self._meta.ep_from[e]), int(self._meta.ep_to[e])) for e in sel)
             self._rows = np.concatenate([np.arange(a, b) for a, b in ranges]).astype(np.int64)
 
+    @property
+    def rows(self) -> np.ndarray | None:
+        """The absolute dataset row of each item when ``episodes`` selects a subset (None: item i is row i)."""
+        return self._rows
+
     @staticmethod
     def _entry_has(entry: Path, keys: Sequence[str]) -> bool:
         done = json.loads((entry / "done.json").read_text())
