@@ -21,3 +21,4 @@ test: setup lint
 
 lint:
 	@.venv/bin/ruff check src tests benchmarks policies plugins
+	@.venv/bin/ruff format --check --quiet src tests benchmarks policies plugins
