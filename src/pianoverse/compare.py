@@ -33,6 +33,7 @@ from typing import Any
 import yaml
 
 from pianoverse.eval.aggregate import load_eval_info, write_json_atomic
+from pianoverse.yamlfile import read_mapping
 
 RECIPE_KEYS = {
     "description",
@@ -139,17 +140,9 @@ def _size(entry: Any, src: str) -> TrainSize:
 def load_compare_recipe(path: str | Path) -> CompareConfig:
     """Read and check a comparison recipe; relative paths are relative to the recipe file."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such comparison recipe")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise CompareError(f"{path}: not valid YAML ({e})") from None
-    if not isinstance(raw, dict):
-        raise CompareError(f"{path}: expected a mapping with keys {sorted(RECIPE_KEYS)}")
-    unknown = set(raw) - RECIPE_KEYS
-    if unknown:
-        raise CompareError(f"{path}: unknown keys {sorted(unknown)}; allowed: {sorted(RECIPE_KEYS)}")
+    raw = read_mapping(
+        path, "comparison recipe", CompareError, missing=FileNotFoundError, allowed=RECIPE_KEYS
+    )
     for key in ("out", "dataset", "models", "train_sizes"):
         if not raw.get(key):
             raise CompareError(f"{path}: '{key}' is required")

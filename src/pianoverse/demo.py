@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from rich.console import Console
+
+from pianoverse.yamlfile import read_mapping
 
 DEFAULT_RECIPE = Path("recipes/demo.yaml")
 
@@ -41,8 +42,8 @@ class DemoConfig:
     def load(cls, path: Path, out: Path | None = None) -> DemoConfig:
         if not path.is_file():
             raise DemoError(f"{path}: demo recipe not found (run from the repo root, or pass --recipe)")
+        raw = read_mapping(path, "demo recipe", DemoError)
         try:
-            raw = yaml.safe_load(path.read_text()) or {}
             train, ev = raw.get("train", {}), raw.get("eval", {})
             return cls(
                 out=Path(out or raw.get("out", "runs/demo")),
@@ -56,7 +57,7 @@ class DemoConfig:
                 episodes=int(ev.get("episodes", 1)),
                 max_steps=int(ev["max_steps"]) if ev.get("max_steps") else None,
             )
-        except (KeyError, TypeError, ValueError, yaml.YAMLError) as e:
+        except (KeyError, TypeError, ValueError) as e:
             raise DemoError(f"{path}: bad demo recipe ({type(e).__name__}: {e})") from None
 
 

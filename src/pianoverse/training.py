@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+from pianoverse.yamlfile import read_mapping
 
 RECIPE_KEYS = {"preset", "data_source", "epochs", "train", "description"}
 DataSource = Callable[[Any], tuple[Any, Any]]
@@ -124,17 +124,7 @@ class Recipe:
 def load_recipe(path: str | Path) -> Recipe:
     """Read and check a recipe file; every problem is a :class:`RecipeError` naming the file."""
     path = Path(path)
-    if not path.is_file():
-        raise RecipeError(f"{path}: recipe file not found")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise RecipeError(f"{path}: not valid YAML ({e})") from e
-    if not isinstance(raw, dict):
-        raise RecipeError(f"{path}: a recipe is a mapping with keys {sorted(RECIPE_KEYS)}")
-    unknown = set(raw) - RECIPE_KEYS
-    if unknown:
-        raise RecipeError(f"{path}: unknown keys {sorted(unknown)}; allowed: {sorted(RECIPE_KEYS)}")
+    raw = read_mapping(path, "recipe file", RecipeError, allowed=RECIPE_KEYS)
     train = raw.get("train")
     if not isinstance(train, dict):
         raise RecipeError(f"{path}: 'train' must be a mapping of lerobot-train settings")

@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from pianoverse.data.features import CODEBASE_VERSION, FPS
+from pianoverse.yamlfile import read_mapping
 
 SPEC_FILE, CARD_FILE = "build.yaml", "README.md"
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)(?:-[0-9A-Za-z.-]+)?$")
@@ -315,13 +316,7 @@ def spec_from_dict(data: Any, src: str) -> BuildSpec:
 
 def load_spec(path: str | Path) -> BuildSpec:
     path = Path(path)
-    if not path.is_file():
-        raise SpecError(f"{path}: build spec not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise SpecError(f"{path}: not valid YAML: {e}") from None
-    return spec_from_dict(data, str(path))
+    return spec_from_dict(read_mapping(path, "build spec", SpecError), str(path))
 
 
 def split_front_matter(text: str, src: str) -> tuple[dict[str, Any], str]:

@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
+from pianoverse.yamlfile import read_mapping
 
 BACKENDS = ("local", "ray")
 DEFAULT_MEDIA_SONGS = 2
@@ -41,15 +41,7 @@ class EvalConfig:
     @classmethod
     def from_yaml(cls, path: Path) -> EvalConfig:
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such eval recipe")
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise ValueError(f"{path}: not valid YAML ({e})") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: expected a mapping of eval fields at the top level")
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_mapping(path, "eval recipe", missing=FileNotFoundError), str(path))
 
     def override(self, values: dict[str, Any]) -> EvalConfig:
         return replace(self, **values)

@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
 from pianoverse.atomic import atomic_write_json, atomic_write_text
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.replay import ReplayBuffer
+from pianoverse.yamlfile import read_mapping
 
 PIANO_ENV_ID = "pianoverse/Piano-v0"
 OBS_KEYS = ("agent_pos", "environment_state")  # flat obs = concat in this order (env/layout.py)
@@ -120,14 +120,7 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
 def load_recipe(path: str | Path, **overrides: Any) -> SpecialistConfig:
     """Read a YAML recipe (or config.json) and apply non-None top-level overrides (CLI flags)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: recipe file not found")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML/JSON: {e}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping at the top level")
+    data = read_mapping(path, "recipe file", ConfigError)
     data.update({k: v for k, v in overrides.items() if v is not None})
     return config_from_dict(data, str(path))
 
