@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
-from lerobot.optim import AdamWConfig
 
 from pianoverse.policies.common import check_layout_features
+from pianoverse.policies.config_common import ChunkPolicyConfigMixin
 from pianoverse.policies.fmt.configuration_fmt import default_normalization
 
 # [RP1M-paper App. C] DP-U hyper-parameters
@@ -23,7 +23,7 @@ DPU_LR, DPU_WEIGHT_DECAY = 1e-4, 1e-6
 
 
 @dataclass
-class UNetPolicyConfigBase(PreTrainedConfig):
+class UNetPolicyConfigBase(ChunkPolicyConfigMixin, PreTrainedConfig):
     """Fields shared by ``fm_unet`` and ``ddim_unet`` (not registered itself)."""
 
     n_obs_steps: int = 2
@@ -63,27 +63,6 @@ class UNetPolicyConfigBase(PreTrainedConfig):
             )
         if not 1 <= self.n_action_steps <= self.horizon:
             raise ValueError(f"{self.type}: need 1 <= n_action_steps <= horizon")
-
-    @property
-    def observation_delta_indices(self) -> list[int]:
-        return list(range(1 - self.n_obs_steps, 1))
-
-    @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(self.horizon))
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamWConfig:
-        return AdamWConfig(
-            lr=self.optimizer_lr,
-            betas=self.optimizer_betas,
-            eps=self.optimizer_eps,
-            weight_decay=self.optimizer_weight_decay,
-            grad_clip_norm=self.optimizer_grad_clip_norm,
-        )
 
     def get_scheduler_preset(self) -> None:
         return None

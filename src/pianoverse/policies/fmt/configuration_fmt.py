@@ -11,9 +11,10 @@ import logging
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
-from lerobot.optim import AdamWConfig, CosineDecayWithWarmupSchedulerConfig
+from lerobot.optim import CosineDecayWithWarmupSchedulerConfig
 
 from pianoverse.policies.common import check_layout_features
+from pianoverse.policies.config_common import ChunkPolicyConfigMixin
 
 # [OmniPianist §FMT] — anchors.md §3
 PAPER_N_LAYERS = 12
@@ -43,7 +44,7 @@ def default_normalization() -> dict[str, NormalizationMode]:
 
 @PreTrainedConfig.register_subclass("fmt")
 @dataclass
-class FMTConfig(PreTrainedConfig):
+class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
     """Flow Matching Transformer. Time runs t=0 (noise) -> t=1 (actions); ``a_t = (1 - t) a0 + t a1``.
 
     Alignment: the observation window is frames [t - n_obs_steps + 1, ..., t] and the predicted chunk is the
@@ -104,27 +105,6 @@ class FMTConfig(PreTrainedConfig):
             )
         if self.n_obs_steps < 1 or self.num_inference_steps < 1:
             raise ValueError("fmt: n_obs_steps and num_inference_steps must be >= 1")
-
-    @property
-    def observation_delta_indices(self) -> list[int]:
-        return list(range(1 - self.n_obs_steps, 1))
-
-    @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(self.horizon))
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamWConfig:
-        return AdamWConfig(
-            lr=self.optimizer_lr,
-            betas=self.optimizer_betas,
-            eps=self.optimizer_eps,
-            weight_decay=self.optimizer_weight_decay,
-            grad_clip_norm=self.optimizer_grad_clip_norm,
-        )
 
     def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig | None:
         if self.scheduler_warmup_steps <= 0:
