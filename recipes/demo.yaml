@@ -2,14 +2,14 @@
 # cold; a rerun reuses every stage that is already built. Each stage is a documented command of its own:
 #   pianoverse songs list --json
 #   pianoverse dataset build dataset_cards/rp1m-plus-plus-tiny --out runs/demo/rp1m-plus-plus-tiny --workers 2
-#   pianoverse train recipes/train_fmt_cpu.yaml --dataset.root=runs/demo/rp1m-plus-plus-tiny --output_dir=runs/demo/fmt --steps=500
+#   pianoverse train recipes/train_fmt_cpu.yaml --dataset.root=runs/demo/rp1m-plus-plus-tiny --output_dir=runs/demo/fmt --steps=1500
 #   pianoverse eval --policy runs/demo/fmt/checkpoints/last/pretrained_model --songs <in ids>,<ood ids> --out runs/demo/eval
 out: runs/demo
 workers: 2
 dataset_card: dataset_cards/rp1m-plus-plus-tiny   # trains its short specialists, RP1M rollouts, DAgger relabelling
 train:
   recipe: recipes/train_fmt_cpu.yaml               # fmt-cpu-small
-  steps: 500
+  steps: 1500
   batch_size: 64
 eval:
   ood_split: ood                                   # held-out catalogue songs (never in any training subset)

@@ -50,7 +50,7 @@ class DemoConfig:
                 workers=int(raw.get("workers", 2)),
                 dataset_card=Path(raw["dataset_card"]),
                 train_recipe=Path(train["recipe"]),
-                train_steps=int(train.get("steps", 500)),
+                train_steps=int(train.get("steps", 1500)),
                 train_batch_size=int(train.get("batch_size", 64)),
                 ood_split=str(ev.get("ood_split", "ood")),
                 ood_count=int(ev.get("ood_count", 2)),
