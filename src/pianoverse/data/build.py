@@ -660,12 +660,8 @@ def build_info(card: Card, built: list[dict[str, Any]], skipped: list[dict[str, 
 
     spec = card.spec
     return {
-        "name": spec.name,
-        "version": spec.version,
-        "version_tag": spec.version_tag,
-        "repo_id": spec.repo_id,
+        **spec.identity(),
         "codebase_version": spec.codebase_version,
-        "fingerprint": spec.fingerprint(),
         "pianoverse_version": __version__,
         "spec": spec.to_dict(),
         "songs": [

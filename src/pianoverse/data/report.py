@@ -152,11 +152,7 @@ def build_report(
     data_bytes, total_bytes = _dir_bytes(root / "data"), _dir_bytes(root / "data") + _dir_bytes(root / "meta")
     spec = card.spec
     return {
-        "name": spec.name,
-        "version": spec.version,
-        "version_tag": spec.version_tag,
-        "repo_id": spec.repo_id,
-        "fingerprint": spec.fingerprint(),
+        **spec.identity(),
         "work_dir": str(work),
         "wall_s_this_run": wall_s,
         "songs": {

@@ -127,6 +127,16 @@ class BuildSpec:
         """sha256 of the canonical spec: what a build's work dir and output are keyed on."""
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
 
+    def identity(self) -> dict[str, str]:
+        """What names a built dataset version (heads build_info and the build report alike)."""
+        return {
+            "name": self.name,
+            "version": self.version,
+            "version_tag": self.version_tag,
+            "repo_id": self.repo_id,
+            "fingerprint": self.fingerprint(),
+        }
+
 
 @dataclass
 class Card:

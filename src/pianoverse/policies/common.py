@@ -319,3 +319,24 @@ class ActionQueues:
             chunk = predict({**batch, **window})  # (B, H, A)
             self.actions.extend(chunk[:, : self.n_action_steps].transpose(0, 1))
         return self.actions.popleft()
+
+
+class ChunkedPolicyMixin:
+    """The closed-loop glue every pianoverse policy shares: one action per ``select_action`` from a queue that
+    refills with a fresh chunk from ``predict_action_chunk`` (the subclass's sampler) when it runs dry.
+
+    Put before ``PreTrainedPolicy`` in the bases; the subclass sets ``self.queues = ActionQueues(...)``.
+    """
+
+    queues: ActionQueues
+
+    def get_optim_params(self):
+        return self.parameters()
+
+    def reset(self) -> None:
+        self.queues.reset()
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """One (B, 39) action; a new chunk is sampled when the action queue is empty."""
+        return self.queues.select(batch, lambda b: self.predict_action_chunk(b, noise=noise))

@@ -11,6 +11,7 @@ from pianoverse.policies.checkpoint import CheckedLoadingMixin
 from pianoverse.policies.common import (
     ACTION_KEY,
     ActionQueues,
+    ChunkedPolicyMixin,
     clips_to_unit_range,
     euler_integrate,
     flow_matching_pair,
@@ -22,7 +23,7 @@ from pianoverse.policies.fm_unet.configuration_fm_unet import FMUNetConfig, UNet
 from pianoverse.policies.unet1d import ConditionalUnet1D
 
 
-class UNetPolicyBase(CheckedLoadingMixin, PreTrainedPolicy):
+class UNetPolicyBase(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
     """Conditional U-Net on the flattened observation window; subclasses define the objective and sampler."""
 
     config_class = UNetPolicyConfigBase
@@ -43,12 +44,6 @@ class UNetPolicyBase(CheckedLoadingMixin, PreTrainedPolicy):
             getattr(config, "time_scale", 1.0),  # 1000 for flow time in [0, 1]; 1 for integer DDIM steps
         )
         self.queues = ActionQueues(config.n_obs_steps, config.n_action_steps)
-
-    def get_optim_params(self):
-        return self.parameters()
-
-    def reset(self) -> None:
-        self.queues.reset()
 
     def global_cond(self, batch: dict[str, Tensor]) -> Tensor:
         state, env = obs_window(batch, self.config.n_obs_steps)
@@ -89,10 +84,6 @@ class UNetPolicyBase(CheckedLoadingMixin, PreTrainedPolicy):
             noise = torch.randn(cond.shape[0], self.config.horizon, layout.ACTION_DIM, device=cond.device)
         chunk = self.sample(cond, noise.float(), num_inference_steps or self.config.num_inference_steps)
         return chunk.clamp(-1.0, 1.0) if clips_to_unit_range(self.config) else chunk
-
-    @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
-        return self.queues.select(batch, lambda b: self.predict_action_chunk(b, noise=noise))
 
 
 class FMUNetPolicy(UNetPolicyBase):

@@ -18,6 +18,7 @@ from pianoverse.policies.checkpoint import CheckedLoadingMixin
 from pianoverse.policies.common import (
     ACTION_KEY,
     ActionQueues,
+    ChunkedPolicyMixin,
     ObservationTokenizer,
     TimeEmbedding,
     clips_to_unit_range,
@@ -118,7 +119,7 @@ class FMTModel(nn.Module):
         return self.velocity(x_t, t, cond, pad)
 
 
-class FMTPolicy(CheckedLoadingMixin, PreTrainedPolicy):
+class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
     """LeRobot glue: training loss, chunk sampling, closed-loop ``select_action`` with queues."""
 
     config_class = FMTConfig
@@ -130,12 +131,6 @@ class FMTPolicy(CheckedLoadingMixin, PreTrainedPolicy):
         self.config = config
         self.model = FMTModel(config)
         self.queues = ActionQueues(config.n_obs_steps, config.n_action_steps)
-
-    def get_optim_params(self):
-        return self.parameters()
-
-    def reset(self) -> None:
-        self.queues.reset()
 
     def _autocast(self):
         dev = next(self.parameters()).device
@@ -179,8 +174,3 @@ class FMTPolicy(CheckedLoadingMixin, PreTrainedPolicy):
             cond = self.model.encode(state, env)
             chunk = euler_integrate(lambda x, t: self.model(x, t, cond), noise.float(), steps)
         return chunk.clamp(-1.0, 1.0) if clips_to_unit_range(self.config) else chunk
-
-    @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
-        """One (B, 39) action; a new chunk is sampled when the action queue is empty."""
-        return self.queues.select(batch, lambda b: self.predict_action_chunk(b, noise=noise))
