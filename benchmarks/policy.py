@@ -5,14 +5,23 @@ action horizon 1, against the 20 Hz real-time budget of 50 ms [RP1M / OmniPianis
 baselines at 10 steps are measured in the same run as the reference rows. Training throughput = samples/s of
 forward + backward + AdamW step on random batches of the RP1M layout.
 
+The first table (issue 14 §1) puts every FMT figure beside its limit, measured in the same run: a memory
+bandwidth probe (a streaming read of a 512 MB tensor) gives the weight-streaming bound of one Euler step at
+batch 1 (bytes of the weights one step reads / bandwidth), and the pre-cache path (the training graph run
+once per Euler step) is the baseline. "select_action" is the full control step: LeRobot preprocessor ->
+select_action -> postprocessor at batch 1, a fresh chunk every step (n_action_steps = 1). Wall times on a
+loaded machine are inflated by waiting for a core, so the thread CPU time is printed beside them (1 thread).
+
     .venv/bin/python benchmarks/policy.py            # the full grid (a few minutes on 2 cores)
     .venv/bin/python benchmarks/policy.py --quick    # fewer cells
+    .venv/bin/python benchmarks/policy.py --limits-only --threads 1 --fmt-presets fmt-cpu-small
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -111,6 +120,131 @@ def train_samples_per_s(policy, batch: int, min_time_s: float, device: str = "cp
     return batch / timed(step, min_time_s, 10, _sync(device))
 
 
+def bandwidth_gbps(mb: int = 512, reps: int = 5) -> tuple[float, float]:
+    """Streaming read bandwidth of ``sum`` over a float32 tensor far larger than the last-level cache, in GB/s:
+    (by wall time, by CPU time / threads). On a loaded machine the second excludes the waits for a core."""
+    x = torch.ones(mb * 2**20 // 4)
+    x.sum()
+    wall, cpu = [], []
+    for _ in range(reps):
+        w0, c0 = time.perf_counter(), time.process_time()
+        x.sum()
+        wall.append(time.perf_counter() - w0)
+        cpu.append((time.process_time() - c0) / torch.get_num_threads())
+    n = x.numel() * 4 / 1e9
+    return n / statistics.median(wall), n / statistics.median(cpu)
+
+
+def timed_cpu(fn, min_time_s: float, max_iters: int) -> tuple[float, float]:
+    """(median wall s, median CPU s of this process) per call, after one warm-up call."""
+    fn()
+    wall, cpu = [], []
+    start = time.perf_counter()
+    while len(wall) < max_iters and (not wall or time.perf_counter() - start < min_time_s):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def unit_stats() -> dict[str, dict[str, torch.Tensor]]:
+    """Dataset stats that make the processors do their full work (normalise state, min/max the action)."""
+    from pianoverse.env import layout
+
+    n_s, n_a = layout.AGENT_POS.size, layout.ACTION_DIM
+    return {
+        layout.AGENT_POS.lerobot_key: {"mean": torch.zeros(n_s), "std": torch.ones(n_s)},
+        "action": {"min": -torch.ones(n_a), "max": torch.ones(n_a)},
+    }
+
+
+def uncached_chunk(policy, obs: dict[str, torch.Tensor], steps: int) -> torch.Tensor:
+    """The pre-cache sampler: the training graph (tokens, memory projections, time MLP) once per Euler step."""
+    from pianoverse.policies.common import obs_window
+    from pianoverse.policies.flow_solvers import integrate
+
+    with torch.no_grad():
+        state, env = obs_window(obs, policy.config.n_obs_steps)
+        cond = policy.model.encode(state, env)
+        b = state.shape[0]
+        noise = torch.randn(b, policy.config.horizon, policy.config.output_features["action"].shape[0])
+        return integrate(lambda x, t: policy.model(x, torch.full((b,), t), cond), noise, steps)
+
+
+def preset_limits(name: str, threads: list[int], dtypes: list[str], steps: int) -> list[dict]:
+    """Rows of :func:`limits_table` for one preset (printed as they are measured)."""
+    from pianoverse.policies.fmt import make_fmt_pre_post_processors
+
+    out = []
+    policy = build(name).eval()
+    policy.config.num_inference_steps = steps
+    small = name.endswith("small")
+    pre, post = make_fmt_pre_post_processors(policy.config, unit_stats())
+    raw = {k: v[:, -1] for k, v in random_batch(policy, 1).items() if k.startswith("observation")}
+    obs = {k: v for k, v in random_batch(policy, 1).items() if k.startswith("observation")}
+    for n_threads in threads:
+        torch.set_num_threads(n_threads)
+        bw_wall, bw = bandwidth_gbps()
+        min_t, iters = (1.0, 200) if small else (0.0, 3)
+
+        def ms(fn, min_t=min_t, iters=iters, n_threads=n_threads) -> tuple[float, float]:
+            wall, cpu = timed_cpu(fn, min_t, iters)
+            return 1e3 * wall, 1e3 * cpu / n_threads
+
+        base = ms(lambda: uncached_chunk(policy, obs, steps))
+        for dtype in dtypes:
+            policy.config.inference_dtype = dtype
+            one = ms(lambda: policy.predict_action_chunk(obs, num_inference_steps=1))
+            full = ms(lambda: policy.predict_action_chunk(obs, num_inference_steps=steps))
+
+            def control_step():
+                policy.reset()
+                return post(policy.select_action(pre(raw)))
+
+            sel = ms(control_step)
+            per_step = (full[1] - one[1]) / max(1, steps - 1)
+            mb = policy.inference_net().weight_bytes() / 1e6
+            bound = mb / bw  # ms: MB / (GB/s)
+            row = {
+                "preset": name, "dtype": dtype, "threads": n_threads, "steps": steps,
+                "bandwidth_gbps_wall": round(bw_wall, 2), "bandwidth_gbps_cpu": round(bw, 2),
+                "mb_per_step": round(mb, 2), "bound_ms": round(bound, 3),
+                "cpu_ms_per_euler_step": round(per_step, 3), "x_bound": round(per_step / bound, 2),
+                "chunk_ms": [round(x, 2) for x in full], "precache_ms": [round(x, 2) for x in base],
+                "select_action_ms": [round(x, 2) for x in sel], "load_avg": round(os.getloadavg()[0], 2),
+            }  # fmt: skip
+            out.append(row)
+            print(
+                f"| {name} | {dtype} | {n_threads} | {bw_wall:.1f} ({bw:.1f}) | {mb:.1f} | {bound:.2f} | "
+                f"{per_step:.2f} | {per_step / bound:.2f}x | {_pair(full)} | {_pair(base)} | {_pair(sel)} | "
+                f"{sel[1] / BUDGET_MS:.2f}x |",
+                flush=True,
+            )
+        policy.config.inference_dtype = "float32"
+    return out
+
+
+def _pair(ms: tuple[float, float]) -> str:
+    return f"{ms[0]:.1f} ({ms[1]:.1f})"
+
+
+def limits_table(presets: list[str], threads: list[int], dtypes: list[str], steps: int) -> list[dict]:
+    """FMT latency at batch 1 beside the budget, the pre-cache baseline and the weight-streaming bound."""
+    out = []
+    head = (
+        "| preset | weights | thr | GB/s wall (CPU) | MB/step | bound ms/step | ms/Euler step | x bound | "
+        f"chunk {steps} steps ms | pre-cache ms | select_action {steps} steps ms | vs 50 ms |"
+    )
+    print(f"\n## FMT at batch 1 against its limits (load average {os.getloadavg()[0]:.1f})\n")
+    print("Times: median wall (CPU time / threads). The bound and the per-step figure use CPU time.\n")
+    print(head)
+    print("|" + "---|" * (head.count("|") - 1))
+    for name in presets:
+        out += preset_limits(name, threads, dtypes, steps)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="steps 1 and 10 only, one thread setting")
@@ -127,6 +261,11 @@ def main() -> None:
     )
     ap.add_argument("--train-threads", type=int, default=1, help="CPU threads for the training rows")
     ap.add_argument("--skip-latency", action="store_true")
+    ap.add_argument("--limits-only", action="store_true", help="only the FMT-against-its-limits table")
+    ap.add_argument(
+        "--dtypes", nargs="+", default=["float32", "bfloat16", "int8"], help="FMT inference_dtype"
+    )
+    ap.add_argument("--limit-steps", type=int, default=10, help="Euler steps of the limits table")
     args = ap.parse_args()
     dev = args.device
     steps_grid = [1, 10] if args.quick else [1, 2, 5, 10]
@@ -136,6 +275,12 @@ def main() -> None:
         torch.cuda.get_device_name() if dev.startswith("cuda") else f"CPU, {torch.get_num_threads()} threads"
     )
     print(f"torch {torch.__version__} on {where}; budget {BUDGET_MS:.0f} ms per control step")
+    if dev == "cpu":
+        results["limits"] = limits_table(args.fmt_presets, threads, args.dtypes, args.limit_steps)
+        if args.limits_only:
+            if args.json:
+                args.json.write_text(json.dumps(results, indent=2))
+            return
 
     grid = [(p, s) for p in args.fmt_presets for s in steps_grid] + [(p, 10) for p in args.baselines]
     grid = [] if args.skip_latency else grid

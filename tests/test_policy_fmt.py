@@ -86,7 +86,7 @@ def test_tokenizer_and_chunk_shapes():
         policy.predict_action_chunk({k: v[:, :1] if k.startswith("observation") else v for k, v in b.items()})
 
 
-def test_loss_matches_hand_computation_and_masks_padding():
+def test_loss_matches_hand_computation_and_leaves_padding_out():
     policy = small_policy()
     b = batch()
     g = torch.Generator().manual_seed(1)
@@ -99,17 +99,13 @@ def test_loss_matches_hand_computation_and_masks_padding():
         policy.model.encode(b[layout.AGENT_POS.lerobot_key], b[layout.ENVIRONMENT_STATE.lerobot_key]),
     )
     a_t = (1 - t)[:, None, None] * noise + t[:, None, None] * a1
-    sq = (policy.model(a_t, t, st, b["action_is_pad"]) - (a1 - noise)) ** 2
+    sq = (policy.model(a_t, t, st) - (a1 - noise)) ** 2
     n_real = [4, 2, 1]
     expect = torch.stack([sq[i, : n_real[i]].mean() for i in range(B)])
     torch.testing.assert_close(per_sample, expect)
     pooled = sum(sq[i, : n_real[i]].sum() for i in range(B)) / (sum(n_real) * A)
     torch.testing.assert_close(loss, pooled)
     assert per_sample.shape == (B,) and info["fm_loss"] == pytest.approx(loss.item())
-    # values at padded steps do not change the loss (masked from the loss and from self-attention)
-    b2 = dict(b, action=b["action"].clone())
-    b2["action"][2, 1:] = 100.0
-    torch.testing.assert_close(policy.forward(b2, noise=noise, time=t)[0], loss)
 
 
 def test_euler_sampler_recovers_two_modes():

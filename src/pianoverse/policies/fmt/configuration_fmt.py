@@ -15,6 +15,8 @@ from lerobot.optim import CosineDecayWithWarmupSchedulerConfig
 
 from pianoverse.policies.common import check_layout_features
 from pianoverse.policies.config_common import ChunkPolicyConfigMixin
+from pianoverse.policies.flow_solvers import check_solver
+from pianoverse.policies.fmt.inference import INFERENCE_DTYPES
 
 # [OmniPianist §FMT] — anchors.md §3
 PAPER_N_LAYERS = 12
@@ -69,8 +71,12 @@ class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
     time_scale: float = 1000.0  # flow time t in [0, 1] is scaled by this before the sinusoidal embedding
 
     # Flow matching inference
-    num_inference_steps: int = PAPER_EULER_STEPS
+    num_inference_steps: int = PAPER_EULER_STEPS  # ODE solver steps (a 2nd-order step costs 2 velocity calls)
+    ode_solver: str = "euler"  # euler (the paper's) | midpoint | heun: pianoverse.policies.flow_solvers
     clip_sample: bool = True  # clamp sampled actions to [-1, 1] (the MIN_MAX-normalised action bounds)
+    # Weights of the velocity net at inference (eval mode): float32 | bfloat16 | int8 (CPU, dynamic
+    # per-row quantisation); attention runs in float32. Training is unaffected. pianoverse.policies.fmt.inference
+    inference_dtype: str = "float32"
 
     # Precision: "bfloat16" = bf16 autocast with FP32 attention, on CUDA only (lerobot-train reads `dtype`)
     dtype: str = "float32"
@@ -97,6 +103,11 @@ class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
                 "fmt: bfloat16 autocast is used on CUDA only; device %s runs float32", self.device
             )
             self.dtype = "float32"
+        if self.inference_dtype not in INFERENCE_DTYPES:
+            raise ValueError(
+                f"fmt: inference_dtype must be one of {INFERENCE_DTYPES}, got {self.inference_dtype!r}"
+            )
+        check_solver(self.ode_solver, self.num_inference_steps)
         if self.dim % self.n_heads:
             raise ValueError(f"fmt: dim ({self.dim}) must be divisible by n_heads ({self.n_heads})")
         if not 1 <= self.n_action_steps <= self.horizon:

@@ -22,13 +22,14 @@ from pianoverse.policies.common import (
     ObservationTokenizer,
     TimeEmbedding,
     clips_to_unit_range,
-    euler_integrate,
     flow_matching_pair,
     masked_mse,
     obs_window,
     reduce_loss,
 )
+from pianoverse.policies.flow_solvers import integrate, solver_times
 from pianoverse.policies.fmt.configuration_fmt import FMTConfig
+from pianoverse.policies.fmt.inference import CachedVelocity
 
 
 class FP32AttentionDecoderLayer(nn.TransformerDecoderLayer):
@@ -86,12 +87,17 @@ class VelocityTransformer(nn.Module):
         self.decoder = nn.TransformerDecoder(layer, num_layers=n_layers, norm=nn.LayerNorm(dim))
         self.action_out = nn.Linear(dim, action_dim)
 
-    def forward(self, x_t: Tensor, t: Tensor, cond: Tensor, pad: Tensor | None = None) -> Tensor:
-        """``pad`` (B, H) marks chunk steps past the episode end: no token attends to them (training only)."""
+    def forward(self, x_t: Tensor, t: Tensor, cond: Tensor) -> Tensor:
+        """Every chunk step attends to every chunk step, in training as at inference (no padding mask).
+
+        At inference the sampler cannot know where the episode ends, so training does not mask padded steps
+        out of self-attention either: they are inputs (LeRobot pads by holding the episode's last action) and
+        only the loss leaves them out.
+        """
         time_tok = self.time_emb(t)[:, None, :].to(cond.dtype)
         memory = torch.cat([cond, time_tok], dim=1)
         h = self.action_in(x_t) + self.pos_emb[:, : x_t.shape[1]]
-        h = self.decoder(h, memory, tgt_key_padding_mask=pad)  # no tgt_mask: non-causal over the chunk
+        h = self.decoder(h, memory)  # no tgt_mask: non-causal over the chunk
         return self.action_out(h)
 
 
@@ -115,8 +121,8 @@ class FMTModel(nn.Module):
     def encode(self, state: Tensor, env: Tensor) -> Tensor:
         return self.tokenizer(state, env)
 
-    def forward(self, x_t: Tensor, t: Tensor, cond: Tensor, pad: Tensor | None = None) -> Tensor:
-        return self.velocity(x_t, t, cond, pad)
+    def forward(self, x_t: Tensor, t: Tensor, cond: Tensor) -> Tensor:
+        return self.velocity(x_t, t, cond)
 
 
 class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
@@ -131,6 +137,7 @@ class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         self.config = config
         self.model = FMTModel(config)
         self.queues = ActionQueues(config.n_obs_steps, config.n_action_steps)
+        self._inference: tuple[tuple, CachedVelocity] | None = None
 
     def _autocast(self):
         dev = next(self.parameters()).device
@@ -154,23 +161,48 @@ class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         time = torch.rand(b, device=actions.device) if time is None else time
         x_t, target = flow_matching_pair(actions, noise, time)
         with self._autocast():
-            # padded steps are masked out of the loss and out of the self-attention keys, so they have no effect
-            pred = self.model(x_t, time, self.model.encode(state, env), pad)
+            # padded steps are masked out of the loss only: they stay inputs, as every chunk step is at inference
+            pred = self.model(x_t, time, self.model.encode(state, env))
         per_sample = masked_mse(pred, target, pad)
         loss = reduce_loss(per_sample, pad, reduction)
         return loss, {"fm_loss": float(reduce_loss(per_sample.detach(), pad, "mean"))}
 
+    def inference_net(self) -> CachedVelocity:
+        """The velocity net with per-chunk caches in ``config.inference_dtype``, rebuilt when a weight changes."""
+        key = (
+            self.config.inference_dtype,
+            *((p.data_ptr(), p._version) for p in self.model.velocity.parameters()),
+        )
+        if self._inference is None or self._inference[0] != key:
+            self._inference = (key, CachedVelocity(self.model.velocity, self.config.inference_dtype))
+        return self._inference[1]
+
     @torch.no_grad()
     def predict_action_chunk(
-        self, batch: dict[str, Tensor], noise: Tensor | None = None, num_inference_steps: int | None = None
+        self,
+        batch: dict[str, Tensor],
+        noise: Tensor | None = None,
+        num_inference_steps: int | None = None,
+        ode_solver: str | None = None,
     ) -> Tensor:
-        """Euler-integrate from noise (t=0) to actions (t=1): (B, horizon, 39) in normalised action units."""
+        """Integrate from noise (t=0) to actions (t=1): (B, horizon, 39) in normalised action units.
+
+        In eval mode the observation tokens, their cross-attention K/V and the flow-time tokens are computed
+        once per chunk (:mod:`pianoverse.policies.fmt.inference`); in train mode the training graph runs per step.
+        """
         state, env = obs_window(batch, self.config.n_obs_steps)
         steps = num_inference_steps or self.config.num_inference_steps
+        solver = ode_solver or self.config.ode_solver
         b = state.shape[0]
         if noise is None:
             noise = torch.randn(b, self.config.horizon, layout.ACTION_DIM, device=state.device)
-        with self._autocast():
-            cond = self.model.encode(state, env)
-            chunk = euler_integrate(lambda x, t: self.model(x, t, cond), noise.float(), steps)
+        if self.training:
+            with self._autocast():
+                cond = self.model.encode(state, env)
+                velocity = lambda x, t: self.model(x, torch.full((b,), t, device=x.device), cond)  # noqa: E731
+                chunk = integrate(velocity, noise.float(), steps, solver)
+        else:
+            net = self.inference_net()
+            net.prepare(self.model.encode(state, env), solver_times(solver, steps))
+            chunk = integrate(net, noise.float(), steps, solver)
         return chunk.clamp(-1.0, 1.0) if clips_to_unit_range(self.config) else chunk

@@ -1,0 +1,166 @@
+"""FMT inference: the cached velocity equals the training graph, ODE solvers, inference weight dtypes, padding."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from pianoverse.env import layout
+from pianoverse.policies.common import euler_integrate, flow_matching_pair, masked_mse, obs_window
+from pianoverse.policies.flow_solvers import integrate, solver_times
+from pianoverse.policies.fmt import FMTConfig, FMTPolicy
+from pianoverse.policies.fmt.inference import CachedVelocity
+
+B, T, H, A = 3, 2, 4, layout.ACTION_DIM
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """One intra-op thread: on a shared 2-core machine more threads only thrash (restored afterwards)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def features() -> dict:
+    return {
+        "input_features": {
+            layout.AGENT_POS.lerobot_key: PolicyFeature(FeatureType.STATE, (layout.AGENT_POS.size,)),
+            layout.ENVIRONMENT_STATE.lerobot_key: PolicyFeature(
+                FeatureType.ENV, (layout.ENVIRONMENT_STATE.size,)
+            ),
+        },
+        "output_features": {"action": PolicyFeature(FeatureType.ACTION, (A,))},
+    }
+
+
+def batch(seed: int = 0) -> dict[str, torch.Tensor]:
+    """Three samples with 0, 2 and 3 padded chunk steps (padded actions hold the last real one, as LeRobot pads)."""
+    g = torch.Generator().manual_seed(seed)
+    pad = torch.tensor([[False] * 4, [False, False, True, True], [False, True, True, True]])
+    action = torch.rand(B, H, A, generator=g) * 2 - 1
+    last = (~pad).sum(1) - 1
+    action = torch.where(pad[..., None], action[torch.arange(B), last][:, None], action)
+    return {
+        layout.AGENT_POS.lerobot_key: torch.randn(B, T, layout.AGENT_POS.size, generator=g),
+        layout.ENVIRONMENT_STATE.lerobot_key: (
+            torch.rand(B, T, layout.ENVIRONMENT_STATE.size, generator=g) < 0.1
+        ).float(),
+        "action": action,
+        "action_is_pad": pad,
+    }
+
+
+def policy(**kw) -> FMTPolicy:
+    torch.manual_seed(0)
+    cfg = FMTConfig(device="cpu", dim=32, n_layers=2, n_heads=4, **{**features(), **kw})
+    return FMTPolicy(cfg).eval()
+
+
+def cond_of(p: FMTPolicy, b: dict) -> torch.Tensor:
+    return p.model.encode(*obs_window(b, p.config.n_obs_steps))
+
+
+@torch.no_grad()
+def test_cached_velocity_equals_training_graph():
+    p, b = policy(), batch()
+    cond = cond_of(p, b)
+    net = CachedVelocity(p.model.velocity)
+    times = solver_times("heun", 4)
+    net.prepare(cond, times)
+    x = torch.randn(B, H, A, generator=torch.Generator().manual_seed(3))
+    for t in times:
+        want = p.model(x, torch.full((B,), t), cond)
+        torch.testing.assert_close(net(x, t), want, rtol=1e-5, atol=1e-5)
+
+
+def test_cached_chunk_equals_uncached_for_fixed_noise():
+    """Eval mode (cached) against train mode (training graph per step; dropout 0 so it is deterministic)."""
+    p, b = policy(dropout=0.0), batch()
+    noise = torch.randn(B, H, A, generator=torch.Generator().manual_seed(4))
+    for solver in ("euler", "midpoint", "heun"):
+        cached = p.eval().predict_action_chunk(b, noise=noise, num_inference_steps=3, ode_solver=solver)
+        uncached = p.train().predict_action_chunk(b, noise=noise, num_inference_steps=3, ode_solver=solver)
+        torch.testing.assert_close(cached, uncached, rtol=1e-5, atol=1e-5)
+    # the Euler sampler is the paper's: same as the shared euler_integrate on the training graph
+    with torch.no_grad():
+        cond = cond_of(p, b)
+        ref = euler_integrate(lambda x, t: p.model(x, t, cond), noise, 3).clamp(-1, 1)
+    torch.testing.assert_close(p.eval().predict_action_chunk(b, noise=noise, num_inference_steps=3), ref)
+
+
+def test_training_prediction_is_the_inference_prediction_with_padding():
+    """Issue 12.4: padded chunk steps were masked out of self-attention in training but not at inference.
+
+    The per-sample loss from ``forward`` must equal the loss of the inference-time velocity at the same noised
+    chunk, for samples with 0, 2 and 3 padded steps (the padding mask made them differ).
+    """
+    p, b = policy(), batch()
+    assert b["action_is_pad"].any()
+    noise = torch.randn(B, H, A, generator=torch.Generator().manual_seed(5))
+    t = torch.tensor([0.2, 0.5, 0.8])
+    per_sample, _ = p.forward(b, reduction="none", noise=noise, time=t)
+    x_t, target = flow_matching_pair(b["action"], noise, t)
+    net = CachedVelocity(p.model.velocity)
+    with torch.no_grad():
+        net.prepare(cond_of(p, b), t.tolist())
+        pred = torch.stack([net(x_t[i : i + 1].expand(B, -1, -1), float(t[i]))[i] for i in range(B)])
+    torch.testing.assert_close(per_sample, masked_mse(pred, target, b["action_is_pad"]), rtol=1e-5, atol=1e-6)
+
+
+def test_solvers_order():
+    """dx/dt = t: midpoint and Heun are exact in one step, Euler is not; on dx/dt = x Heun's error falls 4x per
+    halving of the step (second order) and Euler's 2x."""
+    x0 = torch.zeros(1, 1, 1)
+    for solver in ("midpoint", "heun"):
+        torch.testing.assert_close(integrate(lambda x, t: torch.full_like(x, t), x0, 1, solver), x0 + 0.5)
+    torch.testing.assert_close(integrate(lambda x, t: torch.full_like(x, t), x0, 1, "euler"), x0)
+    one = torch.ones(1, 1, 1, dtype=torch.float64)
+    e = torch.e
+    for solver, ratio in (("euler", 2.0), ("heun", 4.0), ("midpoint", 4.0)):
+        err = [abs(float(integrate(lambda x, t: x, one, n, solver)) - e) for n in (8, 16)]
+        assert err[0] / err[1] == pytest.approx(ratio, rel=0.15), (solver, err)
+    assert solver_times("heun", 2) == [0.0, 0.5, 1.0] and solver_times("midpoint", 1) == [0.0, 0.5]
+    with pytest.raises(ValueError, match="ode_solver"):
+        integrate(lambda x, t: x, one, 2, "rk45")
+
+
+@pytest.mark.parametrize("dtype, max_rel, byte_ratio", [("bfloat16", 0.03, 0.5), ("int8", 0.1, 0.4)])
+def test_low_precision_weights_stay_close(dtype, max_rel, byte_ratio):
+    p, b = policy(), batch()
+    noise = torch.randn(B, H, A, generator=torch.Generator().manual_seed(6))
+    with torch.no_grad():
+        cond, x = cond_of(p, b), noise
+        full, low = CachedVelocity(p.model.velocity), CachedVelocity(p.model.velocity, dtype)
+        for net in (full, low):
+            net.prepare(cond, [0.3])
+        v32, vlow = full(x, 0.3), low(x, 0.3)
+    assert vlow.dtype == torch.float32
+    rel = float((vlow - v32).norm() / v32.norm())
+    assert 0 < rel < max_rel, rel  # lower precision, but the same function
+    layer_bytes = [sum(lin.n_bytes for layer in n.layers for lin in layer.linears()) for n in (full, low)]
+    assert layer_bytes[1] <= byte_ratio * layer_bytes[0]
+    # the config field picks it
+    chunk = policy(inference_dtype=dtype).predict_action_chunk(b, noise=noise)
+    assert chunk.shape == (B, H, A) and torch.isfinite(chunk).all()
+
+
+def test_cache_follows_weight_updates():
+    p, b = policy(dropout=0.0, clip_sample=False), batch()
+    noise = torch.randn(B, H, A)
+    before = p.predict_action_chunk(b, noise=noise)
+    assert p.inference_net() is p.inference_net()  # kept while the weights are unchanged
+    with torch.no_grad():
+        p.model.velocity.action_out.bias.add_(0.5)
+    after = p.predict_action_chunk(b, noise=noise)
+    assert not torch.allclose(before, after)
+    torch.testing.assert_close(after, p.train().predict_action_chunk(b, noise=noise), rtol=1e-5, atol=1e-5)
+
+
+def test_config_rejects_unknown_dtype_and_solver():
+    with pytest.raises(ValueError, match="inference_dtype"):
+        FMTConfig(device="cpu", inference_dtype="fp8")
+    with pytest.raises(ValueError, match="ode_solver"):
+        FMTConfig(device="cpu", ode_solver="rk45")
