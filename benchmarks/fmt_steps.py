@@ -9,7 +9,11 @@ measured on a real env observation in the same run, against the 50 ms budget of 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --policy DIR --songs SELECTOR --out runs/fmt_steps
 
 Resumable: a variant whose ``eval_info.json`` exists is read, not re-run. Prints a markdown table and writes
-``results.json``. The recipe that produced the numbers in the README is ``recipes/fmt_steps.yaml``.
+``results.json``. With ``--dataset`` it also measures, on fixed dataset windows and fixed noise, how far each
+variant's chunks are from a fine reference solve (Heun, 32 steps) and from the dataset's actions -- a sampler
+measure that does not need an expert that plays. ``recipes/fmt_steps.yaml`` holds the measured settings:
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --recipe recipes/fmt_steps.yaml
 """
 
 from __future__ import annotations
@@ -79,6 +83,38 @@ def control_step_ms(policy_dir: Path, obs: dict[str, Any], min_time_s: float = 1
     return 1000 * statistics.median(times)
 
 
+def offline_errors(policy_dir: Path, frames: dict[str, Any], noise: Any, reference: Any) -> dict[str, float]:
+    """RMS (normalised action units) of the sampled chunks to a fine reference solve and to the dataset's
+    actions, on fixed dataset windows and fixed noise: a sampler measure that does not need a good expert."""
+    from pianoverse.eval.policy import load_lerobot
+
+    adapter = load_lerobot(policy_dir)
+    batch = adapter.preprocessor(dict(frames))
+    chunk = adapter.policy.predict_action_chunk(batch, noise=noise)
+    real = (~frames["action_is_pad"]).float()[..., None]
+    rms = lambda a, b: float((((a - b) ** 2 * real).sum() / (real.sum() * a.shape[-1])).sqrt())  # noqa: E731
+    out = {"rms_to_dataset": rms(chunk, batch["action"])}
+    if reference is not None:
+        out["rms_to_reference"] = rms(chunk, reference)
+    return out
+
+
+def dataset_windows(root: Path, n: int, horizon: int, n_obs: int, cache: Path) -> dict[str, Any]:
+    """``n`` evenly spaced training windows (observation window + action chunk) of a LeRobot dataset."""
+    import numpy as np
+
+    from pianoverse.data.loader import WindowedFrames
+    from pianoverse.policies.common import ACTION_KEY, OBS_KEYS
+
+    deltas = {k: list(range(1 - n_obs, 1)) for k in OBS_KEYS} | {ACTION_KEY: list(range(horizon))}
+    frames = WindowedFrames(
+        root, delta_indices=deltas, keys=[*OBS_KEYS, ACTION_KEY], cache_dir=cache, return_task=False
+    )
+    rows = np.linspace(0, len(frames) - 1, min(n, len(frames))).astype(int)
+    batch = frames.get_batch(rows.tolist())
+    return {k: v for k, v in batch.items() if k in (*OBS_KEYS, ACTION_KEY, f"{ACTION_KEY}_is_pad")}
+
+
 def first_observation(task_group: str, task_id: str) -> dict[str, Any]:
     from pianoverse.eval.rollout import make_env
 
@@ -89,10 +125,41 @@ def first_observation(task_group: str, task_id: str) -> dict[str, Any]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", type=Path, required=True, help="FMT pretrained_model dir")
-    ap.add_argument("--songs", required=True, help="pianoverse eval song selector (same for every variant)")
-    ap.add_argument("--out", type=Path, required=True)
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument(
+        "--recipe", type=Path, help="YAML with any of the flags below as keys (flags override it)"
+    )
+    known, _ = pre.parse_known_args()
+    defaults: dict[str, Any] = {}
+    if known.recipe is not None:
+        from pianoverse.yamlfile import read_mapping
+
+        keys = (
+            "policy",
+            "songs",
+            "out",
+            "variants",
+            "episodes",
+            "seed",
+            "workers",
+            "max_steps",
+            "dataset",
+            "frames",
+        )
+        try:
+            defaults = read_mapping(known.recipe, "fmt_steps recipe", allowed=(*keys, "description"))
+        except ValueError as e:
+            pre.error(str(e))
+        defaults.pop("description", None)
+        for key in ("policy", "out", "dataset"):
+            if key in defaults:
+                defaults[key] = Path(defaults[key])
+        if "variants" in defaults:
+            defaults["variants"] = [parse_variant(str(v)) for v in defaults["variants"]]
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], parents=[pre])
+    ap.add_argument("--policy", type=Path, help="FMT pretrained_model dir")
+    ap.add_argument("--songs", help="pianoverse eval song selector (same for every variant)")
+    ap.add_argument("--out", type=Path)
     ap.add_argument(
         "--variants", nargs="+", type=parse_variant, default=[parse_variant(v) for v in DEFAULT_GRID]
     )
@@ -100,8 +167,16 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--max-steps", type=int, default=None)
-    ap.add_argument("--skip-eval", action="store_true", help="latency only")
+    ap.add_argument("--skip-eval", action="store_true", help="latency (and offline errors) only")
+    ap.add_argument("--dataset", type=Path, help="LeRobot dataset dir: also measure offline sampler errors")
+    ap.add_argument("--frames", type=int, default=512, help="dataset windows for the offline errors")
+    ap.set_defaults(**defaults)
     args = ap.parse_args()
+    missing = [k for k in ("policy", "songs", "out") if getattr(args, k) is None]
+    if missing:
+        ap.error(f"missing --{', --'.join(missing)} (flags or --recipe keys)")
+    if not (args.policy / "config.json").is_file():
+        ap.error(f"--policy {args.policy}: no config.json there (expected an FMT pretrained_model dir)")
 
     import torch
 
@@ -111,6 +186,21 @@ def main() -> None:
     songs = resolve_songs(args.songs)
     obs = first_observation(*songs[0])
     rows: list[dict[str, Any]] = []
+    frames = noise = reference = None
+    if args.dataset is not None:
+        cfg = json.loads((args.policy / "config.json").read_text())
+        frames = dataset_windows(
+            args.dataset, args.frames, cfg["horizon"], cfg["n_obs_steps"], args.out / "cache"
+        )
+        n = frames["action"].shape[0]
+        noise = torch.randn(
+            n, cfg["horizon"], frames["action"].shape[-1], generator=torch.Generator().manual_seed(0)
+        )
+        ref_dir = make_variant(args.policy, args.out / "reference-heun-32" / "policy", "heun", 32, "float32")
+        from pianoverse.eval.policy import load_lerobot
+
+        ref = load_lerobot(ref_dir)
+        reference = ref.policy.predict_action_chunk(ref.preprocessor(dict(frames)), noise=noise)
     for solver, steps, dtype in args.variants:
         name = f"{solver}-{steps}-{dtype}"
         vdir = make_variant(args.policy, args.out / name / "policy", solver, steps, dtype)
@@ -119,6 +209,8 @@ def main() -> None:
         from pianoverse.policies.flow_solvers import EVALS_PER_STEP
 
         row["evals"] = steps * EVALS_PER_STEP[solver]
+        if frames is not None:
+            row.update(offline_errors(vdir, frames, noise, reference))
         info_path = args.out / name / "eval" / "eval_info.json"
         if not args.skip_eval:
             if info_path.is_file():
@@ -160,7 +252,8 @@ def main() -> None:
         delta = "" if f1 is None or ref is None or ref.get("f1") is None else f"{f1 - ref['f1']:+.4f}"
         print(
             f"| {r['solver']} | {r['steps']} | {r['evals']} | {r['dtype']} | {r['ms']:.1f} | "
-            f"{r['ms'] / BUDGET_MS:.2f}x | {'' if f1 is None else f'{f1:.4f}'} | {delta} |"
+            f"{r['ms'] / BUDGET_MS:.2f}x | {'' if f1 is None else f'{f1:.4f}'} | {delta} | "
+            f"{r.get('rms_to_reference', float('nan')):.4f} | {r.get('rms_to_dataset', float('nan')):.4f} |"
         )
     (args.out / "results.json").write_text(json.dumps({"load_avg": load, "rows": rows}, indent=2))
 
