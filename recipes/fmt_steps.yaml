@@ -8,7 +8,7 @@ description: >-
 policy: runs/fmt_song1/checkpoints/last/pretrained_model
 dataset: runs/song1                # its training data: offline RMS to a 32-step Heun solve and to the labels
 songs: seg-2958ea084375            # in-distribution: the song the checkpoint was trained on
-episodes: 3
+episodes: 2
 seed: 0
 workers: 1
 frames: 512
@@ -20,7 +20,5 @@ variants:
   - euler:10
   - midpoint:1
   - heun:1
-  - midpoint:2
-  - heun:2
   - euler:10:bfloat16
   - euler:10:int8

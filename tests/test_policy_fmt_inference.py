@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
@@ -157,6 +159,17 @@ def test_cache_follows_weight_updates():
     after = p.predict_action_chunk(b, noise=noise)
     assert not torch.allclose(before, after)
     torch.testing.assert_close(after, p.train().predict_action_chunk(b, noise=noise), rtol=1e-5, atol=1e-5)
+    # an EMA-style .data swap to storage updated in place keeps pointers and versions: n_updates tells
+    p.eval()
+    p.ema = SimpleNamespace(n_updates=0)
+    net = p.inference_net()
+    bias = p.model.velocity.action_out.bias
+    shadow = bias.detach().clone()
+    bias.data, shadow.data = shadow.data, bias.data
+    bias.data, shadow.data = shadow.data, bias.data  # swapped out again: same storage as before
+    assert p.inference_net() is net
+    p.ema.n_updates = 1
+    assert p.inference_net() is not net
 
 
 def test_config_rejects_unknown_dtype_and_solver():

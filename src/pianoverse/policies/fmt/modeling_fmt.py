@@ -168,9 +168,16 @@ class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         return loss, {"fm_loss": float(reduce_loss(per_sample.detach(), pad, "mean"))}
 
     def inference_net(self) -> CachedVelocity:
-        """The velocity net with per-chunk caches in ``config.inference_dtype``, rebuilt when a weight changes."""
+        """The velocity net with per-chunk caches in ``config.inference_dtype``, rebuilt when a weight changes.
+
+        A weight changes its storage (``.to``, a swap of ``.data``) or its version counter (optimiser steps,
+        ``load_state_dict``). A ``.data`` swap to storage that was updated in place keeps both, so an ``ema``
+        attribute's ``n_updates`` (the shared EMA option) is part of the key as well.
+        """
+        ema_updates = getattr(getattr(self, "ema", None), "n_updates", None)
         key = (
             self.config.inference_dtype,
+            None if ema_updates is None else int(ema_updates),
             *((p.data_ptr(), p._version) for p in self.model.velocity.parameters()),
         )
         if self._inference is None or self._inference[0] != key:
