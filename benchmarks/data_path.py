@@ -36,8 +36,8 @@ from pianoverse.data.writer import (  # noqa: E402
     EpisodeWriter,
     ParquetOptions,
     rp1m_features,
-    synthetic_episode,
 )
+from pianoverse.testing import synthetic_episode  # noqa: E402
 
 FPS = 20
 EPISODE_FRAMES = 550  # RP1M episode length at 20 Hz

@@ -3,7 +3,7 @@
 One run:
 
 1. rolls out the piano env (seeded random actions; no specialist needed) for a few 550-step episodes with
-   :func:`pianoverse.data.build.run_episode` -- the build's own rollout code -- and times it (env included);
+   :func:`pianoverse.data.episodes.run_episode` -- the build's own rollout code -- and times it (env included);
 2. writes those episodes three ways and times each (env excluded): LeRobot's ``add_frame`` + ``save_episode``
    (baseline), :class:`~pianoverse.data.writer.EpisodeWriter` with LeRobot's parquet settings, and the build's
    default (``COMPACT_PARQUET``: zstd + byte-stream-split), and the build's frames/s with the env included;
@@ -35,8 +35,9 @@ os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
 import numpy as np  # noqa: E402
 
 from pianoverse.data import features as F  # noqa: E402
-from pianoverse.data.build import make_env, run_episode  # noqa: E402
+from pianoverse.data.episodes import run_episode  # noqa: E402
 from pianoverse.data.writer import COMPACT_PARQUET, LEROBOT_PARQUET, EpisodeWriter  # noqa: E402
+from pianoverse.env import make  # noqa: E402
 
 SONG = "robopianist/NocturneRousseau"  # 26 s after trimming x stretch 1.25 > 27.5 s: full 550-step episodes
 EPISODE_FRAMES = 550  # [RP1M-paper §4.3]
@@ -69,7 +70,7 @@ class SmoothPolicy:
 
 
 def rollouts(n: int, policy_factory) -> tuple[list[dict[str, np.ndarray]], float]:
-    env = make_env(SONG, {"stretch": 1.25, "max_episode_steps": EPISODE_FRAMES})
+    env = make(SONG, options={"stretch": 1.25, "max_episode_steps": EPISODE_FRAMES})
     t0 = time.perf_counter()
     eps = []
     for k in range(n):

@@ -18,9 +18,9 @@ from pianoverse.data.writer import (
     ParquetOptions,
     episode_stats,
     rp1m_features,
-    synthetic_episode,
     write_episodes,
 )
+from pianoverse.testing import synthetic_episode
 
 FPS = 20
 SIZE_MB = 0.05  # tiny files, so data/meta file rollover and chunk rollover (chunks_size=2) all happen

@@ -18,7 +18,7 @@ import typer
 import yaml
 from typer.testing import CliRunner
 
-from pianoverse.data import build as build_mod
+from pianoverse.data import episodes
 from pianoverse.data import features as F
 from pianoverse.data.build import FAIL_AFTER_ENV, BuildError, InjectedFailure, build
 from pianoverse.data.verify import verify
@@ -179,16 +179,17 @@ def test_killed_build_resumes_to_identical_data(built: Path, tmp_path: Path, mon
     rep = json.loads((out / "build_report.json").read_text())
     (skipped,) = rep["songs"]["skipped"]
     assert skipped["song"] == "robopianist/DMajorScaleOneHand" and "no specialist" in skipped["reason"]
-    assert build_mod._new_shards == 4 - 3  # the rerun wrote only the missing episode
+    assert episodes.new_shard_count() == 4 - 3  # the rerun wrote only the missing episode
 
 
 def test_specialists_from_the_hub(built: Path, tmp_path: Path) -> None:
     """specialists.hub: one folder per song in a model repo, fetched into the work dir and loaded."""
+    from fixtures.hub import local_hub, use_endpoint
     from huggingface_hub import HfApi
 
-    from pianoverse.data.build import get_expert, song_dirname
+    from pianoverse.data.episodes import song_dirname
+    from pianoverse.data.experts import get_expert
     from pianoverse.data.spec import load_card
-    from pianoverse.hub import local_hub, use_endpoint
 
     trained = built.parent / "out.work" / "specialists"
     card = _card(tmp_path / "card", _spec({"hub": "org/specialists", "revision": "v1"}))

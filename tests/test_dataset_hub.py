@@ -1,6 +1,6 @@
 """push / pull of a built dataset against the local Hub server; LeRobot and datasets load it by repo id.
 
-In-process: ``pianoverse.hub.use_endpoint`` repoints huggingface_hub's and datasets' import-time constants.
+In-process: ``fixtures.hub.use_endpoint`` repoints huggingface_hub's and datasets' import-time constants.
 """
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ import shutil
 from pathlib import Path
 
 import pytest
+from fixtures.hub import local_hub, use_endpoint
 
 from pianoverse.data import features as F
-from pianoverse.data.build import synthetic_dataset
 from pianoverse.data.hub import HubError, pull, push
 from pianoverse.data.verify import verify
-from pianoverse.hub import local_hub, use_endpoint
+from pianoverse.testing import synthetic_dataset
 
 CARD = Path(__file__).resolve().parents[1] / "dataset_cards" / "rp1m-plus-plus-tiny"
 REPO = "pianoverse/rp1m-plus-plus-tiny"

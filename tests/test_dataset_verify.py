@@ -20,8 +20,8 @@ from typer.testing import CliRunner
 
 from pianoverse.cli.dataset import register
 from pianoverse.data import features as F
-from pianoverse.data.build import synthetic_dataset
 from pianoverse.data.verify import verify, write_checksums
+from pianoverse.testing import synthetic_dataset
 
 CARD = Path(__file__).resolve().parents[1] / "dataset_cards" / "rp1m-plus-plus-tiny"
 SONGS = ["robopianist/CMajorScaleOneHand", "robopianist/TwinkleTwinkleLittleStar"]

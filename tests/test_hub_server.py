@@ -6,8 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
-
-from pianoverse.hub import local_hub, use_endpoint
+from fixtures.hub import local_hub, use_endpoint
 
 
 @pytest.fixture(scope="module")

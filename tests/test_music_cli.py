@@ -68,7 +68,7 @@ def test_unknown_id_is_one_clear_line(runner, tmp_path):
     res = runner.invoke(
         app, ["songs", "export", "seg-000000000000", "--out", str(tmp_path / "x.mid"), "--no-build"]
     )
-    assert res.exit_code == 1
+    assert res.exit_code == 2  # bad input
     assert "unknown segment id 'seg-000000000000'" in res.stderr and "pianoverse songs list" in res.stderr
     assert "Traceback" not in res.output
 

@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 import torch
 import typer
+from fixtures.hub import local_hub, use_endpoint
 from lerobot.configs.types import FeatureType, PolicyFeature
 from typer.testing import CliRunner
 
 import pianoverse
 from pianoverse.env import layout
-from pianoverse.hub import local_hub, use_endpoint
 from pianoverse.policies.checkpoint import PolicyLoadError
 from pianoverse.policies.fmt import FMTConfig, FMTPolicy, make_fmt_pre_post_processors
 

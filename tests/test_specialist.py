@@ -230,7 +230,7 @@ def test_cli_train_many_rejects_a_bad_backend(tmp_path):
 
 
 def test_hub_push_pull_round_trip(tmp_path):
-    from pianoverse.hub import local_hub, use_endpoint
+    from fixtures.hub import local_hub, use_endpoint
 
     train(_tiny(steps=EP), tmp_path / "run", progress=False)
     runner = CliRunner()

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from pianoverse.policies.synthetic import make_dataset
+from pianoverse.testing import policy_dataset
 
 LEROBOT_TRAIN = str(Path(sys.executable).parent / "lerobot-train")
 SMALL_FMT = ["--policy.dim=32", "--policy.n_layers=1", "--policy.n_heads=4"]
@@ -24,7 +24,7 @@ SMALL_FMT = ["--policy.dim=32", "--policy.n_layers=1", "--policy.n_heads=4"]
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("data") / "tiny"
-    make_dataset(root, repo_id="local/tiny", episodes=3, frames=40)
+    policy_dataset(root, repo_id="local/tiny", episodes=3, frames=40)
     return root
 
 

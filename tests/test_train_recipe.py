@@ -14,7 +14,7 @@ import yaml
 from typer.testing import CliRunner
 
 import pianoverse
-from pianoverse.policies.synthetic import make_dataset
+from pianoverse.testing import policy_dataset
 from pianoverse.training import RecipeError, build_args, load_recipe
 
 REPO = Path(pianoverse.__file__).resolve().parents[2]
@@ -41,7 +41,7 @@ def _app() -> typer.Typer:
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("data") / "tiny"
-    make_dataset(root, repo_id="local/tiny", episodes=2, frames=30)
+    policy_dataset(root, repo_id="local/tiny", episodes=2, frames=30)
     return root
 
 

@@ -7,6 +7,8 @@ from typing import Annotated
 
 import typer
 
+from pianoverse.cli.common import FAILED, USAGE, fail
+
 dataset_app = typer.Typer(
     help="RP1M / RP1M++ LeRobot v3.0 datasets: build from dataset_cards/, verify, push, pull.",
     no_args_is_help=True,
@@ -15,11 +17,6 @@ dataset_app = typer.Typer(
 
 def register(app: typer.Typer) -> None:
     app.add_typer(dataset_app, name="dataset")
-
-
-def _fail(msg: str) -> None:
-    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
-    raise typer.Exit(1)
 
 
 @dataset_app.command("build")
@@ -58,8 +55,10 @@ def build_cmd(
             progress=not quiet,
             clean_work=clean_work,
         )
-    except (SpecError, BuildError, FileNotFoundError) as e:
-        _fail(str(e))
+    except SpecError as e:
+        fail(str(e), USAGE)
+    except (BuildError, FileNotFoundError) as e:
+        fail(str(e))
     rep = res.report
     if res.already_built:
         typer.echo(f"{res.out} is already built from this spec; nothing to do")
@@ -81,7 +80,7 @@ def verify_cmd(root: Annotated[Path, typer.Argument(help="A built dataset folder
     if problems:
         for p in problems:
             typer.secho(p if p.startswith(str(root)) else f"{root}/{p}", fg=typer.colors.RED, err=True)
-        raise typer.Exit(1)
+        raise typer.Exit(FAILED)
     typer.echo(f"{root}: ok")
 
 
@@ -98,7 +97,7 @@ def push_cmd(
     try:
         res = push(root, repo_id, private=private, branch=branch)
     except HubError as e:
-        _fail(str(e))
+        fail(str(e))
     typer.echo(f"pushed {root} -> {res['repo_id']} @ {res['commit'][:12]}, tags {', '.join(res['tags'])}")
 
 
@@ -116,5 +115,5 @@ def pull_cmd(
     try:
         path = pull(repo_id, out, revision=revision)
     except HubError as e:
-        _fail(str(e))
+        fail(str(e))
     typer.echo(f"pulled {repo_id}@{revision or 'v3.0'} -> {path}")

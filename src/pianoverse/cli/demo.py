@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from pianoverse.cli.common import fail
+
 
 def register(app: typer.Typer) -> None:
     @app.command("demo")
@@ -21,5 +23,4 @@ def register(app: typer.Typer) -> None:
         try:
             run_demo(recipe, out)
         except DemoError as e:
-            typer.secho(f"error: {e}", fg=typer.colors.RED, err=True)
-            raise typer.Exit(1) from None
+            fail(str(e))

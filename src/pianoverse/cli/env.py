@@ -7,6 +7,8 @@ from typing import Annotated
 
 import typer
 
+from pianoverse.cli.common import USAGE, fail
+
 env_app = typer.Typer(
     help="The piano env: rollouts with video / audio, the observation layout.", no_args_is_help=True
 )
@@ -17,14 +19,14 @@ def register(app: typer.Typer) -> None:
 
 
 def _make_env(song: str, steps: int | None, render: bool):
-    from pianoverse.env.gym_env import PianoEnv
+    """The bare :class:`~pianoverse.env.gym_env.PianoEnv` (its attributes describe the task)."""
+    from pianoverse.env import make
 
-    overrides = {"max_episode_steps": steps} if steps else {}
+    options = {"max_episode_steps": steps} if steps else {}
     try:
-        return PianoEnv(task=song, render_mode="rgb_array" if render else None, **overrides)
+        return make(song, options=options, render_mode="rgb_array" if render else None).unwrapped
     except ValueError as err:
-        typer.secho(f"error: {err}", fg=typer.colors.RED, err=True)
-        raise typer.Exit(2) from None
+        fail(str(err), USAGE)
 
 
 @env_app.command()
@@ -52,10 +54,7 @@ def rollout(
     from pianoverse.env.rollout import run_episode, simple_policy
 
     if policy not in ("random", "zero"):
-        typer.secho(
-            f"error: --policy must be 'random' or 'zero', got {policy!r}", fg=typer.colors.RED, err=True
-        )
-        raise typer.Exit(2)
+        fail(f"--policy must be 'random' or 'zero', got {policy!r}", USAGE)
     env = _make_env(song, steps, video)
     act = simple_policy(policy, env.action_space.shape[0], seed)
     with Progress(transient=True) as bar:

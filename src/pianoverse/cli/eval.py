@@ -7,12 +7,9 @@ from typing import Annotated
 
 import typer
 
+from pianoverse.cli.common import USAGE, fail
+
 POLICY_HELP = "Checkpoint dir / Hub repo (LeRobot fmt, fm_unet, ...), a specialist dir, or 'zero' / 'random'."
-
-
-def _fail(msg: str) -> None:
-    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
-    raise typer.Exit(2)
 
 
 Opt = typer.Option
@@ -72,7 +69,7 @@ def eval_command(
         cfg.check()
         info = cfg.run(report=report)
     except (ValueError, FileNotFoundError, TypeError, RuntimeError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     from rich.table import Table
 
     from pianoverse.eval.report import summary_table
@@ -112,7 +109,7 @@ def compare_command(
             cfg.dataset["root"] = str(dataset_root)
         result = run_compare(cfg)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     typer.echo(result.markdown)
     typer.echo(
         f"wrote {result.files['md']}, {result.files['csv']}, {result.files['json']}, {result.files['png']}"

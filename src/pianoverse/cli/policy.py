@@ -7,16 +7,13 @@ from pathlib import Path
 
 import typer
 
+from pianoverse.cli.common import USAGE, fail
+
 PRESETS_DIR = Path(__file__).resolve().parents[3] / "policies" / "presets"
 
 policy_app = typer.Typer(
     help="Policies (fmt, fm_unet, ddim_unet): Hub push/download, presets.", no_args_is_help=True
 )
-
-
-def _fail(message: str) -> None:
-    typer.secho(f"error: {message}", fg="red", err=True)
-    raise typer.Exit(2)
 
 
 @policy_app.command("push")
@@ -38,7 +35,7 @@ def push(
     try:
         commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private)
     except (PolicyLoadError, FileNotFoundError, HfHubHTTPError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     typer.echo(
         f"pushed {folder} to {repo_id}@{revision or 'main'} (commit {commit}{', tag ' + tag if tag else ''})"
     )
@@ -51,15 +48,17 @@ def download(
     out: Path | None = typer.Option(None, "--out", help="Folder to write to (default: the Hub cache)."),
 ) -> None:
     """Fetch a pretrained policy: config, safetensors weights, processors and model card."""
-    from huggingface_hub.errors import HfHubHTTPError
+    from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
 
     from pianoverse.policies.checkpoint import PolicyLoadError
     from pianoverse.policies.hub import download_policy
 
     try:
         path = download_policy(repo_id, revision=revision, out=out)
+    except LocalEntryNotFoundError:
+        fail(f"{repo_id}: the Hub is not reachable and the policy is not in the local cache")
     except (PolicyLoadError, HfHubHTTPError) as e:
-        _fail(str(e))
+        fail(str(e))
     typer.echo(str(path))
 
 
@@ -67,7 +66,7 @@ def download(
 def presets() -> None:
     """List the policy presets (policies/presets/*.json) that recipes refer to."""
     if not PRESETS_DIR.is_dir():
-        _fail(f"{PRESETS_DIR}: presets folder not found (a source checkout is needed)")
+        fail(f"{PRESETS_DIR}: presets folder not found (a source checkout is needed)", USAGE)
     for p in sorted(PRESETS_DIR.glob("*.json")):
         data = json.loads(p.read_text())
         typer.echo(f"{p.stem:18s} {data.get('type', '?'):10s} {data.get('_comment', '')}")

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import typer
 
+from pianoverse.cli.common import FAILED, USAGE, fail
+
 songs_app = typer.Typer(help="Songs: MIDI files and the music21 corpus cut into segments with stable ids.",
                         no_args_is_help=True)  # fmt: skip
 
@@ -46,8 +48,7 @@ def _find(seg_id: str, user_dir: Path | None, no_build: bool = False):
     try:
         return load_segment(seg_id, build=not no_build)
     except UnknownSegmentError as e:
-        _err(f"error: {e}")
-        raise typer.Exit(1) from None
+        fail(str(e), USAGE)
 
 
 @songs_app.command("list")
@@ -65,8 +66,7 @@ def list_cmd(
 ) -> None:
     """List segments (builds the music21 catalogue on first use unless --source robopianist/user)."""
     if split not in (None, "in", "ood"):
-        _err(f"error: --split must be 'in' or 'ood', not {split!r}")
-        raise typer.Exit(2)
+        fail(f"--split must be 'in' or 'ood', not {split!r}", USAGE)
     base = source if source in ("robopianist", "music21", "user") else None
     cat = _catalogue(base, user_dir)
     segs = cat.segments
@@ -77,8 +77,7 @@ def list_cmd(
             keep = {s.id for s in cat.select(subset)}
             segs = [s for s in segs if s.id in keep]
     except (KeyError, ValueError) as e:
-        _err(f"error: {e.args[0] if e.args else e}")
-        raise typer.Exit(2) from None
+        fail(str(e.args[0] if e.args else e), USAGE)
     if split:
         segs = [s for s in segs if s.split == split]
     if limit:
@@ -155,10 +154,9 @@ def import_cmd(
     n_seg = sum(r.n_segments for r in ok)
     typer.echo(f"imported {len(ok)} file(s), {n_seg} segment(s) into {uc.dir}; rejected {len(bad)}")
     if not results:
-        _err("error: no MIDI files found in the given paths")
-        raise typer.Exit(1)
+        fail("no MIDI files found in the given paths")
     if bad:
-        raise typer.Exit(1)
+        raise typer.Exit(FAILED)
 
 
 @songs_app.command("build")

@@ -12,6 +12,8 @@ from typing import Annotated, Any
 
 import typer
 
+from pianoverse.cli.common import FAILED, USAGE, fail
+
 specialist_app = typer.Typer(
     name="specialist",
     help="Per-song DroQ specialists (RP1M recipe): train, train-many, eval, push, pull.",
@@ -20,11 +22,6 @@ specialist_app = typer.Typer(
 
 # Huge, resume-only files stay local unless asked for.
 CHECKPOINT_PATTERNS = ["checkpoints/*", "checkpoints/**"]
-
-
-def _fail(msg: str) -> None:
-    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
-    raise typer.Exit(2)
 
 
 def _config(recipe: Path | None, **overrides: Any):
@@ -37,7 +34,7 @@ def _config(recipe: Path | None, **overrides: Any):
         base.update({k: v for k, v in overrides.items() if v is not None})
         return config_from_dict(base, "command-line flags")
     except ConfigError as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
 
 
 def resolve_songs(selector: str) -> list[str]:
@@ -45,7 +42,7 @@ def resolve_songs(selector: str) -> list[str]:
     ``pianoverse.music.catalog().select`` (split names, sources, segment ids); plain ids if music is missing."""
     tokens = [s.strip() for s in selector.split(",") if s.strip()]
     if not tokens:
-        _fail("--songs is empty; give a split name, a source or comma-separated song ids")
+        fail("--songs is empty; give a split name, a source or comma-separated song ids", USAGE)
     if all(t.startswith("robopianist/") or t.lower().endswith((".mid", ".midi")) for t in tokens):
         return tokens
     try:
@@ -55,9 +52,9 @@ def resolve_songs(selector: str) -> list[str]:
     try:
         picked = catalog().select(selector)
     except (LookupError, ValueError) as e:
-        _fail(f"--songs {selector!r}: {e}")
+        fail(f"--songs {selector!r}: {e}", USAGE)
     if not picked:
-        _fail(f"--songs {selector!r} selects no songs")
+        fail(f"--songs {selector!r} selects no songs", USAGE)
     return [getattr(s, "id", s) for s in picked]
 
 
@@ -95,11 +92,11 @@ def train_command(
 
     cfg = _config(recipe, song=song, steps=steps, seed=seed, max_wall_time_s=max_wall_time)
     if not cfg.song and cfg.env_id.startswith("pianoverse/"):
-        _fail("no song: pass --song or set 'song' in the recipe")
+        fail("no song: pass --song or set 'song' in the recipe", USAGE)
     try:
         res = train(cfg, out, resume=resume)
     except (ConfigError, FileExistsError, ValueError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     Console().print_json(json.dumps(res.metrics))
 
 
@@ -127,7 +124,7 @@ def eval_command(
     try:
         sp = load_specialist(path)
     except (FileNotFoundError, ConfigError, ValueError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     cfg = dataclasses.replace(sp.config, song=song) if song else sp.config
     env = make_env(cfg)
     rng = np.random.default_rng(seed)
@@ -169,7 +166,7 @@ def train_many_command(
             ids, cfg, out, workers=workers, backend=backend, retries=retries, address=address
         )
     except (ConfigError, TaskError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     table = Table(title=f"{out / 'manifest.json'}")
     for col in ("song", "status", "attempts", "f1", "error"):
         table.add_column(col)
@@ -183,7 +180,7 @@ def train_many_command(
         failed += e["status"] != "done"
     Console().print(table)
     if failed:
-        raise typer.Exit(1)
+        raise typer.Exit(FAILED)
 
 
 @specialist_app.command("push")
@@ -203,7 +200,7 @@ def push_command(
     try:
         load_specialist(path)  # refuse to push something that does not load
     except (FileNotFoundError, ValueError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     api = HfApi()
     api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
     info = api.upload_folder(
@@ -224,15 +221,21 @@ def pull_command(
 ) -> None:
     """Download a specialist from the Hub and check that it loads."""
     from huggingface_hub import snapshot_download
+    from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
 
     from pianoverse.rl.specialist import load_specialist
 
-    snapshot_download(repo_id, repo_type="model", revision=revision, local_dir=str(out),
-                      ignore_patterns=CHECKPOINT_PATTERNS)  # fmt: skip
+    try:
+        snapshot_download(repo_id, repo_type="model", revision=revision, local_dir=str(out),
+                          ignore_patterns=CHECKPOINT_PATTERNS)  # fmt: skip
+    except LocalEntryNotFoundError:
+        fail(f"{repo_id}: the Hub is not reachable and the specialist is not in the local cache")
+    except HfHubHTTPError as e:
+        fail(f"{repo_id}: {str(e).splitlines()[0]}")
     try:
         sp = load_specialist(out)
     except (FileNotFoundError, ValueError) as e:
-        _fail(f"pulled {repo_id} but it does not load: {e}")
+        fail(f"pulled {repo_id} but it does not load: {e}")
     typer.echo(
         f"pulled {repo_id} -> {out} (song {sp.config.song!r}, obs {sp.obs_dim}, action {sp.action_dim})"
     )

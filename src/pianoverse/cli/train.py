@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from pianoverse.cli.common import USAGE, fail
+
 
 def register(app: typer.Typer) -> None:
     @app.command("train", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
@@ -26,6 +28,5 @@ def register(app: typer.Typer) -> None:
                 return
             out = run(recipe, ctx.args, resume)
         except RecipeError as e:
-            typer.secho(f"error: {e}", fg="red", err=True)
-            raise typer.Exit(2) from None
+            fail(str(e), USAGE)
         typer.echo(f"checkpoints in {out / 'checkpoints'}")

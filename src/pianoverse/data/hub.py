@@ -113,8 +113,6 @@ def pull(
     token: str | None = None,
 ) -> Path:
     """Download ``repo_id`` at ``revision`` (default: the ``v3.0`` tag), verify it, move it to ``out`` atomically."""
-    from huggingface_hub import snapshot_download
-
     from pianoverse.data.verify import verify
 
     out = Path(out).resolve()
@@ -124,14 +122,7 @@ def pull(
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.parent.mkdir(parents=True, exist_ok=True)
     try:
-        snapshot_download(
-            repo_id,
-            repo_type="dataset",
-            revision=revision or CODEBASE_TAG,
-            local_dir=str(tmp),
-            endpoint=endpoint,
-            token=token,
-        )
+        _download(repo_id, revision or CODEBASE_TAG, tmp, endpoint, token)
         shutil.rmtree(tmp / ".cache", ignore_errors=True)
         problems = verify(tmp)
         if problems:
@@ -144,3 +135,36 @@ def pull(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def _download(repo_id: str, revision: str, local_dir: Path, endpoint: str | None, token: str | None) -> None:
+    """``snapshot_download``; a missing repo / revision or no network is a :class:`HubError` saying which."""
+    from huggingface_hub import constants, snapshot_download
+    from huggingface_hub.errors import (
+        HfHubHTTPError,
+        LocalEntryNotFoundError,
+        RepositoryNotFoundError,
+        RevisionNotFoundError,
+    )
+
+    where = f"dataset {repo_id}@{revision}"
+    try:
+        snapshot_download(
+            repo_id,
+            repo_type="dataset",
+            revision=revision,
+            local_dir=str(local_dir),
+            endpoint=endpoint,
+            token=token,
+        )
+    except RepositoryNotFoundError:
+        raise HubError(f"{where}: no such dataset repo on the Hub (or it is private: log in first)") from None
+    except RevisionNotFoundError:
+        raise HubError(f"{where}: the repo has no revision {revision!r} (a tag, branch or commit)") from None
+    except LocalEntryNotFoundError:
+        offline = " (HF_HUB_OFFLINE is set)" if constants.HF_HUB_OFFLINE else ""
+        raise HubError(
+            f"{where}: cannot download it: the Hub is not reachable{offline} and it is not in the local cache"
+        ) from None
+    except HfHubHTTPError as e:
+        raise HubError(f"{where}: the Hub answered {str(e).splitlines()[0]}") from None

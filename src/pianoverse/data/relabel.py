@@ -1,4 +1,4 @@
-"""RP1M++ relabelling: DAgger with a freshly initialised BC student per song (OmniPianist, shared notes anchors.md §3).
+"""RP1M++ relabelling: DAgger with a freshly initialised BC student per song (OmniPianist; docs/references.md).
 
 Per song, round ``r = 0, 1, ...``: the current student rolls out (``episodes_per_round`` episodes, its own
 actions executed), the song's specialist labels every visited state with its mean action, and those episodes
@@ -23,8 +23,9 @@ from torch import nn
 
 from pianoverse.atomic import atomic_write_bytes
 from pianoverse.data import features as F
-from pianoverse.data.build import (
+from pianoverse.data.episodes import (
     Expert,
+    ShardMeta,
     derive_seed,
     load_shard,
     run_episode,
@@ -162,20 +163,20 @@ def relabel_song(
         for k in range(rl.episodes_per_round):
             path = sdir / "relabel" / f"r{r:02d}" / f"ep-{k:05d}.npz"
             if path.is_file():
-                m = load_shard(path)[1]["metrics"]
+                m = load_shard(path)[1].metrics
             else:
                 seed = derive_seed(*base, r, k)
                 arrays, m = run_episode(env, _policy(student), seed, 0.0, label=expert.label)
-                meta = {
-                    "song_id": song,
-                    "specialist_id": expert.specialist_id,
-                    "label_source": "relabel",
-                    "relabel_round": r,
-                    "rollout_index": k,
-                    "rollout_seed": seed,
-                    "action_noise": 0.0,
-                    "metrics": m,
-                }
+                meta = ShardMeta(
+                    song_id=song,
+                    specialist_id=expert.specialist_id,
+                    label_source="relabel",
+                    relabel_round=r,
+                    rollout_index=k,
+                    rollout_seed=seed,
+                    action_noise=0.0,
+                    metrics=m,
+                )
                 save_shard(path, arrays, meta)
             returns.append(m["return"])
             f1s.append(m.get("f1", float("nan")))

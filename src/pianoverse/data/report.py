@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.atomic import atomic_write_bytes, atomic_write_json
 from pianoverse.data import features as F
+from pianoverse.data.verify import column_array
 
 PCA_AXES = 10
 GRID_AXES, GRID_BINS = 3, 10
@@ -78,13 +80,11 @@ def _load_states(root: Path) -> tuple[np.ndarray, np.ndarray]:
     """(observation.state (N, 76), episode_index (N,)) of the whole dataset."""
     import pyarrow.parquet as pq
 
-    from pianoverse.data.verify import _column_array
-
     states, eps = [], []
     for p in sorted((root / "data").rglob("*.parquet")):
         t = pq.read_table(p, columns=[F.STATE, "episode_index"])
-        states.append(_column_array(t, F.STATE))
-        eps.append(_column_array(t, "episode_index"))
+        states.append(column_array(t, F.STATE))
+        eps.append(column_array(t, "episode_index"))
     return np.concatenate(states), np.concatenate(eps)
 
 
@@ -242,10 +242,7 @@ def render_report_md(rep: dict[str, Any]) -> str:
 
 
 def write_report(root: Path, rep: dict[str, Any]) -> None:
-    from pianoverse.atomic import atomic_write_bytes
-    from pianoverse.data.build import atomic_json
-
-    atomic_json(root / "build_report.json", rep)
+    atomic_write_json(root / "build_report.json", rep, sort_keys=True)
     atomic_write_bytes(root / "build_report.md", render_report_md(rep).encode())
 
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.atomic import atomic_write_json
 from pianoverse.data import features as F
 
 _SKIP_CHECKSUM = {F.CHECKSUMS_FILE}
@@ -44,8 +45,6 @@ def _tracked_files(root: Path) -> list[str]:
 
 def write_checksums(root: Path) -> dict[str, Any]:
     """meta/pianoverse_checksums.json: sha256 and size of every file under data/ and meta/ (itself excluded)."""
-    from pianoverse.data.build import atomic_json
-
     manifest = {
         "algorithm": "sha256",
         "files": {
@@ -53,7 +52,7 @@ def write_checksums(root: Path) -> dict[str, Any]:
             for rel in _tracked_files(root)
         },
     }
-    atomic_json(root / F.CHECKSUMS_FILE, manifest)
+    atomic_write_json(root / F.CHECKSUMS_FILE, manifest, sort_keys=True)
     return manifest
 
 
@@ -137,7 +136,8 @@ class _Stats:
         self.n += len(x)
 
 
-def _column_array(table: Any, name: str) -> np.ndarray:
+def column_array(table: Any, name: str) -> np.ndarray:
+    """A parquet column as a numpy array; fixed-size list columns become (rows, size)."""
     import pyarrow as pa
 
     col = table.column(name).combine_chunks()
@@ -170,15 +170,15 @@ def _check_data(
                 f"{rel}: columns differ from meta/info.json (missing {sorted(expected_cols - cols)}, extra {sorted(cols - expected_cols)})"
             )
             continue
-        ep = _column_array(table, "episode_index").astype(np.int64)
-        idx = _column_array(table, "index").astype(np.int64)
+        ep = column_array(table, "episode_index").astype(np.int64)
+        idx = column_array(table, "index").astype(np.int64)
         for e in np.unique(ep):
             sel = idx[ep == e]
             rec = per_ep.setdefault(int(e), [0, int(sel.min()), int(sel.max())])
             rec[0] += len(sel)
             rec[1], rec[2] = min(rec[1], int(sel.min())), max(rec[2], int(sel.max()))
         for key, st in stats.items():
-            st.add(_column_array(table, key))
+            st.add(column_array(table, key))
     return per_ep, stats
 
 

@@ -1,26 +1,20 @@
 """The piano env: robopianist's two-Shadow-hand task with RP1M's observation, action, OT fingering and reward.
 
-Importing this package registers the gymnasium id ``pianoverse/Piano-v0``::
+``import pianoverse`` registers the gymnasium id ``pianoverse/Piano-v0``; :func:`make` is the one factory::
 
-    import gymnasium as gym
-    import pianoverse.env  # noqa: F401
+    import pianoverse.env
 
-    env = gym.make("pianoverse/Piano-v0", task="robopianist/CMajorScaleTwoHands")
+    env = pianoverse.env.make("robopianist/CMajorScaleTwoHands", options={"stretch": 1.0})
+    # the same env as: gymnasium.make("pianoverse/Piano-v0", task=..., options={...})
 
 Heavy modules (mujoco, dm_control, robopianist) load only when an env is built.
 """
 
 from __future__ import annotations
 
-import gymnasium as gym
-
+from pianoverse.env.factory import ENV_ID, make, register
 from pianoverse.env.options import EnvOptions
 
-ENV_ID = "pianoverse/Piano-v0"
+register()
 
-if ENV_ID not in gym.registry:
-    # No TimeLimit here: the env ends at the song's end and truncates itself at options.max_episode_steps, so
-    # ``info["is_success"]`` is always set on the real last step. Pass max_episode_steps to gym.make to add one.
-    gym.register(id=ENV_ID, entry_point="pianoverse.env.gym_env:PianoEnv", disable_env_checker=True)
-
-__all__ = ["ENV_ID", "EnvOptions"]
+__all__ = ["ENV_ID", "EnvOptions", "make", "register"]

@@ -19,7 +19,6 @@ from pianoverse.env.layout import CONTROL_HZ, N_KEYS
 from pianoverse.eval.aggregate import EpisodeResult
 from pianoverse.eval.policy import PolicyAdapter, PolicySpec, load_policy
 
-ENV_ID = "pianoverse/Piano-v0"
 ROLLOUT_DIR = "rollouts"
 MEDIA_DIR = "media"
 
@@ -76,16 +75,14 @@ class EpisodeTrace:
 def make_env(
     task: str, env_options: dict[str, Any] | None = None, max_steps: int | None = None, render: bool = False
 ):
-    """``gym.make('pianoverse/Piano-v0', task=...)``; ``max_steps`` caps the episode through the env's own option,
-    so the last step still carries ``is_success`` and ``episode_metrics``."""
-    import gymnasium as gym
-
-    import pianoverse.env  # noqa: F401  (registers pianoverse/Piano-v0)
+    """:func:`pianoverse.env.make`; ``max_steps`` caps the episode through the env's own option, so the last step
+    still carries ``is_success`` and ``episode_metrics``."""
+    from pianoverse.env import make
 
     options = dict(env_options or {})
     if max_steps is not None:
         options["max_episode_steps"] = int(max_steps)
-    return gym.make(ENV_ID, task=task, options=options, render_mode="rgb_array" if render else None)
+    return make(task, options=options, render_mode="rgb_array" if render else None)
 
 
 def run_episode(env: Any, policy: PolicyAdapter, seed: int, render: bool = False) -> EpisodeTrace:

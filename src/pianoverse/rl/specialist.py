@@ -34,11 +34,11 @@ import numpy as np
 import torch
 
 from pianoverse.atomic import atomic_write_json, atomic_write_text
+from pianoverse.env.factory import ENV_ID
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.replay import ReplayBuffer
 from pianoverse.yamlfile import read_mapping
 
-PIANO_ENV_ID = "pianoverse/Piano-v0"
 OBS_KEYS = ("agent_pos", "environment_state")  # flat obs = concat in this order (env/layout.py)
 RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
 EVAL_INTERVAL = 10_000  # [RP-paper Table 3: eval every 10k steps, 1 episode, mean action]
@@ -55,7 +55,7 @@ class SpecialistConfig:
     """Everything one specialist run needs; a recipe YAML, config.json and CLI flags set these fields."""
 
     song: str = ""  # segment id, "robopianist/<Piece>" or a .mid path; "" for envs without a task
-    env_id: str = PIANO_ENV_ID
+    env_id: str = ENV_ID
     env: dict[str, Any] = field(
         default_factory=dict
     )  # keyword arguments of gymnasium.make (EnvOptions fields)
@@ -129,11 +129,14 @@ def load_recipe(path: str | Path, **overrides: Any) -> SpecialistConfig:
 
 
 def make_env(cfg: SpecialistConfig):
-    """gymnasium.make(env_id, task=song, **env) — importing pianoverse.env registers the piano env."""
+    """The piano env through :func:`pianoverse.env.make` (``cfg.env`` = its options); any other gymnasium id
+    through ``gymnasium.make(env_id, **env)`` (tests use small classic-control envs)."""
     import gymnasium as gym
 
-    if cfg.env_id.startswith("pianoverse/"):
-        import pianoverse.env  # noqa: F401  (registers pianoverse/Piano-v0)
+    from pianoverse.env import ENV_ID, make
+
+    if cfg.env_id == ENV_ID:
+        return make(cfg.song, options=cfg.env, render_mode="rgb_array")
     kwargs = dict(cfg.env)
     if cfg.song:
         kwargs["task"] = cfg.song
