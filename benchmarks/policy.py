@@ -21,7 +21,7 @@ import torch
 
 REPO = Path(__file__).resolve().parents[1]
 PRESETS = REPO / "policies" / "presets"
-BUDGET_MS = 50.0  # 20 Hz control (control timestep 0.05 s) [RP1M-paper App. B; anchors.md §5]
+BUDGET_MS = 50.0  # 20 Hz control (control timestep 0.05 s) [RP1M-paper App. B; docs/references.md §5]
 
 
 TRAIN_PRESETS = ("fmt-cpu-small", "fm_unet-cpu-small", "ddim-cpu-small", "fmt-base", "fm_unet", "ddim")

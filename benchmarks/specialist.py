@@ -6,7 +6,7 @@ Every mode runs in this process with ``torch.set_num_threads(1)``; the env-alone
 baseline measured in the same run, so ``learner share`` = 1 - (env-only time / training time per step) is the
 part of a training step spent in sampling + gradient updates + policy inference. The replay is pre-filled with
 random-action steps (not timed), so every timed step after it updates like a run past its warm-up.
-Published anchors (GPU learner, anchors.md §5): RoboPianist ~280 env steps/s (5M in ~5 h, UTD 1),
+Published anchors (GPU learner, docs/references.md §5): RoboPianist ~280 env steps/s (5M in ~5 h, UTD 1),
 RP1M ~106 env steps/s (8M in 21 h, update every 2 steps).
 """
 

@@ -1,4 +1,4 @@
-# The OmniPianist scaling study at paper scale (arXiv 2511.02504 Fig. 8/9; shared notes anchors.md §3):
+# The OmniPianist scaling study at paper scale (arXiv 2511.02504 Fig. 8/9; docs/references.md §3):
 # {DDIM U-Net, FM U-Net, FMT} x training sets of 12..900 songs, trained on RP1M++, evaluated in-distribution
 # and on 100 songs never trained on. Needs GPUs and the full RP1M++ build; the CPU-sized twin is compare_cpu.yaml.
 #   pianoverse compare recipes/compare.yaml [--out DIR]      (resumable: finished cells are skipped)

@@ -1,5 +1,5 @@
 # RP1M's per-song DroQ specialist (the paper-size preset; one run = 8M env steps, ~21 h per song in RP1M).
-# Sources: shared/notes/anchors.md §1.9 [RP1M-paper App. B.2 Table 4; RL-code sac.py; RP-paper Table 3].
+# Sources: docs/references.md §1.9 [RP1M-paper App. B.2 Table 4; RL-code sac.py; RP-paper Table 3].
 #   pianoverse specialist train --song <ID> --recipe recipes/specialist_droq.yaml --out runs/<ID>
 #   pianoverse specialist train-many --songs <SELECTOR> --recipe recipes/specialist_droq.yaml --workers 8 --out runs/rp1m
 # Every field maps onto pianoverse.rl.specialist.SpecialistConfig (droq: DroQConfig, env: EnvOptions fields);

@@ -1,5 +1,5 @@
 description: >-
-  Paper configuration of the Flow Matching Transformer [OmniPianist, arXiv 2511.02504; shared notes anchors.md §3]:
+  Paper configuration of the Flow Matching Transformer [OmniPianist, arXiv 2511.02504; docs/references.md §3]:
   fmt-base (12 layers x 12 heads x 768, attention dropout 0.1, horizons obs 2 / pred 4 / act 1), batch 10,000,
   2,000 epochs, AdamW lr 1e-4 weight decay 1e-3, BF16 autocast with FP32 attention, 10 Euler steps. Needs a GPU.
   Run:   pianoverse train recipes/train_fmt.yaml           (resume: add --resume; see the command: --dry-run)

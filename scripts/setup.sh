@@ -53,12 +53,13 @@ fi
 
 # 3. Python packages, re-installed only when a pyproject changes.
 shopt -s nullglob
-want="$(cat pyproject.toml policies/*/pyproject.toml plugins/*/pyproject.toml | sha256sum | cut -d' ' -f1)"
+want="$(cat pyproject.toml plugins/*/pyproject.toml | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ]; then
   log "installing pianoverse and its LeRobot plugins into .venv (the first run downloads a CUDA torch build, ~4 GB)"
   "$VENV/bin/python" -m pip install -q --upgrade pip
   editables=(-e ".[test,ray]")
-  for d in policies/lerobot_* plugins/lerobot_*; do [ -f "$d/pyproject.toml" ] && editables+=(-e "$d"); done
+  # the LeRobot plugin shims (env + policy types) live under plugins/
+  for d in plugins/lerobot_*; do [ -f "$d/pyproject.toml" ] && editables+=(-e "$d"); done
   "$VENV/bin/python" -m pip install -q "${editables[@]}"
   echo "$want" > "$STAMP"
 fi

@@ -6,14 +6,16 @@ from pathlib import Path
 
 import pytest
 
-from pianoverse.demo import DEFAULT_RECIPE, DemoConfig, DemoError, demo_songs
+from pianoverse.demo import DemoConfig, DemoError, demo_songs
+from pianoverse.resources import demo_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.chdir(ROOT)
-    cfg = DemoConfig.load(DEFAULT_RECIPE)
+def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.chdir(tmp_path)  # the packaged recipe works from any directory
+    cfg = DemoConfig.load(demo_recipe())
+    assert demo_recipe().read_text() == (ROOT / "recipes" / "demo.yaml").read_text()  # one source
     assert (cfg.dataset_card / "build.yaml").is_file()
     assert cfg.train_recipe.is_file()
     assert cfg.train_steps > 0 and cfg.ood_count > 0
@@ -32,7 +34,7 @@ def test_demo_songs_split_in_and_ood(monkeypatch: pytest.MonkeyPatch) -> None:
     from pianoverse.music import catalog
 
     monkeypatch.chdir(ROOT)
-    cfg = DemoConfig.load(DEFAULT_RECIPE)
+    cfg = DemoConfig.load(demo_recipe())
     songs = demo_songs(cfg)
     groups = [g for g, _ in songs]
     assert groups.count("ood") == cfg.ood_count and groups.count("in") >= 1

@@ -51,13 +51,3 @@ def test_create_envs_multi_song_suite_and_steps() -> None:
     assert info["final_info"]["is_success"].dtype == bool
     for v in envs["pianoverse"].values():
         v.close()
-
-
-def test_expand_suite() -> None:
-    from robopianist import music
-
-    from pianoverse.env.songs import expand_suite
-
-    assert expand_suite("a.mid, b.mid") == ["a.mid", "b.mid"]
-    assert expand_suite("robopianist/debug") == [f"robopianist/{n}" for n in music.DEBUG_MIDIS]
-    assert expand_suite("robopianist/TwinkleTwinkleRousseau") == ["robopianist/TwinkleTwinkleRousseau"]

@@ -37,14 +37,3 @@ def test_unknown_segment_is_a_clear_error(monkeypatch) -> None:
     monkeypatch.setattr(pv_music, "load_segment", missing)
     with pytest.raises(ValueError, match="unknown segment id 'seg-000000000000'"):
         songs.resolve("seg-000000000000")
-
-
-def test_split_name_expands_through_the_catalogue(monkeypatch) -> None:
-    class FakeCatalogue:
-        def select(self, name):
-            assert name == "train-12"
-            return [type("S", (), {"id": f"seg-{i:012d}"})() for i in range(3)]
-
-    monkeypatch.setattr(pv_music, "catalog", lambda: FakeCatalogue())
-    assert songs.expand_suite("train-12") == ["seg-000000000000", "seg-000000000001", "seg-000000000002"]
-    assert songs.expand_suite("seg-abc") == ["seg-abc"]  # an id is not a suite

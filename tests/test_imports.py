@@ -84,3 +84,20 @@ def test_import_pianoverse_registers_the_env_without_heavy_imports() -> None:
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+
+
+def test_policy_folders_import_only_shared_policy_code() -> None:
+    """LeRobot's layout: a policy imports ``pianoverse.policies.<shared>``, never another policy's folder."""
+    from pianoverse.policies import POLICY_TYPES
+
+    graph = import_graph()
+    for kind in POLICY_TYPES:
+        own = f"pianoverse.policies.{kind}"
+        for mod, deps in graph.items():
+            if mod == own or mod.startswith(own + "."):
+                others = [
+                    d
+                    for d in deps
+                    if any(d.startswith(f"pianoverse.policies.{o}") for o in POLICY_TYPES if o != kind)
+                ]
+                assert not others, f"{mod} imports {others}"

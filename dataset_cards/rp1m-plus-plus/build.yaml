@@ -1,4 +1,4 @@
-# RP1M++ at paper scale (OmniPianist, arXiv 2511.02504; shared notes anchors.md §3): RP1M plus DAgger-style
+# RP1M++ at paper scale (OmniPianist, arXiv 2511.02504; docs/references.md §3): RP1M plus DAgger-style
 # relabelling per song -- a freshly initialised student rolls out, the song's specialist labels every visited
 # state, the student trains on the union, until its return approaches the expert's.
 #   pianoverse dataset build dataset_cards/rp1m-plus-plus --out /data/rp1m-plus-plus --workers 64 --backend ray

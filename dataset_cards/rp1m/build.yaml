@@ -1,4 +1,4 @@
-# RP1M at paper scale [RP1M-paper §4.3; shared notes anchors.md §2.3]: ~2k song segments, one DroQ specialist
+# RP1M at paper scale [RP1M-paper §4.3; docs/references.md §2.3]: ~2k song segments, one DroQ specialist
 # per segment trained for 8M env steps, 500 rollouts each (~1M episodes x <=550 frames). GPU cluster only:
 #   pianoverse dataset build dataset_cards/rp1m --out /data/rp1m --workers 64 --backend ray --address auto
 # Songs come from the music catalogue (music21 corpus segments; Palestrina excluded for its licence) instead of

@@ -3,7 +3,7 @@
 For every model (a training recipe: DDIM U-Net, FM U-Net, FMT) and every training-set size (a set of songs),
 train on the episodes of those songs in the RP1M++ dataset, then evaluate in-distribution and out-of-
 distribution. The result is one table (markdown + CSV + JSON) and a plot of F1 against the number of training
-songs, the shape of OmniPianist Fig. 8/9 (anchors.md §3: sizes 12..900, in = ETUDE-12, OOD = 100 new songs).
+songs, the shape of OmniPianist Fig. 8/9 (docs/references.md §3: sizes 12..900, in = ETUDE-12, OOD = 100 new songs).
 
 Layout under ``out``::
 
@@ -32,8 +32,8 @@ from typing import Any
 
 import yaml
 
+from pianoverse.config import from_dict, read_mapping
 from pianoverse.eval.aggregate import load_eval_info, write_json_atomic
-from pianoverse.yamlfile import read_mapping
 
 RECIPE_KEYS = {
     "description",
@@ -46,7 +46,6 @@ RECIPE_KEYS = {
     "torch_threads",
     "baselines",
 }
-EVAL_KEYS = {"splits", "episodes", "max_steps", "workers", "seed", "env", "backend"}
 CELL_FILE = "cell.json"
 CHECKPOINT = Path("checkpoints") / "last" / "pretrained_model"  # lerobot-train's layout
 
@@ -157,11 +156,7 @@ def load_compare_recipe(path: str | Path) -> CompareConfig:
         if not p.is_file():
             raise CompareError(f"{path}: models.{name}: training recipe {recipe!r} not found (looked at {p})")
         models[str(name)] = p
-    ev = raw.get("eval") or {}
-    unknown = set(ev) - EVAL_KEYS
-    if unknown:
-        raise CompareError(f"{path}: eval has unknown keys {sorted(unknown)}; allowed: {sorted(EVAL_KEYS)}")
-    settings = EvalSettings(**ev)
+    settings = from_dict(EvalSettings, raw.get("eval"), str(path), error=CompareError, prefix="eval.")
     if not settings.splits:
         raise CompareError(f"{path}: eval.splits must name at least one split (e.g. in: in, ood: ood-100)")
     sizes = [_size(e, str(path)) for e in raw["train_sizes"]]

@@ -10,19 +10,43 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 
-from pianoverse.yamlfile import read_mapping
-
-DEFAULT_RECIPE = Path("recipes/demo.yaml")
+from pianoverse.config import from_dict, read_mapping
 
 
 class DemoError(ValueError):
     """A demo recipe that cannot run; the message names the file and the field."""
+
+
+@dataclass
+class DemoTrainFields:
+    recipe: str
+    steps: int = 1500
+    batch_size: int = 64
+
+
+@dataclass
+class DemoEvalFields:
+    ood_split: str = "ood"
+    ood_count: int = 2
+    episodes: int = 1
+    max_steps: int | None = None
+
+
+@dataclass
+class DemoFields:
+    """``recipes/demo.yaml`` as typed by :func:`pianoverse.config.from_dict`."""
+
+    dataset_card: str
+    train: DemoTrainFields
+    out: str = "runs/demo"
+    workers: int = 2
+    eval: DemoEvalFields = field(default_factory=DemoEvalFields)
 
 
 @dataclass(frozen=True)
@@ -40,25 +64,34 @@ class DemoConfig:
 
     @classmethod
     def load(cls, path: Path, out: Path | None = None) -> DemoConfig:
+        """Read a demo recipe; a relative path in it is looked up in the recipe's folder and above (the repo root
+        for ``recipes/demo.yaml``, the package data for the installed one), so the demo runs from any directory."""
+        path = Path(path)
         if not path.is_file():
-            raise DemoError(f"{path}: demo recipe not found (run from the repo root, or pass --recipe)")
-        raw = read_mapping(path, "demo recipe", DemoError)
-        try:
-            train, ev = raw.get("train", {}), raw.get("eval", {})
-            return cls(
-                out=Path(out or raw.get("out", "runs/demo")),
-                workers=int(raw.get("workers", 2)),
-                dataset_card=Path(raw["dataset_card"]),
-                train_recipe=Path(train["recipe"]),
-                train_steps=int(train.get("steps", 1500)),
-                train_batch_size=int(train.get("batch_size", 64)),
-                ood_split=str(ev.get("ood_split", "ood")),
-                ood_count=int(ev.get("ood_count", 2)),
-                episodes=int(ev.get("episodes", 1)),
-                max_steps=int(ev["max_steps"]) if ev.get("max_steps") else None,
-            )
-        except (KeyError, TypeError, ValueError) as e:
-            raise DemoError(f"{path}: bad demo recipe ({type(e).__name__}: {e})") from None
+            raise DemoError(f"{path}: demo recipe not found")
+        f = from_dict(DemoFields, read_mapping(path, "demo recipe", DemoError), str(path), error=DemoError)
+        return cls(
+            out=Path(out or f.out),
+            workers=f.workers,
+            dataset_card=_near(path, f.dataset_card, "dataset_card"),
+            train_recipe=_near(path, f.train.recipe, "train.recipe"),
+            train_steps=f.train.steps,
+            train_batch_size=f.train.batch_size,
+            ood_split=f.eval.ood_split,
+            ood_count=f.eval.ood_count,
+            episodes=f.eval.episodes,
+            max_steps=f.eval.max_steps or None,
+        )
+
+
+def _near(recipe: Path, value: str, field_name: str) -> Path:
+    """``value`` if absolute, else the first of ``<recipe dir or a parent>/value`` that exists."""
+    if Path(value).is_absolute():
+        return Path(value)
+    for d in [recipe.resolve().parent, *recipe.resolve().parents]:
+        if (d / value).exists():
+            return d / value
+    raise DemoError(f"{recipe}: {field_name}: {value!r} not found (looked in {recipe.parent} and above)")
 
 
 def _stage(console: Console, n: int, title: str) -> float:
@@ -186,11 +219,14 @@ def _group_f1(info: dict[str, Any]) -> dict[str, dict[str, float]]:
 
 
 def run_demo(
-    recipe: Path = DEFAULT_RECIPE, out: Path | None = None, console: Console | None = None
+    recipe: Path | None = None, out: Path | None = None, console: Console | None = None
 ) -> dict[str, Any]:
-    """Run (or resume) the demo; returns a summary and writes it to ``<out>/demo_summary.json``."""
+    """Run (or resume) the demo (default: the packaged ``recipes/demo.yaml``); returns a summary and writes it to
+    ``<out>/demo_summary.json``."""
+    from pianoverse.resources import demo_recipe
+
     console = console or Console()
-    cfg = DemoConfig.load(recipe, out)
+    cfg = DemoConfig.load(recipe or demo_recipe(), out)
     cfg.out.mkdir(parents=True, exist_ok=True)
     t_all = time.monotonic()
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pianoverse.yamlfile import read_mapping
+from pianoverse.config import from_dict, read_mapping
 
 RECIPE_KEYS = {"preset", "data_source", "epochs", "train", "description"}
 DataSource = Callable[[Any], tuple[Any, Any]]
@@ -107,6 +107,17 @@ def register_data_source(name: str, factory: DataSource) -> None:
 
 
 @dataclass
+class RecipeFields:
+    """A recipe file's top level, as typed by :func:`pianoverse.config.from_dict`."""
+
+    train: dict[str, Any]
+    preset: str | None = None
+    data_source: str = "lerobot"
+    epochs: float | None = None
+    description: str = ""
+
+
+@dataclass
 class Recipe:
     path: Path
     preset: dict[str, Any]
@@ -125,29 +136,30 @@ def load_recipe(path: str | Path) -> Recipe:
     """Read and check a recipe file; every problem is a :class:`RecipeError` naming the file."""
     path = Path(path)
     raw = read_mapping(path, "recipe file", RecipeError, allowed=RECIPE_KEYS)
-    train = raw.get("train")
-    if not isinstance(train, dict):
+    if not isinstance(raw.get("train"), dict):
         raise RecipeError(f"{path}: 'train' must be a mapping of lerobot-train settings")
+    fields = from_dict(RecipeFields, raw, str(path), error=RecipeError)
+    train = fields.train
     if not train.get("output_dir"):
         raise RecipeError(
             f"{path}: train.output_dir is required (it is where checkpoints go and resume reads)"
         )
-    source = raw.get("data_source", "lerobot")
+    source = fields.data_source
     if source not in DATA_SOURCES:
         raise RecipeError(f"{path}: data_source {source!r} is not registered; known: {sorted(DATA_SOURCES)}")
     preset: dict[str, Any] = {}
-    if raw.get("preset"):
-        preset_path = (path.parent / raw["preset"]).resolve()
+    if fields.preset:
+        preset_path = (path.parent / fields.preset).resolve()
         if not preset_path.is_file():
-            raise RecipeError(f"{path}: preset {raw['preset']!r} not found (looked at {preset_path})")
+            raise RecipeError(f"{path}: preset {fields.preset!r} not found (looked at {preset_path})")
         try:
             preset = {k: v for k, v in json.loads(preset_path.read_text()).items() if not k.startswith("_")}
         except json.JSONDecodeError as e:
             raise RecipeError(f"{preset_path}: preset is not valid JSON ({e})") from e
-    epochs = raw.get("epochs")
-    if epochs is not None and (not isinstance(epochs, int | float) or epochs <= 0):
+    epochs = fields.epochs
+    if epochs is not None and epochs <= 0:
         raise RecipeError(f"{path}: epochs must be a positive number, got {epochs!r}")
-    return Recipe(path, preset, train, source, epochs, str(raw.get("description", "")))
+    return Recipe(path, preset, train, source, epochs, fields.description)
 
 
 def parse_overrides(args: Sequence[str]) -> dict[str, str]:

@@ -39,11 +39,22 @@ def build_cmd(
         bool, typer.Option("--clean-work", help="Delete the work dir after success.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="Check the card and print what would be built; run nothing.")
+    ] = False,
 ) -> None:
     """Build the dataset a card defines; rerun the same command to resume an interrupted build."""
-    from pianoverse.data.build import BuildError, build
+    from pianoverse.data.build import BuildError, build, plan
     from pianoverse.data.spec import SpecError
 
+    if dry_run:
+        try:
+            p = plan(card_dir, out, work_dir)
+        except SpecError as e:
+            fail(str(e), USAGE)
+        for key, value in p.items():
+            typer.echo(f"{key:>36}: {', '.join(value) if isinstance(value, list) else value}")
+        return
     try:
         res = build(
             card_dir,

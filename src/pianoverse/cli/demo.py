@@ -12,8 +12,8 @@ from pianoverse.cli.common import fail
 def register(app: typer.Typer) -> None:
     @app.command("demo")
     def demo(
-        recipe: Path = typer.Option(
-            Path("recipes/demo.yaml"), "--recipe", help="Demo recipe (stages and sizes)."
+        recipe: Path | None = typer.Option(
+            None, "--recipe", help="Demo recipe (stages and sizes; default: the packaged recipes/demo.yaml)."
         ),
         out: Path | None = typer.Option(None, "--out", help="Output folder (default: the recipe's `out`)."),
     ) -> None:

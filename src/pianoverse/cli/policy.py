@@ -9,8 +9,6 @@ import typer
 
 from pianoverse.cli.common import USAGE, fail
 
-PRESETS_DIR = Path(__file__).resolve().parents[3] / "policies" / "presets"
-
 policy_app = typer.Typer(
     help="Policies (fmt, fm_unet, ddim_unet): Hub push/download, presets.", no_args_is_help=True
 )
@@ -65,9 +63,12 @@ def download(
 @policy_app.command("presets")
 def presets() -> None:
     """List the policy presets (policies/presets/*.json) that recipes refer to."""
-    if not PRESETS_DIR.is_dir():
-        fail(f"{PRESETS_DIR}: presets folder not found (a source checkout is needed)", USAGE)
-    for p in sorted(PRESETS_DIR.glob("*.json")):
+    from pianoverse.resources import presets_dir
+
+    presets = presets_dir()
+    if not presets.is_dir():
+        fail(f"{presets}: presets folder not found (a broken install: reinstall pianoverse)")
+    for p in sorted(presets.glob("*.json")):
         data = json.loads(p.read_text())
         typer.echo(f"{p.stem:18s} {data.get('type', '?'):10s} {data.get('_comment', '')}")
 

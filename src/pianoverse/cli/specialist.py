@@ -38,24 +38,13 @@ def _config(recipe: Path | None, **overrides: Any):
 
 
 def resolve_songs(selector: str) -> list[str]:
-    """Song ids for a SELECTOR: explicit tasks (robopianist/<Piece>, .mid paths) as given, anything else through
-    ``pianoverse.music.catalog().select`` (split names, sources, segment ids); plain ids if music is missing."""
-    tokens = [s.strip() for s in selector.split(",") if s.strip()]
-    if not tokens:
-        fail("--songs is empty; give a split name, a source or comma-separated song ids", USAGE)
-    if all(t.startswith("robopianist/") or t.lower().endswith((".mid", ".midi")) for t in tokens):
-        return tokens
+    """Song ids for a SELECTOR (:func:`pianoverse.music.select`); a bad one exits 2 naming the item."""
+    from pianoverse.music.selector import SelectionError, select
+
     try:
-        from pianoverse.music import catalog
-    except ImportError:
-        return tokens
-    try:
-        picked = catalog().select(selector)
-    except (LookupError, ValueError) as e:
+        return select(selector)
+    except SelectionError as e:
         fail(f"--songs {selector!r}: {e}", USAGE)
-    if not picked:
-        fail(f"--songs {selector!r} selects no songs", USAGE)
-    return [getattr(s, "id", s) for s in picked]
 
 
 @specialist_app.command("train")

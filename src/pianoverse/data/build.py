@@ -55,7 +55,7 @@ from pianoverse.data.spec import BuildSpec, Card, SpecError, load_card
 from pianoverse.data.verify import verify
 from pianoverse.env import make
 
-__all__ = ["FAIL_AFTER_ENV", "BuildError", "BuildResult", "InjectedFailure", "build", "build_song"]
+__all__ = ["FAIL_AFTER_ENV", "BuildError", "BuildResult", "InjectedFailure", "build", "build_song", "plan"]
 
 
 class BuildError(RuntimeError):
@@ -152,6 +152,37 @@ def resolve_songs(spec: BuildSpec, src: str = "build.yaml") -> list[str]:
 
 
 # --- the whole build ----------------------------------------------------------------------------------------
+
+
+def plan(card_dir: str | Path, out: str | Path, work_dir: str | Path | None = None) -> dict[str, Any]:
+    """What :func:`build` would do (``dataset build --dry-run``): the checked spec, its songs, where the
+    specialists come from, how many episodes, and the out / work dirs. Runs nothing and writes nothing."""
+    card = load_card(card_dir)
+    spec = card.spec
+    out = Path(out).resolve()
+    songs = resolve_songs(spec, str(card.dir / "build.yaml"))
+    sp = spec.specialists
+    if sp.dir is not None:
+        source = f"dir {card.resolve_path(sp.dir, 'specialists.dir')}"
+    elif sp.hub is not None:
+        source = f"hub {sp.hub}@{sp.revision or 'main'}"
+    else:
+        assert sp.train is not None
+        recipe = card.resolve_path(sp.train.recipe, "specialists.train.recipe")
+        source = f"train {recipe} ({sp.train.steps} steps, seed {sp.train.seed})"
+    relabel = spec.relabel.rounds * spec.relabel.episodes_per_round if spec.relabel.enabled else 0
+    return {
+        **spec.identity(),
+        "card": str(card.dir),
+        "out": str(out),
+        "work_dir": str(Path(work_dir).resolve() if work_dir else out.parent / f"{out.name}.work"),
+        "songs": songs,
+        "specialists": source,
+        "expert_episodes_per_song": spec.rollouts.per_song,
+        "relabel_episodes_per_song_at_most": relabel,
+        "already_built": (out / F.BUILD_FILE).is_file()
+        and json.loads((out / F.BUILD_FILE).read_text()).get("fingerprint") == spec.fingerprint(),
+    }
 
 
 @dataclass

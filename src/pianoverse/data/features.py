@@ -1,6 +1,6 @@
 """The one definition of the RP1M / RP1M++ LeRobot v3.0 features (frames) and the per-episode side table.
 
-Frames (one row per control step ``t``, LeRobot ``features`` dict, see shared notes lerobot-0.6.md §3.2):
+Frames (one row per control step ``t``, LeRobot ``features`` dict, LeRobot 0.6 dataset v3.0 format):
 
 * ``observation.state`` (76) and ``observation.environment_state`` (1068): the env's Dict observation at ``t``,
   named per dimension by :mod:`pianoverse.env.layout`.

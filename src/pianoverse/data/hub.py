@@ -2,7 +2,7 @@
 
 A push uploads the whole dataset folder (data, meta, the card README, the build report) in one commit, then
 sets two tags on that commit: the LeRobot codebase tag ``v3.0`` (``LeRobotDataset(repo_id)`` resolves it,
-shared notes lerobot-0.6.md §3.5) and the dataset version tag ``<name>-v<version>`` from
+LeRobot 0.6 dataset v3.0 format) and the dataset version tag ``<name>-v<version>`` from
 ``meta/pianoverse_build.json``. A version tag is immutable: pushing different data (another checksums
 manifest) under an existing version tag is refused before anything is uploaded (bump ``version`` in
 build.yaml); a new card text or build report over the same data is uploaded and leaves the version tag where

@@ -12,16 +12,14 @@ import dataclasses
 import hashlib
 import json
 import re
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from pianoverse.config import ConfigError, from_dict, read_mapping
 from pianoverse.data.features import CODEBASE_VERSION, FPS
-from pianoverse.yamlfile import read_mapping
 
 SPEC_FILE, CARD_FILE = "build.yaml", "README.md"
 SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)(?:-[0-9A-Za-z.-]+)?$")
@@ -33,7 +31,7 @@ BC_HIDDEN, BC_LR, BC_BATCH = (512, 512, 512), 1e-4, 1024
 REQUIRED_CARD_KEYS = ("license", "task_categories", "configs", "tags")
 
 
-class SpecError(ValueError):
+class SpecError(ConfigError):
     """A dataset card or build spec that cannot be used; the message names the file and the field."""
 
 
@@ -162,62 +160,6 @@ class Card:
         )
 
 
-# --- generic dataclass-from-mapping with typed, named errors ------------------------------------------------
-
-
-def _convert(value: Any, tp: Any, src: str, name: str) -> Any:
-    where = f"{src}: {name}"
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        if value is None:
-            return None
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        return _convert(value, args[0], src, name)
-    if dataclasses.is_dataclass(tp):
-        return _from_dict(tp, value, src, f"{name}.")
-    if origin is list:
-        if not isinstance(value, list):
-            raise SpecError(f"{where}: expected a list, got {type(value).__name__} {value!r}")
-        (item,) = typing.get_args(tp)
-        return [_convert(v, item, src, f"{name}[{i}]") for i, v in enumerate(value)]
-    if origin is dict or tp is dict:
-        if not isinstance(value, dict):
-            raise SpecError(f"{where}: expected a mapping, got {type(value).__name__}")
-        return dict(value)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise SpecError(f"{where}: expected true/false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SpecError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise SpecError(f"{where}: expected a number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise SpecError(f"{where}: expected a string, got {type(value).__name__} {value!r}")
-        return value
-    return value
-
-
-def _from_dict(cls: type, data: Any, src: str, prefix: str = "") -> Any:
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise SpecError(f"{src}: {prefix.rstrip('.') or '(top level)'}: expected a mapping, got {data!r}")
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise SpecError(
-            f"{src}: {prefix.rstrip('.') or '(top level)'}: unknown field(s) {unknown}; known: {names}"
-        )
-    return cls(**{k: _convert(v, hints[k], src, f"{prefix}{k}") for k, v in data.items()})
-
-
 # --- validation ---------------------------------------------------------------------------------------------
 
 
@@ -321,7 +263,7 @@ def validate(spec: BuildSpec, src: str) -> BuildSpec:
 
 
 def spec_from_dict(data: Any, src: str) -> BuildSpec:
-    return validate(_from_dict(BuildSpec, data, src), src)
+    return validate(from_dict(BuildSpec, data, src, error=SpecError), src)
 
 
 def load_spec(path: str | Path) -> BuildSpec:

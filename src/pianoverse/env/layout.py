@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# RP1M constants [RP1M-paper App. B.2, Table 3]; see shared notes anchors.md §1.3 / §2.2.
+# RP1M constants [RP1M-paper App. B.2, Table 3]; see docs/references.md §1.3 / §2.2.
 N_KEYS = 88
 N_STEPS_LOOKAHEAD = 10  # RP1M / robopianist-rl look-ahead; the goal holds the current step + 10
 GOAL_ROWS = N_STEPS_LOOKAHEAD + 1

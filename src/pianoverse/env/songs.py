@@ -1,6 +1,6 @@
-"""Turn the env's ``task`` string into a robopianist ``MidiFile``.
+"""Turn the env's ``task`` string (one song id) into a robopianist ``MidiFile``.
 
-Accepted forms:
+Lists and splits of songs are :func:`pianoverse.music.select`'s job; the env plays one song. Accepted forms:
 
 * a pianoverse segment id, resolved by :func:`pianoverse.music.load_segment` (``Segment.to_midi_file()``);
 * ``robopianist/<Name>``: one of robopianist's bundled pieces, e.g. ``robopianist/CMajorScaleTwoHands``;
@@ -14,9 +14,7 @@ from pathlib import Path
 
 from robopianist.music import midi_file
 
-ROBOPIANIST_PREFIX = "robopianist/"
-ROBOPIANIST_DEBUG_SUITE = "robopianist/debug"
-_MIDI_SUFFIXES = (".mid", ".midi", ".proto")
+from pianoverse.music.selector import MIDI_SUFFIXES, ROBOPIANIST_PREFIX
 
 
 @dataclass(frozen=True)
@@ -34,40 +32,9 @@ def resolve(task: str) -> Song:
         raise ValueError("the env needs a task: a segment id, 'robopianist/<Name>' or a .mid path")
     if task.startswith(ROBOPIANIST_PREFIX):
         return _robopianist_piece(task)
-    if task.lower().endswith(_MIDI_SUFFIXES):
+    if task.lower().endswith(MIDI_SUFFIXES):
         return _midi_path(task)
     return _segment(task)
-
-
-def expand_suite(task: str) -> list[str]:
-    """The songs of a suite: ``a,b,c`` (a list), ``robopianist/debug`` (robopianist's built-in pieces), a named
-    split of the pianoverse catalogue (``train-12``, ``ood-100``, ...), else the one song ``task``."""
-    if "," in task:
-        tasks = [t.strip() for t in task.split(",") if t.strip()]
-        if not tasks:
-            raise ValueError(f"task list {task!r} names no song")
-        return tasks
-    if task == ROBOPIANIST_DEBUG_SUITE:
-        from robopianist import music
-
-        return [ROBOPIANIST_PREFIX + name for name in music.DEBUG_MIDIS]
-    if _is_subset_name(task):
-        import pianoverse.music as pv_music
-
-        ids = [seg.id for seg in pv_music.catalog().select(task)]
-        if not ids:
-            raise ValueError(f"suite {task!r} selects no segment in this catalogue")
-        return ids
-    return [task]
-
-
-def _is_subset_name(task: str) -> bool:
-    """A named split of :mod:`pianoverse.music.splits` (``train-12``, ``ood-100``, optionally ``@v1``)."""
-    try:
-        from pianoverse.music.splits import SUBSETS
-    except ImportError:
-        return False
-    return task.partition("@")[0] in SUBSETS
 
 
 def _robopianist_piece(task: str) -> Song:

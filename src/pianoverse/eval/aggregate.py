@@ -8,7 +8,7 @@ notes lerobot-0.6.md §2.2) so tools that read LeRobot eval files keep working. 
 * ``per_group[split].piano`` and ``overall.piano`` hold, for every metric, the spread **over songs**
   (each song counted once, its value the mean over its episodes): mean, median, std, IQR, quartiles,
   min, max and n. Songs are the unit because the papers report "mean F1 over N songs"
-  (OmniPianist Fig. 8/9, anchors.md §3).
+  (OmniPianist Fig. 8/9, docs/references.md §3).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 
 from pianoverse.atomic import atomic_write_json
 
-# Headline first: RoboPianist's per-step key-press F1 (anchors.md §1.5) is what the tables quote.
+# Headline first: RoboPianist's per-step key-press F1 (docs/references.md §1.5) is what the tables quote.
 PIANO_METRICS: tuple[str, ...] = (
     "precision",
     "recall",

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from pianoverse.yamlfile import read_mapping
+from pianoverse.config import from_dict, read_mapping
 
 BACKENDS = ("local", "ray")
 DEFAULT_MEDIA_SONGS = 2
@@ -32,11 +32,8 @@ class EvalConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "eval config") -> EvalConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown field(s) {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        """Typed fields; a mistake raises :class:`pianoverse.config.ConfigError` naming ``source`` and the field."""
+        return from_dict(cls, data, source)
 
     @classmethod
     def from_yaml(cls, path: Path) -> EvalConfig:

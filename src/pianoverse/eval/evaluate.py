@@ -12,46 +12,18 @@ from pianoverse.eval.policy import BASELINES, PolicySpec, detect_kind, resolve_d
 from pianoverse.eval.rollout import SongJob, evaluate_song
 
 EVAL_INFO = "eval_info.json"
-# task_group of songs named directly (ids, robopianist/<Piece>, .mid) rather than by split
-DIRECT_GROUP = "songs"
-
-
-def _is_direct_task(item: str) -> bool:
-    """A song named directly: a segment id (``seg-...``), a robopianist piece or a MIDI file."""
-    return item.startswith(("seg-", "robopianist/")) or item.lower().endswith((".mid", ".midi", ".proto"))
+DIRECT_GROUP = "songs"  # task_group of songs named directly (ids, robopianist/<Piece>, .mid)
 
 
 def resolve_songs(selector: str) -> list[tuple[str, str]]:
-    """``(task_group, task_id)`` pairs for a comma-separated list of catalogue splits and/or task ids.
-
-    A split (e.g. ``ood-100``, ``in``, ``train-12``) expands to its segments with the split as group; anything
-    else (segment id, ``robopianist/<Piece>``, ``.mid`` path) is one song in group ``songs``.
-    """
-    items = [s.strip() for s in selector.split(",") if s.strip()]
-    if not items:
-        raise ValueError("--songs is empty: give a split (e.g. ood-100) or task ids, comma-separated")
-    out: list[tuple[str, str]] = []
-    for item in items:
-        if _is_direct_task(item):
-            out.append((DIRECT_GROUP, item))
-            continue
-        segments = _select_split(item)
-        if not segments:
-            raise ValueError(f"--songs {item!r}: the split selects no songs")
-        out.extend((item, s) for s in segments)
-    return list(dict.fromkeys(out))
-
-
-def _select_split(name: str) -> list[str]:
-    """Segment ids of split / subset ``name`` of the default catalogue (``pianoverse.music``)."""
-    from pianoverse.music.catalog import catalog
+    """``(task_group, song_id)`` pairs of a selector (:func:`pianoverse.music.select_groups`): a split expands to
+    its segments with the split as group; a song named directly is in group ``songs``."""
+    from pianoverse.music.selector import SelectionError, select_groups
 
     try:
-        return [s.id for s in catalog().select(name)]
-    except KeyError as e:
-        raise ValueError(f"--songs {name!r}: {e.args[0] if e.args else e}") from None
-    except ValueError as e:
-        raise ValueError(f"--songs {name!r}: {e}") from None
+        return select_groups(selector)
+    except SelectionError as e:
+        raise ValueError(f"--songs {selector!r}: {e}") from None
 
 
 def evaluate(

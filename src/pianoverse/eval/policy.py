@@ -188,7 +188,7 @@ def detect_kind(path: Path) -> str:
 
 
 def load_lerobot(path: Path, device: str = "cpu", task: str = "") -> LeRobotPolicyAdapter:
-    """``PreTrainedPolicy.from_pretrained`` + ``make_pre_post_processors`` (shared notes §1.5-1.6)."""
+    """``PreTrainedPolicy.from_pretrained`` + ``make_pre_post_processors`` (LeRobot 0.6 policy loading)."""
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 

@@ -2,7 +2,7 @@
 
 Per step we record which keys the piano reports as pressed and which keys the score asks for (the goal row
 the step is scored against), exactly the two arrays RoboPianist's ``MidiEvaluationWrapper`` compares
-(anchors.md §1.5). The metrics themselves come from :mod:`pianoverse.metrics`; this module only collects.
+(docs/references.md §1.5). The metrics themselves come from :mod:`pianoverse.metrics`; this module only collects.
 """
 
 from __future__ import annotations

@@ -65,10 +65,10 @@ def _suite(item: str) -> list[str]:
         from robopianist import music
 
         return [ROBOPIANIST_PREFIX + name for name in music.DEBUG_MIDIS]
-    from pianoverse.music.catalog import catalog
+    import pianoverse.music as music  # through the package, so one catalogue can stand in for another in tests
 
     try:
-        return [s.id for s in catalog().select(item)]
+        return [s.id for s in music.catalog().select(item)]
     except KeyError as e:
         raise SelectionError(f"{item!r}: {e.args[0] if e.args else e}") from None
     except ValueError as e:

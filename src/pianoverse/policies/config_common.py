@@ -1,4 +1,5 @@
-"""What every pianoverse policy config shares: LeRobot's delta indices for the windows, and the AdamW preset.
+"""What every pianoverse policy config shares: LeRobot's delta indices for the windows, the AdamW preset and
+the normalisation of the RP1M features.
 
 Kept out of the dataclasses so that FMT and the U-Net baselines read their windows the same way: the
 observation window is frames ``[t - n_obs_steps + 1, t]`` and the predicted chunk is actions ``[t, t + horizon)``.
@@ -6,6 +7,7 @@ observation window is frames ``[t - n_obs_steps + 1, t]`` and the predicted chun
 
 from __future__ import annotations
 
+from lerobot.configs import NormalizationMode
 from lerobot.optim import AdamWConfig
 
 
@@ -40,3 +42,18 @@ class ChunkPolicyConfigMixin:
             weight_decay=self.optimizer_weight_decay,
             grad_clip_norm=self.optimizer_grad_clip_norm,
         )
+
+
+def default_normalization() -> dict[str, NormalizationMode]:
+    """STATE mean/std; ENV identity; ACTION min/max to [-1, 1].
+
+    ENV (goal rows, key positions, sustain) is already in [0, 1] by construction (pianoverse.env.layout); the
+    goal is binary and most keys are never pressed in a small training set, so mean/std would divide an unseen
+    key press by LeRobot's eps=1e-8 on an out-of-distribution song. ACTION min/max matches the N(0, I) noise
+    scale and lets sampling clip to the action bounds.
+    """
+    return {
+        "STATE": NormalizationMode.MEAN_STD,
+        "ENV": NormalizationMode.IDENTITY,
+        "ACTION": NormalizationMode.MIN_MAX,
+    }

@@ -26,7 +26,6 @@ POLICY_FILES = (
     "policy_postprocessor*.safetensors",
     "README.md",
 )
-TEMPLATE = Path(__file__).resolve().parents[3] / "policies" / "MODEL_CARD_TEMPLATE.md"
 PLUGINS = {
     "fmt": "lerobot_policy_fmt",
     "fm_unet": "lerobot_policy_fm_unet",
@@ -59,13 +58,15 @@ def load_policy(folder_or_repo: str | Path, revision: str | None = None):
 
 
 def render_model_card(
-    folder: Path, repo_id: str, template: Path = TEMPLATE, license: str = "apache-2.0"
+    folder: Path, repo_id: str, template: Path | None = None, license: str = "apache-2.0"
 ) -> str:
-    """The README.md for ``folder``: the template filled from config.json and train_config.json (offline)."""
+    """The README.md for ``folder``: the template (default: the packaged ``policies/MODEL_CARD_TEMPLATE.md``)
+    filled from config.json and train_config.json (offline)."""
+    from pianoverse.resources import model_card_template
+
+    template = Path(template) if template is not None else model_card_template()
     if not template.is_file():
-        raise FileNotFoundError(
-            f"{template}: model card template not found (pianoverse source checkout needed)"
-        )
+        raise FileNotFoundError(f"{template}: model card template not found (a broken install?)")
     cfg = json.loads((folder / "config.json").read_text())
     train_cfg_path = folder / "train_config.json"
     train_cfg = json.loads(train_cfg_path.read_text()) if train_cfg_path.is_file() else {}

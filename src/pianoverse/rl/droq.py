@@ -10,7 +10,7 @@ It follows kevinzakka/robopianist-rl ``sac.py`` (the code RoboPianist and RP1M t
   target run with dropout on (DroQ's training mode); the actor maximises the *mean* over Qs;
 * temperature: learnable ``log alpha``, loss ``alpha * (entropy - target_entropy)``.
 
-Constants come from shared/notes/anchors.md §1.9 ([RP-paper App. D Table 3], [RL-code sac.py], [RP1M-paper
+Constants come from docs/references.md §1.9 ([RP-paper App. D Table 3], [RL-code sac.py], [RP1M-paper
 Table 4]).
 """
 
@@ -44,7 +44,7 @@ UPDATE_INTERVAL_RP1M = 2  # env steps between update rounds [RP1M-paper Table 4]
 
 @dataclass
 class DroQConfig:
-    """Every DroQ hyper-parameter. Defaults = RP1M's specialist (anchors.md §1.9)."""
+    """Every DroQ hyper-parameter. Defaults = RP1M's specialist (docs/references.md §1.9)."""
 
     hidden_dims: tuple[int, ...] = HIDDEN_DIMS
     activation: str = "gelu"  # robopianist-rl's code default (the RoboPianist paper says ReLU)

@@ -33,11 +33,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from pianoverse import config
 from pianoverse.atomic import atomic_write_json, atomic_write_text
+from pianoverse.config import from_dict, read_mapping
 from pianoverse.env.factory import ENV_ID
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.replay import ReplayBuffer
-from pianoverse.yamlfile import read_mapping
 
 OBS_KEYS = ("agent_pos", "environment_state")  # flat obs = concat in this order (env/layout.py)
 RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
@@ -46,7 +47,7 @@ EVAL_SEED_OFFSET = 1_000_003  # eval episodes use seeds disjoint from training e
 CHECKPOINT_DIR, LATEST = "checkpoints", "LATEST"
 
 
-class ConfigError(ValueError):
+class ConfigError(config.ConfigError):
     """A recipe / config.json that does not match :class:`SpecialistConfig` (message names file and field)."""
 
 
@@ -87,27 +88,7 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
         raise ConfigError(
             f"{source}: expected a mapping of SpecialistConfig fields, got {type(data).__name__}"
         )
-    top = {f.name for f in dataclasses.fields(SpecialistConfig)}
-    unknown = sorted(set(data) - top)
-    if unknown:
-        raise ConfigError(f"{source}: unknown field(s) {unknown}; known: {sorted(top)}")
-    data = dict(data)
-    droq_data = data.pop("droq", {}) or {}
-    if not isinstance(droq_data, dict):
-        raise ConfigError(f"{source}: 'droq' must be a mapping")
-    known_droq = {f.name for f in dataclasses.fields(DroQConfig)}
-    unknown = sorted(set(droq_data) - known_droq)
-    if unknown:
-        raise ConfigError(f"{source}: unknown droq field(s) {unknown}; known: {sorted(known_droq)}")
-    if "env" in data and not isinstance(data["env"], dict):
-        raise ConfigError(f"{source}: 'env' must be a mapping of env options")
-    try:
-        cfg = SpecialistConfig(droq=DroQConfig(**droq_data), **data)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"{source}: {e}") from None
-    for name, typ in (("steps", int), ("seed", int), ("eval_interval", int), ("checkpoint_interval", int)):
-        if not isinstance(getattr(cfg, name), typ) or isinstance(getattr(cfg, name), bool):
-            raise ConfigError(f"{source}: {name} must be an integer, got {getattr(cfg, name)!r}")
+    cfg = from_dict(SpecialistConfig, data, source, error=ConfigError)
     if cfg.steps < 1 or cfg.eval_interval < 1 or cfg.checkpoint_interval < 1:
         raise ConfigError(f"{source}: steps, eval_interval and checkpoint_interval must be >= 1")
     if cfg.bootstrap_terminal and cfg.env.get("wrong_press_termination"):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from lerobot.configs import PreTrainedConfig
 
-from pianoverse.policies.fm_unet.configuration_fm_unet import UNetPolicyConfigBase
+from pianoverse.policies.unet_config import UNetPolicyConfigBase
 
 DPU_TRAIN_TIMESTEPS = 100  # [RP1M-paper App. C] "100 DDPM steps"
 

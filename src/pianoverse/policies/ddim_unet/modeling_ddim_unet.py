@@ -6,7 +6,7 @@ import torch
 
 from pianoverse.policies.common import DDIMSchedule, clips_to_unit_range
 from pianoverse.policies.ddim_unet.configuration_ddim_unet import DDIMUNetConfig
-from pianoverse.policies.fm_unet.modeling_fm_unet import UNetPolicyBase
+from pianoverse.policies.unet_policy import UNetPolicyBase
 
 
 class DDIMUNetPolicy(UNetPolicyBase):

@@ -1,6 +1,6 @@
 """``FMTConfig``: every hyper-parameter of the Flow Matching Transformer (LeRobot policy type ``fmt``).
 
-Defaults are the OmniPianist paper's FMT settings [OmniPianist, arXiv 2511.02504, via shared notes anchors.md §3]:
+Defaults are the OmniPianist paper's FMT settings [OmniPianist, arXiv 2511.02504, docs/references.md §3]:
 12 layers, 12 heads, 768 wide, attention dropout 0.1, horizons prediction 4 / action 1 / observation 2,
 AdamW lr 1e-4, weight decay 1e-3, BF16 with FP32 attention, 10 Euler steps at inference.
 """
@@ -14,9 +14,9 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import CosineDecayWithWarmupSchedulerConfig
 
 from pianoverse.policies.common import check_layout_features
-from pianoverse.policies.config_common import ChunkPolicyConfigMixin
+from pianoverse.policies.config_common import ChunkPolicyConfigMixin, default_normalization
 
-# [OmniPianist §FMT] — anchors.md §3
+# [OmniPianist §FMT] — docs/references.md §3
 PAPER_N_LAYERS = 12
 PAPER_N_HEADS = 12
 PAPER_DIM = 768
@@ -25,21 +25,6 @@ PAPER_HORIZON, PAPER_N_ACTION_STEPS, PAPER_N_OBS_STEPS = 4, 1, 2
 PAPER_LR, PAPER_WEIGHT_DECAY = 1e-4, 1e-3
 PAPER_EULER_STEPS = 10
 DTYPES = ("float32", "bfloat16")
-
-
-def default_normalization() -> dict[str, NormalizationMode]:
-    """STATE mean/std; ENV identity; ACTION min/max to [-1, 1].
-
-    ENV (goal rows, key positions, sustain) is already in [0, 1] by construction (pianoverse.env.layout); the
-    goal is binary and most keys are never pressed in a small training set, so mean/std would divide an unseen
-    key press by LeRobot's eps=1e-8 on an out-of-distribution song. ACTION min/max matches the N(0, I) noise
-    scale and lets sampling clip to the action bounds.
-    """
-    return {
-        "STATE": NormalizationMode.MEAN_STD,
-        "ENV": NormalizationMode.IDENTITY,
-        "ACTION": NormalizationMode.MIN_MAX,
-    }
 
 
 @PreTrainedConfig.register_subclass("fmt")

@@ -1,0 +1,129 @@
+"""The one config reader: YAML files and mappings into typed dataclasses, with errors that name file and field.
+
+Every config of pianoverse (training recipes, eval, demo, compare, specialist recipes, dataset build specs) is
+read through :func:`read_mapping` and built with :func:`from_dict`, so a mistake always reads
+``<file>: <field>: <what is wrong>``::
+
+    cfg = from_dict(EvalConfig, read_mapping(path, "eval recipe"), str(path))
+
+Each caller may pass its own ``error`` class (a subclass of :class:`ConfigError` or ``ValueError``) so its
+command can tell a config error from a failed run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A config file or mapping that does not match its dataclass; the message names the file and the field."""
+
+
+def read_mapping(
+    path: str | Path,
+    what: str,
+    error: type[Exception] = ConfigError,
+    *,
+    missing: type[Exception] | None = None,
+    allowed: Iterable[str] | None = None,
+) -> dict[str, Any]:
+    """The top-level mapping of a YAML (or JSON) file; an empty file is ``{}``.
+
+    A missing file raises ``missing`` (default ``error``); bad YAML, a non-mapping or a key outside ``allowed``
+    raise ``error``. Every message starts with the path, so the user knows which file to fix.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise (missing or error)(f"{path}: {what} not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise error(f"{path}: not valid YAML ({e})") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise error(f"{path}: a {what} is a mapping at the top level, got {type(data).__name__}")
+    if allowed is not None:
+        unknown = set(data) - set(allowed)
+        if unknown:
+            raise error(f"{path}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
+    return data
+
+
+def from_dict[T](
+    cls: type[T], data: Any, src: str, *, error: type[Exception] = ConfigError, prefix: str = ""
+) -> T:
+    """``cls(**data)`` with every field checked against its type hint (nested dataclasses, lists, optionals).
+
+    Unknown fields, wrong types and the dataclass's own ``ValueError`` / ``TypeError`` raise ``error`` with
+    ``src: field: problem``.
+    """
+    if data is None:
+        data = {}
+    where = prefix.rstrip(".") or "(top level)"
+    if not isinstance(data, dict):
+        raise error(f"{src}: {where}: expected a mapping, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise error(f"{src}: {where}: unknown field(s) {unknown}; known: {names}")
+    values = {k: _convert(v, hints[k], src, f"{prefix}{k}", error) for k, v in data.items()}
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as e:
+        if isinstance(e, error):
+            raise
+        raise error(f"{src}: {where}: {e}") from None
+
+
+def _convert(value: Any, tp: Any, src: str, name: str, error: type[Exception]) -> Any:
+    where = f"{src}: {name}"
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None:
+            return None
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) > 1:  # e.g. str | list[str]: the first one the value fits
+            for a in args:
+                try:
+                    return _convert(value, a, src, name, error)
+                except error:
+                    continue
+            raise error(f"{where}: expected {tp}, got {value!r}")
+        return _convert(value, args[0], src, name, error)
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, src, error=error, prefix=f"{name}.")  # type: ignore[arg-type]
+    if origin is list:
+        if not isinstance(value, list):
+            raise error(f"{where}: expected a list, got {type(value).__name__} {value!r}")
+        (item,) = typing.get_args(tp)
+        return [_convert(v, item, src, f"{name}[{i}]", error) for i, v in enumerate(value)]
+    if origin is dict or tp is dict:
+        if not isinstance(value, dict):
+            raise error(f"{where}: expected a mapping, got {type(value).__name__}")
+        return dict(value)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise error(f"{where}: expected true/false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise error(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise error(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise error(f"{where}: expected a string, got {type(value).__name__} {value!r}")
+        return value
+    return value
