@@ -43,3 +43,30 @@ def test_demo_songs_split_in_and_ood(monkeypatch: pytest.MonkeyPatch) -> None:
         if group == "ood":
             assert by_id[task].split == "ood"
     assert len({t for _, t in songs}) == len(songs)
+
+
+def test_training_progress_is_read_from_lerobot_log_lines() -> None:
+    from pianoverse.demo import logged_step
+
+    assert (
+        logged_step("INFO 2026-12-16 15:00:00 ot_train.py:411 step:200 smpl:13K ep:40 epch:0.05 loss:0.9")
+        == 200
+    )
+    assert logged_step("step:1K smpl:64K") == 1000 and logged_step("step:1.5K smpl:96K") == 1500
+    assert logged_step("INFO Creating dataset") is None
+
+
+def test_child_processes_filter_the_known_warnings(monkeypatch: pytest.MonkeyPatch) -> None:
+    import subprocess
+    import sys
+
+    from pianoverse.demo import quiet_env
+
+    monkeypatch.setenv("PYTHONWARNINGS", "default")
+    code = "import warnings; warnings.warn(\"'audioop' is deprecated and slated for removal\", DeprecationWarning)"
+    res = subprocess.run([sys.executable, "-c", code], env=quiet_env(), capture_output=True, text=True)
+    assert res.returncode == 0 and "audioop" not in res.stderr
+    loud = subprocess.run(
+        [sys.executable, "-W", "default", "-c", code], capture_output=True, text=True
+    )  # the same warning unfiltered: the test can fail
+    assert "audioop" in loud.stderr

@@ -9,7 +9,12 @@ so a rerun skips finished stages and resumes a half-finished one.
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
+import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -144,7 +149,6 @@ def _trained_step(ckpt: Path) -> int:
 
 
 def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
-    from pianoverse import training
     from pianoverse.data.spec import load_card
 
     out = cfg.out / "fmt"
@@ -164,8 +168,70 @@ def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
     resume = (ckpt / "train_config.json").is_file()
     if out.exists() and not resume:
         raise DemoError(f"{out} exists but holds no checkpoint to resume; remove it and rerun")
-    training.run(cfg.train_recipe, overrides if not resume else [], resume=resume)
+    log = cfg.out / "fmt.train.log"
+    console.print(f"lerobot-train's config and log: {log}")
+    train_logged(cfg.train_recipe, overrides if not resume else [], resume, log, cfg.train_steps, console)
     return ckpt
+
+
+STEP = re.compile(r"\bstep:(\d+(?:\.\d+)?)([KMB]?)\b")
+_SCALE = {"": 1, "K": 1_000, "M": 1_000_000, "B": 1_000_000_000}
+
+
+def logged_step(line: str) -> int | None:
+    """The training step of a lerobot-train log line (``step:1K smpl:...``), else None."""
+    m = STEP.search(line)
+    return int(float(m.group(1)) * _SCALE[m.group(2)]) if m else None
+
+
+def train_logged(
+    recipe: Path, overrides: list[str], resume: bool, log: Path, steps: int, console: Console
+) -> None:
+    """``pianoverse train`` in a child process whose output (LeRobot's config dump and log) goes to ``log``;
+    the console shows a progress bar over the logged steps. A failed run raises DemoError naming the log."""
+    from rich.progress import Progress
+
+    cmd = [sys.executable, "-c", "from pianoverse.cli import app; app()", "train", str(recipe), *overrides]
+    if resume:
+        cmd.append("--resume")
+    with log.open("ab") as fh, Progress(console=console, transient=True) as bar:
+        task = bar.add_task("FMT training (steps)", total=steps)
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=quiet_env())
+        seen = 0
+        while proc.poll() is None:
+            time.sleep(2.0)
+            seen = _follow(log, seen, lambda step: bar.update(task, completed=step))
+        _follow(log, seen, lambda step: bar.update(task, completed=step))
+    if proc.returncode != 0:
+        tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
+        raise DemoError(f"training failed (exit {proc.returncode}); last lines of {log}:\n{tail}")
+
+
+def _follow(log: Path, offset: int, on_step: Any) -> int:
+    """Read ``log`` from ``offset``; report the last step seen; return the new offset."""
+    with log.open("rb") as fh:
+        fh.seek(offset)
+        chunk = fh.read()
+    for line in chunk.decode(errors="replace").splitlines():
+        if (step := logged_step(line)) is not None:
+            on_step(step)
+    return offset + len(chunk)
+
+
+# Third-party warnings every process of the demo would print, all known and harmless here.
+KNOWN_WARNINGS = ("ignore:'audioop' is deprecated:DeprecationWarning",)
+
+
+def quiet_env() -> dict[str, str]:
+    """The environment for child processes: the known third-party warnings filtered (PYTHONWARNINGS)."""
+    have = os.environ.get("PYTHONWARNINGS", "")
+    return {**os.environ, "PYTHONWARNINGS": ",".join(x for x in (have, *KNOWN_WARNINGS) if x)}
+
+
+def filter_known_warnings() -> None:
+    """Filter :data:`KNOWN_WARNINGS` in this process and in every process it starts."""
+    os.environ.update({"PYTHONWARNINGS": quiet_env()["PYTHONWARNINGS"]})
+    warnings.filterwarnings("ignore", message="'audioop' is deprecated", category=DeprecationWarning)
 
 
 def demo_songs(cfg: DemoConfig) -> list[tuple[str, str]]:
@@ -226,6 +292,7 @@ def run_demo(
     from pianoverse.resources import demo_recipe
 
     console = console or Console()
+    filter_known_warnings()
     cfg = DemoConfig.load(recipe or demo_recipe(), out)
     cfg.out.mkdir(parents=True, exist_ok=True)
     t_all = time.monotonic()
