@@ -1,7 +1,7 @@
 """Eval throughput: the env alone vs the `pianoverse eval` pipeline, measured in the same run (rendering off).
 
 Rows:
-  env only (zero action)   gym.make + reset/step loop, nothing else: the ceiling
+  env only (zero action)   pianoverse.env.make + reset/step loop, nothing else: the ceiling
   eval pipeline, zero      pianoverse.eval.evaluate(policy="zero"): adaptor, key recording, metrics, npz, eval_info
   eval pipeline, FMT       the same with a small *untrained* FMT checkpoint (dim 64, 2 layers, 10 Euler steps):
                            what a policy forward pass adds per step
@@ -28,12 +28,10 @@ SONG = "robopianist/TwinkleTwinkleRousseau"
 
 
 def env_only(song: str, steps: int, episodes: int) -> tuple[float, int, float]:
-    import gymnasium as gym
-
-    import pianoverse.env  # noqa: F401
+    from pianoverse.env import make
 
     t0 = time.perf_counter()
-    env = gym.make("pianoverse/Piano-v0", task=song, options={"max_episode_steps": steps}, render_mode=None)
+    env = make(song, options={"max_episode_steps": steps})
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     n, t_loop = 0, time.perf_counter()
     for ep in range(episodes):

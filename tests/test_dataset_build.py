@@ -178,7 +178,7 @@ def test_killed_build_resumes_to_identical_data(built: Path, tmp_path: Path, mon
     assert a == b
     rep = json.loads((out / "build_report.json").read_text())
     (skipped,) = rep["songs"]["skipped"]
-    assert skipped["song"] == "robopianist/DMajorScaleOneHand" and "no specialist" in skipped["reason"]
+    assert skipped["song_id"] == "robopianist/DMajorScaleOneHand" and "no specialist" in skipped["reason"]
     assert episodes.new_shard_count() == 4 - 3  # the rerun wrote only the missing episode
 
 

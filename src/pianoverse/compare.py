@@ -202,6 +202,8 @@ def dataset_episodes_by_song(dataset: dict[str, Any]) -> dict[str, list[int]]:
     """Song id (the LeRobot task of an RP1M++ episode, see data/features.py) -> episode indices, in order."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
+    from pianoverse.music.selector import song_id_of_task
+
     try:
         meta = LeRobotDatasetMetadata(dataset["repo_id"], root=dataset.get("root"))
     except Exception as e:  # missing local dataset, offline Hub miss
@@ -211,7 +213,7 @@ def dataset_episodes_by_song(dataset: dict[str, Any]) -> dict[str, list[int]]:
     out: dict[str, list[int]] = {}
     for ep in meta.episodes:
         for task in ep["tasks"]:
-            out.setdefault(str(task), []).append(int(ep["episode_index"]))
+            out.setdefault(song_id_of_task(str(task)), []).append(int(ep["episode_index"]))
     return out
 
 

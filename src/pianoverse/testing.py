@@ -101,7 +101,7 @@ def synthetic_work(
                 save_shard(sub / f"ep-{k:05d}.npz", arrays, meta)
         built.append(
             {
-                "song": song,
+                "song_id": song,
                 "specialist_id": "synthetic",
                 "env": {},
                 "expert_episodes": episodes,

@@ -79,11 +79,13 @@ def build_song(task: dict[str, Any]) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     card = load_card(task["card_dir"])
-    work, song = Path(task["work"]), task["song"]
+    work, song = Path(task["work"]), task["song_id"]
     sdir = song_dir(work, song)
     done_file = sdir / "song.json"
     if done_file.is_file():
-        return json.loads(done_file.read_text())
+        done = json.loads(done_file.read_text())
+        done.setdefault("song_id", done.pop("song", song))  # work dirs of pianoverse <= 0.1.0 said "song"
+        return done
     spec = card.spec
     torch.manual_seed(derive_seed(spec.rollouts.seed, song_key(song)))
     expert = get_expert(card, song, work)
@@ -110,7 +112,7 @@ def build_song(task: dict[str, Any]) -> dict[str, Any]:
             save_shard(path, arrays, meta)
             metrics.append(m)
         summary: dict[str, Any] = {
-            "song": song,
+            "song_id": song,
             "specialist_id": expert.specialist_id,
             "env": expert.env_kwargs,
             "expert_episodes": len(metrics),
@@ -236,13 +238,13 @@ def run_songs(
                     raise
                 except Exception as e:  # noqa: BLE001 - a failing song is reported, never stops the others
                     value, err = None, f"{type(e).__name__}: {e}"
-            results[t["song"]] = (value, err)
-            on_done(t["song"], value, err)
+            results[t["song_id"]] = (value, err)
+            on_done(t["song_id"], value, err)
         return results
     from pianoverse.runners import run_tasks
 
     def on_result(res: Any) -> None:
-        song = res.item["song"]
+        song = res.item["song_id"]
         results[song] = (res.value, None) if res.ok else (None, (res.error or "").splitlines()[0])
         on_done(song, *results[song])
 
@@ -287,7 +289,7 @@ def build(
     work.mkdir(parents=True, exist_ok=True)
     _check_work(work, card)
     songs = resolve_songs(spec, str(card.dir / "build.yaml"))
-    tasks = [{"card_dir": str(card.dir), "work": str(work), "song": s} for s in songs]
+    tasks = [{"card_dir": str(card.dir), "work": str(work), "song_id": s} for s in songs]
 
     with _progress(progress, len(songs), spec.name) as advance:
         results = run_songs(
@@ -298,9 +300,9 @@ def build(
     for song in songs:
         value, err = results.get(song, (None, "not run"))
         if err is not None:
-            skipped.append({"song": song, "reason": err})
+            skipped.append({"song_id": song, "reason": err})
         elif value and value.get("skipped"):
-            skipped.append({"song": song, "reason": value["skipped"]})
+            skipped.append({"song_id": song, "reason": value["skipped"]})
         else:
             built.append(value)
     if not built:

@@ -21,7 +21,7 @@ def iter_episodes(
     work: Path, built: list[dict[str, Any]]
 ) -> Iterator[tuple[dict[str, np.ndarray], ShardMeta]]:
     for summary in built:
-        for path in song_shards(work, summary["song"]):
+        for path in song_shards(work, summary["song_id"]):
             yield load_shard(path)
 
 
@@ -94,8 +94,8 @@ def build_info(card: Card, built: list[dict[str, Any]], skipped: list[dict[str, 
         "spec": spec.to_dict(),
         "songs": [
             {
-                **{k: s[k] for k in ("song", "specialist_id", "env", "expert_episodes", "expert_f1")},
-                "licence": song_licence(s["song"]),
+                **{k: s[k] for k in ("song_id", "specialist_id", "env", "expert_episodes", "expert_f1")},
+                "licence": song_licence(s["song_id"]),
             }
             for s in built
         ],

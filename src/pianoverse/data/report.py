@@ -156,7 +156,7 @@ def build_report(
         "work_dir": str(work),
         "wall_s_this_run": wall_s,
         "songs": {
-            "built": [s["song"] for s in built],
+            "built": [s["song_id"] for s in built],
             "skipped": skipped,
             "n_built": len(built),
             "n_skipped": len(skipped),
@@ -175,7 +175,7 @@ def build_report(
             "per_song": _distribution([s["expert_f1"] for s in built]),
         },
         "expert_return": _distribution([r["return"] for r in expert]),
-        "relabel": {s["song"]: s["relabel"] for s in built if s.get("relabel")},
+        "relabel": {s["song_id"]: s["relabel"] for s in built if s.get("relabel")},
         "coverage": dataset_coverage(root) if len(side) > len(expert) else None,
     }
 
@@ -206,7 +206,7 @@ def render_report_md(rep: dict[str, Any]) -> str:
     if rep["songs"]["skipped"]:
         lines += (
             ["## Skipped songs", ""]
-            + [f"- `{s['song']}`: {s['reason']}" for s in rep["songs"]["skipped"]]
+            + [f"- `{s['song_id']}`: {s['reason']}" for s in rep["songs"]["skipped"]]
             + [""]
         )
     if rep["relabel"]:

@@ -24,6 +24,7 @@ import numpy as np
 
 from pianoverse.atomic import atomic_write_json
 from pianoverse.data import features as F
+from pianoverse.music.selector import song_id_of_task
 
 _SKIP_CHECKSUM = {F.CHECKSUMS_FILE}
 _STATS_RTOL, _STATS_ATOL = 1e-4, 1e-5
@@ -275,7 +276,7 @@ def _check_side_table(root: Path, rows: list[dict], problems: list[str]) -> None
     if len(side) != len(rows):
         problems.append(f"{rel}: {len(side)} rows, meta/episodes lists {len(rows)} episodes")
     for s, r in zip(side, rows, strict=False):
-        if s["length"] != r["length"] or [s["song_id"]] != list(r["tasks"]):
+        if s["length"] != r["length"] or [s["song_id"]] != [song_id_of_task(t) for t in r["tasks"]]:
             problems.append(
                 f"{rel}: episode {s['episode_index']} says song {s['song_id']!r} / {s['length']} frames, "
                 f"meta/episodes says {list(r['tasks'])} / {r['length']}"
