@@ -254,7 +254,7 @@ def _deep_set(d: dict[str, Any], dotted: str, value: Any) -> None:
 def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Path:
     """The model's training recipe, pointed at this cell's dataset slice and output dir."""
     src = cfg.models[cell.model]
-    recipe = yaml.safe_load(src.read_text())
+    recipe = read_mapping(src, "training recipe", CompareError)
     if recipe.get("preset"):
         recipe["preset"] = str((src.parent / recipe["preset"]).resolve())
     train = recipe.setdefault("train", {})

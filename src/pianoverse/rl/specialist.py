@@ -59,7 +59,7 @@ class SpecialistConfig:
     env_id: str = ENV_ID
     env: dict[str, Any] = field(
         default_factory=dict
-    )  # keyword arguments of gymnasium.make (EnvOptions fields)
+    )  # pianoverse.env.make options (EnvOptions fields); keyword arguments of gymnasium.make for other ids
     steps: int = RP1M_STEPS
     seed: int = 0
     droq: DroQConfig = field(default_factory=DroQConfig)
