@@ -55,7 +55,9 @@ def download(
         path = download_policy(repo_id, revision=revision, out=out)
     except LocalEntryNotFoundError:
         fail(f"{repo_id}: the Hub is not reachable and the policy is not in the local cache")
-    except (PolicyLoadError, HfHubHTTPError) as e:
+    except PolicyLoadError as e:  # the repo holds something that is not a loadable policy: bad input
+        fail(str(e), USAGE)
+    except HfHubHTTPError as e:
         fail(str(e))
     typer.echo(str(path))
 
