@@ -6,14 +6,16 @@ from pathlib import Path
 
 import pytest
 
-from pianoverse.demo import DEFAULT_RECIPE, DemoConfig, DemoError, demo_songs
+from pianoverse.demo import DemoConfig, DemoError, demo_songs
+from pianoverse.resources import demo_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.chdir(ROOT)
-    cfg = DemoConfig.load(DEFAULT_RECIPE)
+def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.chdir(tmp_path)  # the packaged recipe works from any directory
+    cfg = DemoConfig.load(demo_recipe())
+    assert demo_recipe().read_text() == (ROOT / "recipes" / "demo.yaml").read_text()  # one source
     assert (cfg.dataset_card / "build.yaml").is_file()
     assert cfg.train_recipe.is_file()
     assert cfg.train_steps > 0 and cfg.ood_count > 0
@@ -32,7 +34,7 @@ def test_demo_songs_split_in_and_ood(monkeypatch: pytest.MonkeyPatch) -> None:
     from pianoverse.music import catalog
 
     monkeypatch.chdir(ROOT)
-    cfg = DemoConfig.load(DEFAULT_RECIPE)
+    cfg = DemoConfig.load(demo_recipe())
     songs = demo_songs(cfg)
     groups = [g for g, _ in songs]
     assert groups.count("ood") == cfg.ood_count and groups.count("in") >= 1
@@ -41,3 +43,30 @@ def test_demo_songs_split_in_and_ood(monkeypatch: pytest.MonkeyPatch) -> None:
         if group == "ood":
             assert by_id[task].split == "ood"
     assert len({t for _, t in songs}) == len(songs)
+
+
+def test_training_progress_is_read_from_lerobot_log_lines() -> None:
+    from pianoverse.demo import logged_step
+
+    assert (
+        logged_step("INFO 2026-12-16 15:00:00 ot_train.py:411 step:200 smpl:13K ep:40 epch:0.05 loss:0.9")
+        == 200
+    )
+    assert logged_step("step:1K smpl:64K") == 1000 and logged_step("step:1.5K smpl:96K") == 1500
+    assert logged_step("INFO Creating dataset") is None
+
+
+def test_child_processes_filter_the_known_warnings(monkeypatch: pytest.MonkeyPatch) -> None:
+    import subprocess
+    import sys
+
+    from pianoverse.demo import quiet_env
+
+    monkeypatch.setenv("PYTHONWARNINGS", "default")
+    code = "import warnings; warnings.warn(\"'audioop' is deprecated and slated for removal\", DeprecationWarning)"
+    res = subprocess.run([sys.executable, "-c", code], env=quiet_env(), capture_output=True, text=True)
+    assert res.returncode == 0 and "audioop" not in res.stderr
+    loud = subprocess.run(
+        [sys.executable, "-W", "default", "-c", code], capture_output=True, text=True
+    )  # the same warning unfiltered: the test can fail
+    assert "audioop" in loud.stderr

@@ -7,16 +7,11 @@ from pathlib import Path
 
 import typer
 
-PRESETS_DIR = Path(__file__).resolve().parents[3] / "policies" / "presets"
+from pianoverse.cli.common import USAGE, fail
 
 policy_app = typer.Typer(
     help="Policies (fmt, fm_unet, ddim_unet): Hub push/download, presets.", no_args_is_help=True
 )
-
-
-def _fail(message: str) -> None:
-    typer.secho(f"error: {message}", fg="red", err=True)
-    raise typer.Exit(2)
 
 
 @policy_app.command("push")
@@ -38,7 +33,7 @@ def push(
     try:
         commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private)
     except (PolicyLoadError, FileNotFoundError, HfHubHTTPError) as e:
-        _fail(str(e))
+        fail(str(e), USAGE)
     typer.echo(
         f"pushed {folder} to {repo_id}@{revision or 'main'} (commit {commit}{', tag ' + tag if tag else ''})"
     )
@@ -51,24 +46,31 @@ def download(
     out: Path | None = typer.Option(None, "--out", help="Folder to write to (default: the Hub cache)."),
 ) -> None:
     """Fetch a pretrained policy: config, safetensors weights, processors and model card."""
-    from huggingface_hub.errors import HfHubHTTPError
+    from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
 
     from pianoverse.policies.checkpoint import PolicyLoadError
     from pianoverse.policies.hub import download_policy
 
     try:
         path = download_policy(repo_id, revision=revision, out=out)
-    except (PolicyLoadError, HfHubHTTPError) as e:
-        _fail(str(e))
+    except LocalEntryNotFoundError:
+        fail(f"{repo_id}: the Hub is not reachable and the policy is not in the local cache")
+    except PolicyLoadError as e:  # the repo holds something that is not a loadable policy: bad input
+        fail(str(e), USAGE)
+    except HfHubHTTPError as e:
+        fail(str(e))
     typer.echo(str(path))
 
 
 @policy_app.command("presets")
 def presets() -> None:
     """List the policy presets (policies/presets/*.json) that recipes refer to."""
-    if not PRESETS_DIR.is_dir():
-        _fail(f"{PRESETS_DIR}: presets folder not found (a source checkout is needed)")
-    for p in sorted(PRESETS_DIR.glob("*.json")):
+    from pianoverse.resources import presets_dir
+
+    presets = presets_dir()
+    if not presets.is_dir():
+        fail(f"{presets}: presets folder not found (a broken install: reinstall pianoverse)")
+    for p in sorted(presets.glob("*.json")):
         data = json.loads(p.read_text())
         typer.echo(f"{p.stem:18s} {data.get('type', '?'):10s} {data.get('_comment', '')}")
 

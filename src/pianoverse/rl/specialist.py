@@ -33,12 +33,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from pianoverse import config
 from pianoverse.atomic import atomic_write_json, atomic_write_text
+from pianoverse.config import from_dict, read_mapping
+from pianoverse.env.factory import ENV_ID
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.replay import ReplayBuffer
-from pianoverse.yamlfile import read_mapping
 
-PIANO_ENV_ID = "pianoverse/Piano-v0"
 OBS_KEYS = ("agent_pos", "environment_state")  # flat obs = concat in this order (env/layout.py)
 RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
 EVAL_INTERVAL = 10_000  # [RP-paper Table 3: eval every 10k steps, 1 episode, mean action]
@@ -46,7 +47,7 @@ EVAL_SEED_OFFSET = 1_000_003  # eval episodes use seeds disjoint from training e
 CHECKPOINT_DIR, LATEST = "checkpoints", "LATEST"
 
 
-class ConfigError(ValueError):
+class ConfigError(config.ConfigError):
     """A recipe / config.json that does not match :class:`SpecialistConfig` (message names file and field)."""
 
 
@@ -55,10 +56,10 @@ class SpecialistConfig:
     """Everything one specialist run needs; a recipe YAML, config.json and CLI flags set these fields."""
 
     song: str = ""  # segment id, "robopianist/<Piece>" or a .mid path; "" for envs without a task
-    env_id: str = PIANO_ENV_ID
+    env_id: str = ENV_ID
     env: dict[str, Any] = field(
         default_factory=dict
-    )  # keyword arguments of gymnasium.make (EnvOptions fields)
+    )  # pianoverse.env.make options (EnvOptions fields); keyword arguments of gymnasium.make for other ids
     steps: int = RP1M_STEPS
     seed: int = 0
     droq: DroQConfig = field(default_factory=DroQConfig)
@@ -87,27 +88,7 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
         raise ConfigError(
             f"{source}: expected a mapping of SpecialistConfig fields, got {type(data).__name__}"
         )
-    top = {f.name for f in dataclasses.fields(SpecialistConfig)}
-    unknown = sorted(set(data) - top)
-    if unknown:
-        raise ConfigError(f"{source}: unknown field(s) {unknown}; known: {sorted(top)}")
-    data = dict(data)
-    droq_data = data.pop("droq", {}) or {}
-    if not isinstance(droq_data, dict):
-        raise ConfigError(f"{source}: 'droq' must be a mapping")
-    known_droq = {f.name for f in dataclasses.fields(DroQConfig)}
-    unknown = sorted(set(droq_data) - known_droq)
-    if unknown:
-        raise ConfigError(f"{source}: unknown droq field(s) {unknown}; known: {sorted(known_droq)}")
-    if "env" in data and not isinstance(data["env"], dict):
-        raise ConfigError(f"{source}: 'env' must be a mapping of env options")
-    try:
-        cfg = SpecialistConfig(droq=DroQConfig(**droq_data), **data)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"{source}: {e}") from None
-    for name, typ in (("steps", int), ("seed", int), ("eval_interval", int), ("checkpoint_interval", int)):
-        if not isinstance(getattr(cfg, name), typ) or isinstance(getattr(cfg, name), bool):
-            raise ConfigError(f"{source}: {name} must be an integer, got {getattr(cfg, name)!r}")
+    cfg = from_dict(SpecialistConfig, data, source, error=ConfigError)
     if cfg.steps < 1 or cfg.eval_interval < 1 or cfg.checkpoint_interval < 1:
         raise ConfigError(f"{source}: steps, eval_interval and checkpoint_interval must be >= 1")
     if cfg.bootstrap_terminal and cfg.env.get("wrong_press_termination"):
@@ -129,11 +110,14 @@ def load_recipe(path: str | Path, **overrides: Any) -> SpecialistConfig:
 
 
 def make_env(cfg: SpecialistConfig):
-    """gymnasium.make(env_id, task=song, **env) — importing pianoverse.env registers the piano env."""
+    """The piano env through :func:`pianoverse.env.make` (``cfg.env`` = its options); any other gymnasium id
+    through ``gymnasium.make(env_id, **env)`` (tests use small classic-control envs)."""
     import gymnasium as gym
 
-    if cfg.env_id.startswith("pianoverse/"):
-        import pianoverse.env  # noqa: F401  (registers pianoverse/Piano-v0)
+    from pianoverse.env import ENV_ID, make
+
+    if cfg.env_id == ENV_ID:
+        return make(cfg.song, options=cfg.env, render_mode="rgb_array")
     kwargs = dict(cfg.env)
     if cfg.song:
         kwargs["task"] = cfg.song
