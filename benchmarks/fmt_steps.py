@@ -115,10 +115,10 @@ def dataset_windows(root: Path, n: int, horizon: int, n_obs: int, cache: Path) -
     return {k: v for k, v in batch.items() if k in (*OBS_KEYS, ACTION_KEY, f"{ACTION_KEY}_is_pad")}
 
 
-def first_observation(task_group: str, task_id: str) -> dict[str, Any]:
+def first_observation(task_id: str) -> dict[str, Any]:
     from pianoverse.eval.rollout import make_env
 
-    env = make_env(task_group, task_id)
+    env = make_env(task_id)
     obs, _ = env.reset(seed=0)
     env.close()
     return obs
@@ -132,7 +132,7 @@ def main() -> None:
     known, _ = pre.parse_known_args()
     defaults: dict[str, Any] = {}
     if known.recipe is not None:
-        from pianoverse.yamlfile import read_mapping
+        from pianoverse.config import ConfigError, read_mapping
 
         keys = (
             "policy",
@@ -148,7 +148,7 @@ def main() -> None:
         )
         try:
             defaults = read_mapping(known.recipe, "fmt_steps recipe", allowed=(*keys, "description"))
-        except ValueError as e:
+        except ConfigError as e:
             pre.error(str(e))
         defaults.pop("description", None)
         for key in ("policy", "out", "dataset"):
@@ -184,7 +184,7 @@ def main() -> None:
 
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
     songs = resolve_songs(args.songs)
-    obs = first_observation(*songs[0])
+    obs = first_observation(songs[0][1])
     rows: list[dict[str, Any]] = []
     frames = noise = reference = None
     if args.dataset is not None:
