@@ -66,21 +66,26 @@ def make_variant(policy_dir: Path, out: Path, solver: str, steps: int, dtype: st
     return out
 
 
-def control_step_ms(policy_dir: Path, obs: dict[str, Any], min_time_s: float = 1.0) -> float:
-    """Median wall time of one eval-adaptor step at batch 1 (every step samples a chunk: n_action_steps=1)."""
+def control_step_ms(policy_dir: Path, obs: dict[str, Any], min_time_s: float = 1.0) -> tuple[float, float]:
+    """Median (wall, CPU / threads) ms of one eval-adaptor step at batch 1 (a fresh chunk every step: the queue
+    is emptied first). On a loaded machine the CPU time excludes the waits for a core."""
+    import torch
+
     from pianoverse.eval.policy import load_lerobot
 
     adapter = load_lerobot(policy_dir)
     adapter.reset(seed=0)
     adapter.act(obs)  # warm-up
-    times: list[float] = []
+    wall: list[float] = []
+    cpu: list[float] = []
     start = time.perf_counter()
-    while not times or time.perf_counter() - start < min_time_s:
+    while not wall or time.perf_counter() - start < min_time_s:
         adapter.policy.reset()  # empty queue: the next act samples a fresh chunk
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         adapter.act(obs)
-        times.append(time.perf_counter() - t0)
-    return 1000 * statistics.median(times)
+        wall.append(time.perf_counter() - w0)
+        cpu.append((time.process_time() - c0) / torch.get_num_threads())
+    return 1000 * statistics.median(wall), 1000 * statistics.median(cpu)
 
 
 def offline_errors(policy_dir: Path, frames: dict[str, Any], noise: Any, reference: Any) -> dict[str, float]:
@@ -204,8 +209,10 @@ def main() -> None:
     for solver, steps, dtype in args.variants:
         name = f"{solver}-{steps}-{dtype}"
         vdir = make_variant(args.policy, args.out / name / "policy", solver, steps, dtype)
-        ms = control_step_ms(vdir, obs)
-        row: dict[str, Any] = {"solver": solver, "steps": steps, "dtype": dtype, "ms": round(ms, 2)}
+        ms, cpu_ms = control_step_ms(vdir, obs)
+        row: dict[str, Any] = {
+            "solver": solver, "steps": steps, "dtype": dtype, "ms": round(ms, 2), "cpu_ms": round(cpu_ms, 2)
+        }  # fmt: skip
         from pianoverse.policies.flow_solvers import EVALS_PER_STEP
 
         row["evals"] = steps * EVALS_PER_STEP[solver]
@@ -244,15 +251,16 @@ def main() -> None:
     )
     print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s); load average {load[0]:.2f})\n")
     print(
-        "| solver | steps | velocity evals | weights | ms per control step | vs 50 ms | F1 | F1 - euler 10 |"
+        "| solver | steps | velocity evals | weights | ms per control step (CPU) | vs 50 ms (CPU) | F1 | "
+        "F1 - euler 10 | RMS to heun-32 | RMS to dataset |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         f1 = r.get("f1")
         delta = "" if f1 is None or ref is None or ref.get("f1") is None else f"{f1 - ref['f1']:+.4f}"
         print(
-            f"| {r['solver']} | {r['steps']} | {r['evals']} | {r['dtype']} | {r['ms']:.1f} | "
-            f"{r['ms'] / BUDGET_MS:.2f}x | {'' if f1 is None else f'{f1:.4f}'} | {delta} | "
+            f"| {r['solver']} | {r['steps']} | {r['evals']} | {r['dtype']} | {r['ms']:.1f} ({r['cpu_ms']:.1f}) | "
+            f"{r['cpu_ms'] / BUDGET_MS:.2f}x | {'' if f1 is None else f'{f1:.4f}'} | {delta} | "
             f"{r.get('rms_to_reference', float('nan')):.4f} | {r.get('rms_to_dataset', float('nan')):.4f} |"
         )
     (args.out / "results.json").write_text(json.dumps({"load_avg": load, "rows": rows}, indent=2))
