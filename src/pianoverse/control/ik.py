@@ -1,0 +1,259 @@
+"""The IK specialist: an OT-guided inverse-kinematics controller that plays any song without learning.
+
+Use::
+
+    from pianoverse.control import IKController
+
+    ctrl = IKController.from_env(env)        # env: pianoverse/Piano-v0 (gym wrapper or PianoEnv)
+    # or IKController(env_options)           # builds its own copy of the scene (no env needed)
+    ctrl.reset(seed)
+    action = ctrl.act(obs)                   # (39,) float32 in [-1, 1], the env's normalised action
+
+How it gets what it needs: everything comes from the observation (fingertips, the 46 hand joints, the goal
+look-ahead) plus a kinematic model of the two hands and the key geometry, which the controller compiles once
+from robopianist's own entities (:mod:`pianoverse.control.hands`). ``from_env`` takes them from the env's task;
+the plain constructor builds a scene with the same :class:`~pianoverse.env.options.EnvOptions` (about a second).
+So the controller can act on, and label, any state: an env rollout, a student's rollout (DAgger), a dataset frame.
+
+Each call (``t`` = calls since ``reset``):
+
+1. **Assignment** (:mod:`pianoverse.control.schedule`): the notes of the look-ahead are assigned to fingers with
+   the OT solver, look-ahead aware and persistent (a finger keeps its note; a re-struck key is released first).
+2. **Targets**: a finger whose note starts within ``press_lead`` steps (or is sounding) goes to its key's press
+   point: a point on the front part of the key, ``press_depth`` below the fully pressed key surface; a finger
+   whose note comes later hovers ``hover_height`` above that key; the others only keep a height above the keys
+   (a z-only task, so the hand can still translate). The score is led by ``press_lead`` / ``release_lead`` steps
+   to beat the position servos' lag.
+3. **IK**: per hand, ``iterations`` steps of mink's QP differential IK (fingertip position tasks, a posture
+   regulariser, the J1 = J2 coupling the tendon actuators impose, joint limits as constraints) over the 23 dofs,
+   forearm slides included: the slides carry the hand to its keys.
+4. **Action**: the solved joints, ``servo_gain``-extrapolated from the current pose, mapped to actuator targets
+   (tendon actuators get J1 + J2) and normalised to [-1, 1]; sustain copies the goal's sustain.
+
+Deterministic: no randomness at all; ``reset(seed)`` only clears the plan. An observation that does not follow
+the previous one (its look-ahead is not the previous look-ahead shifted by a step) starts a new plan, so a
+labeller that is never reset still labels each episode as if it had been.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import mink
+import numpy as np
+
+from pianoverse.control.hands import HandModel, KeyGeometry, hand_model, key_geometry
+from pianoverse.control.schedule import FINGERS_PER_HAND, Schedule
+from pianoverse.env import layout
+
+IK_SOLVER = "daqp"  # what mink's dependency list brings (qpsolvers + daqp)
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Every knob of the controller (tuned on the train songs only; see benchmarks/specialists.py)."""
+
+    press_lead: int = 1  # start pressing this many steps before the onset (servo lag)
+    release_lead: int = 0  # lift this many steps before the note's end
+    min_lift_steps: int = 1  # a finger is up at least this long between two of its notes
+    press_depth: float = 0.004  # m below the fully pressed key surface at the press point
+    hover_height: float = 0.012  # m above the key top, for a finger whose note comes later
+    idle_height: float = 0.025  # m above the white key tops, for fingers without a note
+    white_press_x: float = 0.045  # m from the white key's centre towards its front (+x): the wide part
+    black_press_x: float = 0.02  # m from the black key's centre towards its front
+    tip_cost: float = 1.0  # fingertip position task weight (y and z)
+    along_key_cost: float = 0.3  # weight of x (along the key): any point of the key top presses it
+    idle_cost: float = 0.3  # z-only weight of the fingers without a note
+    posture_cost: float = 0.02  # pull towards the neutral pose (slides excluded)
+    coupling_cost: float = 1.0  # J1 = J2 for the tendon-driven fingers
+    damping: float = 1e-3  # Levenberg-Marquardt damping of the QP
+    iterations: int = 3  # QP steps per control step
+    servo_gain: float = 1.0  # command q + gain * (q_ik - q): > 1 leads the servo
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> IKConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data or {}) - known)
+        if unknown:
+            raise ValueError(f"unknown IK option(s) {unknown}; known options: {sorted(known)}")
+        return cls(**(data or {}))
+
+
+class _CouplingTask(mink.Task):
+    """J1 - J2 = 0 for each tendon-driven finger: the tendon actuator sets only their sum."""
+
+    def __init__(self, nv: int, pairs: tuple[tuple[int, int], ...], cost: float) -> None:
+        super().__init__(cost=np.full(len(pairs), cost), gain=1.0)
+        self._jac = np.zeros((len(pairs), nv))
+        for i, (a, b) in enumerate(pairs):
+            self._jac[i, a], self._jac[i, b] = 1.0, -1.0
+        self.k = len(pairs)
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        return self._jac @ configuration.q
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        return self._jac
+
+
+class _HandIK:
+    """mink tasks and limits for one hand (its 5 fingertips, posture, coupling)."""
+
+    def __init__(self, hand: HandModel, cfg: IKConfig) -> None:
+        self.hand = hand
+        model = hand.model
+        self.configuration = mink.Configuration(model)
+        self.tips = [
+            mink.FrameTask(name, "site", position_cost=cfg.tip_cost, orientation_cost=0.0)
+            for name in hand.tip_site_names
+        ]
+        self.posture = mink.PostureTask(model, cost=cfg.posture_cost)
+        posture_cost = np.full(model.nv, cfg.posture_cost)
+        posture_cost[list(hand.slide_qpos)] = 0.0
+        self.posture.set_cost(posture_cost)
+        self.neutral = np.clip(np.zeros(model.nq), model.jnt_range[:, 0], model.jnt_range[:, 1])
+        self.posture.set_target(self.neutral)
+        self.coupling = _CouplingTask(model.nv, hand.coupled, cfg.coupling_cost)
+        self.limits = [mink.ConfigurationLimit(model)]
+        self.cfg = cfg
+
+    def fingertips(self, q: np.ndarray) -> np.ndarray:
+        self.configuration.update(q)
+        return np.array(self.configuration.data.site_xpos[self.hand.tip_sites])
+
+    def solve(self, q: np.ndarray, targets: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        """Joint targets that bring the 5 fingertips to ``targets`` (5, 3), per-axis weights ``costs`` (5, 3)."""
+        cfg = self.cfg
+        for task, target, cost in zip(self.tips, targets, costs, strict=True):
+            task.set_position_cost(cost)
+            task.set_target(mink.SE3.from_translation(target))
+        tasks = [*self.tips, self.posture, self.coupling]
+        self.configuration.update(q)
+        for _ in range(cfg.iterations):
+            v = mink.solve_ik(
+                self.configuration, tasks, 1.0, IK_SOLVER, damping=cfg.damping, limits=self.limits
+            )
+            self.configuration.integrate_inplace(v, 1.0)
+        return np.array(self.configuration.q)
+
+
+class IKController:
+    """Deterministic OT-guided IK controller for the 39-d piano action (see the module docstring)."""
+
+    name = "ik"
+
+    def __init__(self, env_options: Any = None, config: IKConfig | dict[str, Any] | None = None, task=None):
+        """``env_options``: EnvOptions / dict of the env the actions are for; ``task``: its PianoverseTask, if
+        one exists already (else a scene with those options is built)."""
+        from pianoverse.env.options import EnvOptions
+
+        if isinstance(env_options, dict) or env_options is None:
+            env_options = EnvOptions.from_dict(dict(env_options or {}))
+        if not env_options.reduced_action_space or env_options.n_steps_lookahead < 1:
+            raise ValueError("the IK controller needs the reduced 39-d action and a goal look-ahead >= 1")
+        self.env_options = env_options
+        self.config = config if isinstance(config, IKConfig) else IKConfig.from_dict(config)
+        if task is None:
+            task = _scene_task(env_options)
+        from dm_control import mjcf
+
+        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+        self.keys: KeyGeometry = key_geometry(physics, task.piano)
+        self.hands = [_HandIK(hand_model(h), self.config) for h in (task.right_hand, task.left_hand)]
+        self._press_points, self._hover_points = self._key_points()
+        self._rows = env_options.n_steps_lookahead + 1
+        self.schedule = Schedule(gap=self.config.min_lift_steps)
+        self._t = 0
+        self._last_goal: np.ndarray | None = None
+
+    @classmethod
+    def from_env(cls, env: Any, config: IKConfig | dict[str, Any] | None = None) -> IKController:
+        """The controller for a built ``pianoverse/Piano-v0`` env (reuses its task's entities)."""
+        base = getattr(env, "unwrapped", env)
+        return cls(base.options, config, task=base.piano_task)
+
+    # Geometry.
+
+    def _key_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """(88, 3) press points (front part of each key, pressed to full travel + depth) and hover points."""
+        k, c = self.keys, self.config
+        x = k.centre[:, 0] + np.where(k.is_black, c.black_press_x, c.white_press_x)
+        x = np.minimum(x, k.centre[:, 0] + k.half_size[:, 0] - 0.005)
+        drop = (x - k.hinge_x) * np.tan(k.max_angle)  # key surface travel at x when fully pressed
+        press = np.stack([x, k.centre[:, 1], k.top - drop - c.press_depth], axis=1)
+        hover = np.stack([x, k.centre[:, 1], k.top + c.hover_height], axis=1)
+        return press, hover
+
+    # Policy API (eval.policy.PolicyAdapter).
+
+    def reset(self, seed: int | None = None) -> None:
+        """New episode: forget the plan (the controller has no randomness; ``seed`` is accepted for the API)."""
+        del seed
+        self.schedule.reset()
+        self._t = 0
+        self._last_goal = None
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        agent = np.asarray(obs[layout.AGENT_POS.key], dtype=np.float64)
+        env_state = np.asarray(obs[layout.ENVIRONMENT_STATE.key], dtype=np.float64)
+        goal = env_state[: self._rows * layout.GOAL_ROW_SIZE].reshape(self._rows, layout.GOAL_ROW_SIZE)
+        if self._last_goal is not None and not np.array_equal(goal[:-1], self._last_goal[1:]):
+            self.reset()  # not the next step of the episode we were playing: plan afresh
+        elif self._last_goal is not None:
+            self._t += 1
+        self._last_goal = goal
+        keys = goal[:, : layout.N_KEYS] > 0.5
+        tips = agent[layout.AGENT_POS["fingertip_positions"].slice].reshape(layout.N_FINGERTIPS, 3)
+        self.schedule.update(keys, self._t, tips, self._press_points)
+        targets, costs = self._targets()
+        action = np.zeros(layout.ACTION_DIM)
+        for h, (hand, block) in enumerate(zip(self.hands, ("rh_joints", "lh_joints"), strict=True)):
+            q = hand.hand.joints_from_obs(agent[layout.AGENT_POS[block].slice])
+            fk = hand.fingertips(q)
+            offset = np.mean(tips[h * FINGERS_PER_HAND : (h + 1) * FINGERS_PER_HAND] - fk, axis=0)
+            sl = slice(h * FINGERS_PER_HAND, (h + 1) * FINGERS_PER_HAND)
+            q_ik = hand.solve(q, targets[sl] - offset, costs[sl])
+            q_cmd = q + self.config.servo_gain * (q_ik - q)
+            n = hand.hand.model.nu
+            action[h * n : (h + 1) * n] = hand.hand.normalised_action(q_cmd)
+        action[-1] = 1.0 if goal[0, -1] > 0.5 else -1.0
+        return action.astype(np.float32)
+
+    def _targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """(10, 3) fingertip targets and (10, 3) per-axis task weights for this step."""
+        c, t = self.config, self._t
+        targets = np.zeros((layout.N_FINGERTIPS, 3))
+        costs = np.zeros((layout.N_FINGERTIPS, 3))
+        idle_z = float(np.max(self.keys.top[~self.keys.is_black])) + c.idle_height
+        for f in range(layout.N_FINGERTIPS):
+            note = self.schedule.current(f, t)
+            if note is None:
+                targets[f] = (0.0, 0.0, idle_z)
+                costs[f] = (0.0, 0.0, c.idle_cost)
+                continue
+            press_from = note.start - c.press_lead
+            prev_end = self.schedule.previous_end(f, note)
+            if prev_end is not None:
+                press_from = max(press_from, prev_end - c.release_lead + c.min_lift_steps)
+            release_at = None if note.end is None else note.end - c.release_lead
+            pressing = t >= press_from and (release_at is None or t < release_at)
+            point = self._press_points if pressing else self._hover_points
+            targets[f] = point[note.key]
+            costs[f] = (c.along_key_cost * c.tip_cost, c.tip_cost, c.tip_cost)
+        return targets, costs
+
+
+def _scene_task(env_options: Any):
+    """A PianoverseTask with these options (the scene only: its song does not matter to the kinematics)."""
+    from pianoverse.env import songs
+    from pianoverse.env.task import PianoverseTask
+
+    midi = songs.resolve("robopianist/CMajorScaleTwoHands").midi
+    return PianoverseTask(midi, env_options)
+
+
+__all__ = ["IKConfig", "IKController"]

@@ -1,0 +1,131 @@
+"""Which finger plays which note, planned over the goal look-ahead (the OT assignment, made look-ahead aware).
+
+The env's OT reward (:mod:`pianoverse.fingering.ot`) re-assigns keys to fingertips from scratch every step; a
+controller doing the same swaps fingers between steps and never arrives (the feasibility probe's "assignment
+churn"). Here the unit is a *note* (a run of consecutive goal rows with the key on; robopianist leaves a one-step
+gap before a re-struck key), and assignments persist:
+
+* a finger holding a note keeps it until the note ends;
+* a note starting within the look-ahead is assigned as soon as it is seen, so its finger moves there before the
+  onset; simultaneous onsets are assigned jointly with the same minimum-distance OT solver as the reward
+  (``fingering.ot.assign``), from where each free finger will be (its last planned key, or where it is now);
+* a finger is free for a new note only if its previous note ends at least ``gap`` steps before the onset, so a
+  re-struck key is always released first.
+
+Steps are absolute (``t`` counts the controller's calls since reset); the schedule is rebuilt from the look-ahead
+every step, keeping only what the new look-ahead confirms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pianoverse.fingering import ot
+
+FAR = 1e3  # m: where an unavailable finger "is" for the OT solver (never chosen while another finger is free)
+N_FINGERS = ot.N_FINGERS
+FINGERS_PER_HAND = 5
+
+
+@dataclass(frozen=True)
+class Note:
+    """A key held from step ``start`` to ``end`` (exclusive); ``end`` is None while it outlasts the look-ahead."""
+
+    key: int
+    start: int
+    end: int | None
+
+    @property
+    def ident(self) -> tuple[int, int]:
+        return (self.key, self.start)
+
+
+def notes_in_lookahead(keys: np.ndarray, t: int, known: dict[tuple[int, int], Note]) -> list[Note]:
+    """Notes of the (rows, 88) boolean look-ahead at step ``t``; a note already on at row 0 keeps its known start."""
+    rows = keys.shape[0]
+    active_now = {n.key: n for n in known.values() if n.start <= t and (n.end is None or n.end > t)}
+    notes = []
+    padded = np.zeros((rows + 2, keys.shape[1]), dtype=bool)
+    padded[1:-1] = keys
+    diff = np.diff(padded.astype(np.int8), axis=0)  # +1 at run starts, -1 one past run ends
+    for k in np.flatnonzero(keys.any(axis=0)):
+        starts = np.flatnonzero(diff[:, k] == 1)
+        ends = np.flatnonzero(diff[:, k] == -1)
+        for s, e in zip(starts, ends, strict=True):
+            start = t + int(s)
+            if s == 0 and k in active_now:
+                start = active_now[k].start
+            end = None if e == rows else t + int(e)
+            notes.append(Note(int(k), start, end))
+    return sorted(notes, key=lambda n: (n.start, n.key))
+
+
+@dataclass
+class Schedule:
+    """The per-finger plan: for each of the 10 fingers, its notes in time order."""
+
+    gap: int = 1  # steps a finger is up between two of its notes
+    plans: list[list[Note]] = field(default_factory=lambda: [[] for _ in range(N_FINGERS)])
+    known: dict[tuple[int, int], Note] = field(default_factory=dict)
+
+    def reset(self) -> None:
+        self.plans = [[] for _ in range(N_FINGERS)]
+        self.known = {}
+
+    def update(self, keys: np.ndarray, t: int, tips: np.ndarray, key_points: np.ndarray) -> None:
+        """Re-plan at step ``t`` from the look-ahead ``keys`` (rows, 88), fingertips (10, 3), key points (88, 3)."""
+        notes = notes_in_lookahead(keys, t, self.known)
+        by_id = {n.ident: n for n in notes}
+        self.known = by_id
+        assigned: set[tuple[int, int]] = set()
+        for f in range(N_FINGERS):  # keep what the look-ahead still shows, with its refreshed end
+            kept = [by_id[n.ident] for n in self.plans[f] if n.ident in by_id]
+            self.plans[f] = kept
+            assigned.update(n.ident for n in kept)
+        pending = [n for n in notes if n.ident not in assigned]
+        for start in sorted({n.start for n in pending}):
+            group = [n for n in pending if n.start == start]
+            self._assign_group(group, tips, key_points)
+
+    def _assign_group(self, group: list[Note], tips: np.ndarray, key_points: np.ndarray) -> None:
+        start = group[0].start
+        where = np.array(tips, dtype=np.float64, copy=True)
+        for f in range(N_FINGERS):
+            plan = self.plans[f]
+            if not plan:
+                continue
+            last = plan[-1]
+            if last.end is None or last.end + self.gap > start:
+                where[f] = FAR  # busy at that onset
+            else:
+                where[f] = key_points[last.key]
+        free = np.flatnonzero(where[:, 0] < FAR / 2)
+        if free.size == 0:
+            return
+        keys = np.array([n.key for n in group])
+        result = ot.assign(where, key_points[keys], np.arange(len(group)))
+        for f, i in zip(result.fingers, result.keys, strict=True):
+            if where[f, 0] < FAR / 2:
+                self.plans[f].append(group[int(i)])
+
+    def current(self, f: int, t: int) -> Note | None:
+        """The first note of finger ``f`` that has not ended by step ``t``."""
+        for n in self.plans[f]:
+            if n.end is None or n.end > t:
+                return n
+        return None
+
+    def previous_end(self, f: int, note: Note) -> int | None:
+        """The end of the note finger ``f`` plays just before ``note`` (None if none is planned)."""
+        prev = None
+        for n in self.plans[f]:
+            if n is note or n.ident == note.ident:
+                return prev
+            prev = n.end
+        return prev
+
+    def drop_finished(self, t: int) -> None:
+        for f in range(N_FINGERS):
+            self.plans[f] = [n for n in self.plans[f] if n.end is None or n.end > t]
