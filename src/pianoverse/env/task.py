@@ -19,6 +19,8 @@ Reward [RP1M-paper Eq. 3, App. B.1], each term reported separately in :attr:`Pia
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from dm_control import mjcf
 from mujoco_utils import collision_utils
@@ -183,6 +185,19 @@ class PianoverseTask(PianoWithShadowHands):
     @property
     def notes(self) -> list:
         return self._notes
+
+    def use_live_goal(self, notes: Sequence, sustains: Sequence[float]) -> None:
+        """Play a goal the caller reveals while the episode runs, instead of the song's (score following).
+
+        ``notes[t]`` holds objects with a ``.key`` (0..87) for step ``t``, ``sustains[t]`` the pedal; robopianist
+        reads them at every observation, so rows the caller writes before a step are what the policy sees and is
+        scored against. The episode lasts ``len(notes)`` steps. Call before ``reset()``.
+        """
+        if len(notes) != len(sustains) or len(notes) == 0:
+            raise ValueError(
+                f"live goal needs as many sustain rows as note rows (> 0): {len(notes)} vs {len(sustains)}"
+            )
+        self._notes, self._sustains = notes, sustains
 
     @property
     def sustains(self) -> list:

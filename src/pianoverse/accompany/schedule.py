@@ -1,0 +1,86 @@
+"""The accompaniment's goal rows, revealed step by step from the tempo model (no env, no policy here).
+
+At control step ``k`` every accompaniment note that has not started is placed where the tempo model predicts its
+score onset will be played (``round(predict(onset) / dt)`` steps, minus ``lead_steps``). A note whose predicted
+step has come starts *now* and is then fixed (start and length), so what the robot already plays never moves;
+a note predicted so late that it would already be over is dropped. Notes further ahead keep moving with the
+tempo estimate: the look-ahead rows the policy sees are the current prediction. A re-struck key is released for
+the step before its new onset, as robopianist's own goal roll does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pianoverse.follow.score import Score
+from pianoverse.follow.tempo import TempoModel
+from pianoverse.music.notes import MIN_PITCH, NUM_KEYS
+
+
+@dataclass
+class _Planned:
+    key: int
+    start: int | None = None  # fixed once the note has started
+    end: int | None = None
+    dropped: bool = False
+
+
+class AccompanimentSchedule:
+    """Goal rows (steps x 88 keys) of ``part`` under ``tempo``, one control step at a time."""
+
+    def __init__(self, part: Score, tempo: TempoModel, dt: float, lead_steps: int = 0) -> None:
+        self.part = part
+        self.tempo = tempo
+        self.dt = float(dt)
+        self.lead_steps = int(lead_steps)
+        self.on_s = np.array([n.onset_s for n in part.notes])
+        self.off_s = np.array([n.offset_s for n in part.notes])
+        self.notes = [_Planned(n.pitch - MIN_PITCH) for n in part.notes]
+
+    @property
+    def finished(self) -> bool:
+        return all(p.dropped or p.start is not None for p in self.notes)
+
+    @property
+    def last_end(self) -> int:
+        return max((p.end for p in self.notes if p.end is not None), default=0)
+
+    def _predicted(self) -> tuple[np.ndarray, np.ndarray]:
+        on = np.round(np.asarray(self.tempo.predict(self.on_s)) / self.dt) - self.lead_steps
+        length = np.maximum(1, np.round((self.off_s - self.on_s) * self.tempo.slope / self.dt))
+        return on.astype(int), (on + length).astype(int)
+
+    def advance(self, k: int) -> None:
+        """Start the notes that are due at step ``k`` (needs a tempo anchor; before that nothing is due)."""
+        if not self.tempo.n_anchors:
+            return
+        on, off = self._predicted()
+        for i, p in enumerate(self.notes):
+            if p.start is not None or p.dropped or on[i] > k:
+                continue
+            if off[i] <= k:
+                p.dropped = True  # would already be over: too late to play
+                continue
+            p.start, p.end = k, k + int(off[i] - on[i])
+
+    def rows(self, k: int, n: int) -> np.ndarray:
+        """(n, 88) bool goal for steps ``k .. k + n - 1``: the fixed notes plus the current prediction."""
+        out = np.zeros((n, NUM_KEYS), dtype=bool)
+        if not self.tempo.n_anchors:
+            return out
+        on, off = self._predicted()
+        spans = []
+        for i, p in enumerate(self.notes):
+            if p.dropped:
+                continue
+            s, e = (p.start, p.end) if p.start is not None else (max(on[i], k + 1), max(off[i], k + 2))
+            spans.append((s, e, p.key))
+        for s, e, key in sorted(spans):
+            a, b = max(s - k, 0), min(e - k, n)
+            if a < b:
+                if a > 0 and out[a - 1, key]:
+                    out[a - 1, key] = False  # release before the re-strike
+                out[a:b, key] = True
+        return out

@@ -1,0 +1,224 @@
+"""The accompanist: the one place where a follower, the piano env and a policy meet.
+
+One control step ``k`` (``dt`` = 50 ms) of :func:`accompany`:
+
+1. the solo notes heard before ``(k + 1) dt`` go to the follower (causal: nothing later is ever read);
+2. the schedule starts the accompaniment notes that are due and writes the goal rows ``k + 1 ..`` (the look-ahead
+   the policy will see next) into the live goal;
+3. the player plays step ``k``: the policy acts on its observation and the env steps (or the oracle presses the
+   goal row).
+
+A file performance and a live MIDI port go through the same loop: both are an :class:`EventSource`; the live
+one is polled against the wall clock and the loop is paced to real time.
+
+Metrics (``metrics.json``): for each accompaniment note, *where it belongs* is its score onset mapped to
+performance time by the true tempo map (a synthetic performance) or by parangonar's offline note matching of the
+whole performance (a real one, :func:`pianoverse.follow.evaluate.reference_map`). The robot's actual onsets
+(the piano's MIDI note-ons) are matched one-to-one per key within :data:`MATCH_TOLERANCE_S`; the asynchrony
+statistics are over the matched notes, and the key-press F1 is robopianist's per-step F1 of the robot's keys
+against the accompaniment placed where it belongs.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pianoverse.accompany.players import LiveGoal
+from pianoverse.accompany.schedule import AccompanimentSchedule
+from pianoverse.follow.evaluate import error_stats
+from pianoverse.follow.followers import Estimate, Follower
+from pianoverse.follow.io import NoteEvent, port_events
+from pianoverse.follow.score import Score
+from pianoverse.metrics import match_onsets, per_step_prf
+from pianoverse.music.notes import MIN_PITCH, Note, goal_roll
+
+DT = 0.05  # robopianist's control step
+LOOKAHEAD = 10  # goal rows after the current one (the env's n_steps_lookahead)
+MATCH_TOLERANCE_S = 0.25  # a robot onset further than this from a note's place is not that note
+TAIL_S = 1.0  # steps after the last accompaniment note ends
+
+
+class EventSource:
+    """Solo note-ons by performance time; :meth:`poll` returns those before ``t`` not yet returned."""
+
+    def __init__(self, events: Sequence[NoteEvent]) -> None:
+        self._events = sorted(events, key=lambda e: e.perf_s)
+        self._i = 0
+
+    @property
+    def exhausted(self) -> bool:
+        return self._i >= len(self._events)
+
+    @property
+    def last_s(self) -> float:
+        return self._events[-1].perf_s if self._events else 0.0
+
+    def poll(self, t: float) -> list[NoteEvent]:
+        out = []
+        while self._i < len(self._events) and self._events[self._i].perf_s < t:
+            out.append(self._events[self._i])
+            self._i += 1
+        return out
+
+
+class PortSource(EventSource):
+    """A live mido input port, read on a thread; times are seconds since :meth:`start` on ``clock``."""
+
+    def __init__(
+        self, port: Any, clock: Callable[[], float] = time.monotonic, idle_stop_s: float = 5.0
+    ) -> None:
+        super().__init__([])
+        self.port, self.clock, self.idle_stop_s = port, clock, idle_stop_s
+        self._q: queue.Queue[NoteEvent | None] = queue.Queue()
+        self._done = False
+        self.received: list[NoteEvent] = []
+
+    def start(self) -> None:
+        def pump() -> None:
+            for ev in port_events(self.port, clock=self.clock, idle_stop_s=self.idle_stop_s):
+                self._q.put(ev)
+            self._q.put(None)
+
+        threading.Thread(target=pump, daemon=True).start()
+
+    @property
+    def exhausted(self) -> bool:
+        return self._done
+
+    @property
+    def last_s(self) -> float:
+        return self.received[-1].perf_s if self.received else 0.0
+
+    def poll(self, t: float) -> list[NoteEvent]:
+        out = []
+        while True:
+            try:
+                ev = self._q.get_nowait()
+            except queue.Empty:
+                return out
+            if ev is None:
+                self._done = True
+                return out
+            self.received.append(ev)
+            out.append(ev)
+
+
+@dataclass
+class SessionResult:
+    """What happened: the follower's estimates, the goal rows as played, the robot's keys and note-ons."""
+
+    estimates: list[Estimate]
+    goal: np.ndarray  # (T, 88) the row each step was played against
+    activation: np.ndarray  # (T, 88) the robot's keys after each step
+    messages: list  # robopianist NoteOn / NoteOff with times (s)
+    dt: float
+    solo_events: list[NoteEvent] = field(default_factory=list)
+
+    @property
+    def robot_onsets(self) -> tuple[np.ndarray, np.ndarray]:
+        from robopianist.music import midi_message as mm
+
+        ons = [(m.time, m.note - MIN_PITCH) for m in self.messages if isinstance(m, mm.NoteOn)]
+        arr = np.array(ons, dtype=np.float64).reshape(-1, 2)
+        return arr[:, 0], arr[:, 1].astype(int)
+
+
+def n_steps_for(
+    solo: Score, part: Score, last_event_s: float, dt: float = DT, max_slowdown: float = 2.0
+) -> int:
+    """Episode length: the performance, then the accompaniment left after the solo's last onset (at worst slow)."""
+    left = max(0.0, part.end_s - (solo.onset_times[-1] if solo.notes else 0.0))
+    return int(math.ceil((last_event_s + left * max_slowdown + TAIL_S) / dt))
+
+
+def accompany(
+    follower: Follower,
+    part: Score,
+    source: EventSource,
+    player: Any,
+    n_steps: int,
+    *,
+    dt: float = DT,
+    lookahead: int = LOOKAHEAD,
+    lead_steps: int = 0,
+    seed: int = 0,
+    realtime: bool = False,
+    clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+    on_step: Callable[[int], None] | None = None,
+) -> SessionResult:
+    """Run the loop of the module doc for ``n_steps`` (or until the music is over); see :class:`SessionResult`."""
+    follower.reset()
+    schedule = AccompanimentSchedule(part, follower.tempo, dt, lead_steps)
+    goal = LiveGoal(n_steps)
+    player.begin(goal, seed)
+    estimates: list[Estimate] = []
+    heard: list[NoteEvent] = []
+    played: list[np.ndarray] = []
+    t0 = clock()
+    for k in range(n_steps):
+        if realtime:
+            wait = t0 + (k + 1) * dt - clock()
+            if wait > 0:
+                sleep(wait)
+        for ev in source.poll((k + 1) * dt):
+            heard.append(ev)
+            estimates.append(follower.update(ev))
+        schedule.advance(k + 1)
+        goal.write(k + 1, schedule.rows(k + 1, lookahead + 1))
+        played.append(player.step(k))
+        if on_step is not None:
+            on_step(k)
+        if source.exhausted and schedule.finished and k > schedule.last_end + TAIL_S / dt:
+            break
+    rows = goal.rows[: len(played)].copy()
+    result = SessionResult(estimates, rows, np.array(played, dtype=bool), player.played_messages(), dt, heard)
+    player.close()
+    return result
+
+
+def accompaniment_metrics(
+    part: Score, result: SessionResult, perf_time: Callable[[np.ndarray], np.ndarray]
+) -> dict:
+    """Asynchrony of the robot's onsets against where the accompaniment belongs, and its key-press F1."""
+    target_on = np.asarray(perf_time(np.array([n.onset_s for n in part.notes])), dtype=np.float64)
+    target_off = np.asarray(perf_time(np.array([n.offset_s for n in part.notes])), dtype=np.float64)
+    keys = np.array([n.pitch - MIN_PITCH for n in part.notes], dtype=int)
+    r_times, r_keys = result.robot_onsets
+    pairs = match_onsets((target_on, keys), (r_times, r_keys), MATCH_TOLERANCE_S)
+    asyn = pairs[:, 1] - pairs[:, 0] if len(pairs) else np.zeros(0)
+    st = error_stats(asyn)
+    out = {
+        "asynchrony_median_ms": st["median_ms"],
+        "asynchrony_mean_ms": st["mean_ms"],
+        "asynchrony_p90_ms": st["p90_ms"],
+        "within_50ms_pct": st["within_50ms_pct"],
+        "within_100ms_pct": st["within_100ms_pct"],
+        "asynchrony_signed_mean_ms": float(np.mean(asyn) * 1000) if len(asyn) else float("nan"),
+        "n_accompaniment_notes": len(part.notes),
+        "n_matched": len(pairs),
+        "n_robot_onsets": len(r_times),
+    }
+    truth_notes = [
+        Note(n.pitch, float(max(a, 0.0)), float(max(b, a + 1e-3)))
+        for n, a, b in zip(part.notes, target_on, target_off, strict=True)
+    ]
+    T = len(result.activation)
+    truth = goal_roll(truth_notes, fps=1.0 / result.dt)[:, :-1] > 0.5
+    truth = np.vstack([truth, np.zeros((max(0, T - len(truth)), truth.shape[1]), bool)])[:T]
+    p, r, f1 = per_step_prf(truth, result.activation)
+    out["key_press_precision"] = float(p.mean()) if T else float("nan")
+    out["key_press_recall"] = float(r.mean()) if T else float("nan")
+    out["key_press_f1"] = float(f1.mean()) if T else float("nan")
+    hit = len(match_onsets((target_on, keys), (r_times, r_keys), 0.1))
+    n_all = len(target_on) + len(r_times)
+    out["onset_f1_100ms"] = 2 * hit / n_all if n_all else 1.0
+    return out
