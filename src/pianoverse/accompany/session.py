@@ -70,18 +70,32 @@ class EventSource:
 
 
 class PortSource(EventSource):
-    """A live mido input port, read on a thread; times are seconds since :meth:`start` on ``clock``."""
+    """A live mido input port; times are seconds since :meth:`start` on ``clock``.
+
+    ``threaded`` (the live default) reads the port on a thread every millisecond (:func:`port_events`), so a
+    note is timed when it arrives, not when the 50 ms loop polls; unthreaded, :meth:`poll` reads the pending
+    messages itself (deterministic: what the tests drive with a fake clock).
+    """
 
     def __init__(
-        self, port: Any, clock: Callable[[], float] = time.monotonic, idle_stop_s: float = 5.0
+        self,
+        port: Any,
+        clock: Callable[[], float] = time.monotonic,
+        idle_stop_s: float = 5.0,
+        threaded: bool = True,
     ) -> None:
         super().__init__([])
-        self.port, self.clock, self.idle_stop_s = port, clock, idle_stop_s
+        self.port, self.clock, self.idle_stop_s, self.threaded = port, clock, idle_stop_s, threaded
         self._q: queue.Queue[NoteEvent | None] = queue.Queue()
         self._done = False
+        self._t0 = clock()
         self.received: list[NoteEvent] = []
 
     def start(self) -> None:
+        self._t0 = self.clock()
+        if not self.threaded:
+            return
+
         def pump() -> None:
             for ev in port_events(self.port, clock=self.clock, idle_stop_s=self.idle_stop_s):
                 self._q.put(ev)
@@ -98,7 +112,14 @@ class PortSource(EventSource):
         return self.received[-1].perf_s if self.received else 0.0
 
     def poll(self, t: float) -> list[NoteEvent]:
-        out = []
+        out: list[NoteEvent] = []
+        if not self.threaded:
+            for msg in self.port.iter_pending():
+                if msg.type == "note_on" and msg.velocity > 0:
+                    out.append(NoteEvent(self.clock() - self._t0, int(msg.note), int(msg.velocity)))
+            self._done = bool(getattr(self.port, "closed", False))
+            self.received += out
+            return out
         while True:
             try:
                 ev = self._q.get_nowait()
@@ -185,6 +206,16 @@ def accompany(
     return result
 
 
+def asynchrony(
+    part: Score, result: SessionResult, perf_time: Callable[[np.ndarray], np.ndarray]
+) -> np.ndarray:
+    """Robot onset minus where it belongs (s), for every accompaniment note matched to a robot onset."""
+    target_on = np.asarray(perf_time(np.array([n.onset_s for n in part.notes])), dtype=np.float64)
+    keys = np.array([n.pitch - MIN_PITCH for n in part.notes], dtype=int)
+    pairs = match_onsets((target_on, keys), result.robot_onsets, MATCH_TOLERANCE_S)
+    return pairs[:, 1] - pairs[:, 0] if len(pairs) else np.zeros(0)
+
+
 def accompaniment_metrics(
     part: Score, result: SessionResult, perf_time: Callable[[np.ndarray], np.ndarray]
 ) -> dict:
@@ -193,8 +224,7 @@ def accompaniment_metrics(
     target_off = np.asarray(perf_time(np.array([n.offset_s for n in part.notes])), dtype=np.float64)
     keys = np.array([n.pitch - MIN_PITCH for n in part.notes], dtype=int)
     r_times, r_keys = result.robot_onsets
-    pairs = match_onsets((target_on, keys), (r_times, r_keys), MATCH_TOLERANCE_S)
-    asyn = pairs[:, 1] - pairs[:, 0] if len(pairs) else np.zeros(0)
+    asyn = asynchrony(part, result, perf_time)
     st = error_stats(asyn)
     out = {
         "asynchrony_median_ms": st["median_ms"],
@@ -204,7 +234,7 @@ def accompaniment_metrics(
         "within_100ms_pct": st["within_100ms_pct"],
         "asynchrony_signed_mean_ms": float(np.mean(asyn) * 1000) if len(asyn) else float("nan"),
         "n_accompaniment_notes": len(part.notes),
-        "n_matched": len(pairs),
+        "n_matched": len(asyn),
         "n_robot_onsets": len(r_times),
     }
     truth_notes = [

@@ -168,10 +168,10 @@ class HMMFollower(Follower):
     name = "hmm"
     P_HIT = 0.9  # the note's pitch is in the onset's pitch set
     P_NEAR = 0.05  # within two semitones of one of them (a wrong note)
-    P_MISS = 0.01  # anything else (an extra note)
+    P_MISS = 0.03  # anything else (an extra note)
     SIGMA0_S = 0.04  # timing spread in score seconds, plus a share of the predicted advance:
-    SIGMA_REL = 0.15  # the tempo can be this far off over one gap
-    WIDE_WEIGHT = 0.05  # a wide component (rests, extra notes between onsets, tempo jumps): heavy tails
+    SIGMA_REL = 0.25  # the tempo can be this far off over one gap
+    WIDE_WEIGHT = 0.01  # a wide component (rests, extra notes between onsets, tempo jumps): heavy tails
     WIDE0_S, WIDE_REL = 0.3, 0.5
     JUMP_FLOOR = 1e-6  # a little mass to any onset up to JUMP_AHEAD ahead, so a lost follower can recover
     JUMP_AHEAD = 16

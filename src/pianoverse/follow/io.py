@@ -94,6 +94,16 @@ def _read_midi_notes(path: Path) -> np.ndarray:
     _check_file(path)
     if path.read_bytes()[:4] != b"MThd":
         raise FollowInputError(path, "not a MIDI file (no 'MThd' header)")
+    import mido
+
+    try:
+        n_on = sum(
+            m.type == "note_on" and m.velocity > 0 for track in mido.MidiFile(str(path)).tracks for m in track
+        )
+    except Exception as err:  # mido raises many types for a corrupt file
+        raise FollowInputError(path, f"could not read MIDI data ({type(err).__name__}: {err})") from None
+    if n_on == 0:
+        raise FollowInputError(path, "no notes")
     pt = partitura()
     try:
         perf = pt.load_performance_midi(str(path), quiet=True)
