@@ -187,6 +187,72 @@ def bench_accompanist(
     return rows
 
 
+def load_external():
+    """parangonar's bundled aligned performance (Mozart K.265 Var. 1 match file): score, events, true map."""
+    from pianoverse.follow._partitura import parangonar, partitura
+    from pianoverse.follow.io import NoteEvent
+    from pianoverse.follow.score import Score
+    from pianoverse.music.notes import LEFT, RIGHT, Note
+
+    pt, pa = partitura(), parangonar()
+    perf, alignment, score = pt.load_match(pa.EXAMPLE, create_score=True)
+    sna, pna = score.note_array(include_staff=True), perf.note_array()
+    spq = 0.5  # score seconds per quarter: 120 qpm (the file's performance takes 23 s for 47 quarters)
+    notes = [
+        Note(
+            int(n["pitch"]),
+            float(n["onset_quarter"]) * spq,
+            float(n["onset_quarter"] + n["duration_quarter"]) * spq,
+        )
+        for n in sna
+    ]
+    hands = [RIGHT if int(n["staff"]) == 1 else LEFT for n in sna]
+    sc = Score("parangonar:mozart_k265_var1.match", notes, hands)
+    s_on = {n["id"]: float(n["onset_quarter"]) * spq for n in sna}
+    p_row = {n["id"]: n for n in pna}
+    pairs = [
+        (s_on[a["score_id"]], float(p_row[a["performance_id"]]["onset_sec"]), a["performance_id"])
+        for a in alignment
+        if a["label"] == "match"
+    ]
+    by_onset: dict[float, list[float]] = {}
+    for s_, p_, _ in pairs:
+        by_onset.setdefault(s_, []).append(p_)
+    ms = np.array(sorted(by_onset))
+    mp = np.maximum.accumulate(np.array([min(by_onset[x]) for x in ms]))
+    truth_of = {pid: s_ for s_, _, pid in pairs}
+    order = np.argsort(pna["onset_sec"], kind="stable")
+    events = [
+        NoteEvent(
+            float(pna[i]["onset_sec"]),
+            int(pna[i]["pitch"]),
+            int(pna[i]["velocity"]),
+            float(pna[i]["onset_sec"] + pna[i]["duration_sec"]),
+        )
+        for i in order
+    ]
+    truth = np.array(
+        [truth_of.get(pna[i]["id"], float(np.interp(pna[i]["onset_sec"], mp, ms))) for i in order]
+    )
+    return sc, events, truth, ms, mp
+
+
+def bench_external(methods) -> list[dict]:
+    from pianoverse.accompany.run import linear_map
+    from pianoverse.follow.evaluate import alignment_errors, error_stats
+    from pianoverse.follow.followers import make_follower
+
+    sc, events, truth, ms, mp = load_external()
+    times = sc.onset_times
+    truth = times[np.searchsorted(times, truth + 1e-9, side="right") - 1]  # the onset group a note belongs to
+    perf_time = linear_map(ms, mp)
+    rows = []
+    for method in methods:
+        est = make_follower(method, sc).follow(events)
+        rows.append({"method": method, **error_stats(alignment_errors(est, truth, perf_time))})
+    return rows
+
+
 def table(rows: list[dict], cols: list[tuple[str, str, str]]) -> str:
     head = "| " + " | ".join(c[1] for c in cols) + " |"
     sep = "|" + "|".join("---" for _ in cols) + "|"
@@ -256,6 +322,23 @@ def main() -> None:
         )
     )
 
+    ext_rows = bench_external(args.methods.split(","))
+    print("\n## External check: parangonar's bundled aligned performance (Mozart K.265 Var. 1), both hands\n")
+    print(
+        table(
+            ext_rows,
+            [
+                ("method", "method", ""),
+                ("median_ms", "median", ".1f"),
+                ("p90_ms", "p90", ".1f"),
+                ("mean_ms", "mean", ".1f"),
+                ("within_50ms_pct", "% ≤50 ms", ".1f"),
+                ("within_100ms_pct", "% ≤100 ms", ".1f"),
+                ("n", "notes", ""),
+            ],
+        )
+    )
+
     tempo_rows = bench_tempo_models(pieces, args.seeds, args.method)
     print(f"\n## Tempo models: next-onset prediction error (ms), follower {args.method}\n")
     print(
@@ -308,7 +391,10 @@ def main() -> None:
     if args.out:
         from pianoverse.atomic import atomic_write_json
 
-        atomic_write_json(args.out, {"follower": follow_rows, "tempo": tempo_rows, "accompanist": acc_rows})
+        atomic_write_json(
+            args.out,
+            {"follower": follow_rows, "external": ext_rows, "tempo": tempo_rows, "accompanist": acc_rows},
+        )
 
 
 if __name__ == "__main__":

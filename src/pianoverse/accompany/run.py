@@ -22,6 +22,7 @@ from pianoverse.accompany.session import (
     SessionResult,
     accompaniment_metrics,
     accompany,
+    asynchrony,
     n_steps_for,
 )
 from pianoverse.atomic import atomic_write_bytes, atomic_write_json
@@ -113,6 +114,7 @@ def linear_map(score_s: np.ndarray, perf_s: np.ndarray) -> Callable[[np.ndarray]
 class AccompanyRun:
     metrics: dict
     result: SessionResult
+    asynchrony_s: np.ndarray  # per matched accompaniment note: robot onset - where it belongs
 
 
 def run_accompany(
@@ -163,6 +165,7 @@ def run_accompany(
 
         perf_time = linear_map(*reference_map(solo, result.solo_events))
     metrics = accompaniment_metrics(part, result, perf_time)
+    asyn = asynchrony(part, result, perf_time)
     metrics.update(
         {
             "policy": player.name,
@@ -179,7 +182,7 @@ def run_accompany(
     write_alignment(result.estimates, out / "alignment.json")
     if audio:
         write_duet_wav(result, out / "duet.wav")
-    return AccompanyRun(metrics, result)
+    return AccompanyRun(metrics, result, asyn)
 
 
 def write_duet_wav(result: SessionResult, path: Path) -> Path:
