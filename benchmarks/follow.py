@@ -274,7 +274,7 @@ def main() -> None:
         "--players", default="oracle,ik", help="accompanist players (oracle, ik, or eval policies)"
     )
     ap.add_argument(
-        "--tempo-models", default="linear,reactive,moving-average", help="first one is used for env players"
+        "--tempo-models", default="moving-average,reactive,linear", help="first one is used for env players"
     )
     ap.add_argument("--acc-pieces", type=int, default=6, help="solo parts the accompanist plays with")
     ap.add_argument("--acc-seeds", type=int, default=1)

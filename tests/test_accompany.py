@@ -17,10 +17,10 @@ from pianoverse.cli import app
 from pianoverse.follow import load_score, make_follower
 from pianoverse.follow.io import write_performance
 from pianoverse.follow.score import Score
-from pianoverse.follow.synthetic import synthesize, uniform
+from pianoverse.follow.synthetic import uniform
 from pianoverse.follow.tempo import TempoModel
 from pianoverse.music import DEMO_SEGMENTS
-from pianoverse.music.notes import LEFT, Note
+from pianoverse.music.notes import LEFT, RIGHT, Note, to_mido
 
 TWINKLE = DEMO_SEGMENTS[1]
 
@@ -86,22 +86,29 @@ def test_env_plays_the_live_goal(tmp_path, twinkle):
     assert res.goal.any() and res.activation.shape == (n, 88)
 
 
-def test_accompany_outputs_with_an_env_policy(tmp_path, twinkle):
-    perf = synthesize(twinkle.part("rh"), 0)
-    write_performance(perf.events, tmp_path / "solo.mid")
+def test_accompany_outputs_with_an_env_policy(tmp_path):
+    """The whole command on a short two-hand .mid score: the robot's presses become accompaniment.mid."""
+    rh = [Note(72 + (i % 5), 0.25 * i, 0.25 * i + 0.2) for i in range(8)]
+    lh = [Note(48 + 4 * (i % 2), 0.5 * i, 0.5 * i + 0.4) for i in range(4)]
+    score_mid = tmp_path / "duet.mid"
+    to_mido(rh + lh, hands=[RIGHT] * 8 + [LEFT] * 4).save(score_mid)
+    solo = Score("rh", rh, [RIGHT] * 8)
+    write_performance(uniform(solo, 0.9, lead_in_s=0.2).events, tmp_path / "solo.mid")
     out = tmp_path / "out"
     res = CliRunner().invoke(
         app,
-        ["accompany", "--score", TWINKLE, "--solo", "rh", "--performance", str(tmp_path / "solo.mid")]
-        + ["--policy", "random", "--out", str(out)],
+        ["accompany", "--score", str(score_mid), "--solo", "rh", "--performance", str(tmp_path / "solo.mid")]
+        + ["--policy", "random", "--out", str(out), "--audio"],
     )
     assert res.exit_code == 0, res.output
     m = json.loads((out / "metrics.json").read_text())
     for k in ("asynchrony_median_ms", "asynchrony_mean_ms", "asynchrony_p90_ms", "within_50ms_pct"):
         assert k in m
+    assert m["n_accompaniment_notes"] == 4  # the score's left-hand track
     assert 0.0 <= m["key_press_f1"] <= 1.0 and m["policy"] == "random"
-    mid = mido.MidiFile(out / "accompaniment.mid")  # the robot's actual presses (random: some)
-    assert mid.length > 0
+    played = [msg for msg in mido.MidiFile(out / "accompaniment.mid") if msg.type == "note_on"]
+    assert len(played) == m["n_robot_onsets"]  # the robot's actual presses, not the schedule
+    assert (out / "duet.wav").stat().st_size > 1000
     assert json.loads((out / "alignment.json").read_text())
 
 

@@ -125,7 +125,7 @@ def run_accompany(
     *,
     policy: str = "ik",
     method: str = "hmm",
-    tempo_model: str = "linear",
+    tempo_model: str = "moving-average",
     lead_steps: int = 0,
     seed: int = 0,
     audio: bool = False,

@@ -6,10 +6,15 @@ step has come starts *now* and is then fixed (start and length), so what the rob
 a note predicted so late that it would already be over is dropped. Notes further ahead keep moving with the
 tempo estimate: the look-ahead rows the policy sees are the current prediction. A re-struck key is released for
 the step before its new onset, as robopianist's own goal roll does.
+
+An accompaniment note that sounds *with* a solo onset waits for it: it starts as soon as the follower has heard
+that onset, or ``patience_steps`` after its predicted step if the soloist is later than that. A prediction is
+tens of ms off (onset jitter, tempo drift), a heard note is at most one control step old.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +22,9 @@ import numpy as np
 from pianoverse.follow.score import Score
 from pianoverse.follow.tempo import TempoModel
 from pianoverse.music.notes import MIN_PITCH, NUM_KEYS
+
+SYNC_TOLERANCE_S = 0.025  # an accompaniment note this close to a solo onset sounds with it
+PATIENCE_STEPS = 2  # wait this long past the prediction for a late soloist
 
 
 @dataclass
@@ -30,7 +38,16 @@ class _Planned:
 class AccompanimentSchedule:
     """Goal rows (steps x 88 keys) of ``part`` under ``tempo``, one control step at a time."""
 
-    def __init__(self, part: Score, tempo: TempoModel, dt: float, lead_steps: int = 0) -> None:
+    def __init__(
+        self,
+        part: Score,
+        tempo: TempoModel,
+        dt: float,
+        lead_steps: int = 0,
+        solo_onsets: np.ndarray | None = None,
+        heard: Callable[[float], bool] | None = None,
+        patience_steps: int = PATIENCE_STEPS,
+    ) -> None:
         self.part = part
         self.tempo = tempo
         self.dt = float(dt)
@@ -38,6 +55,12 @@ class AccompanimentSchedule:
         self.on_s = np.array([n.onset_s for n in part.notes])
         self.off_s = np.array([n.offset_s for n in part.notes])
         self.notes = [_Planned(n.pitch - MIN_PITCH) for n in part.notes]
+        self.heard = heard
+        self.patience_steps = int(patience_steps)
+        solo = np.asarray(solo_onsets if solo_onsets is not None else [], dtype=np.float64)
+        self.with_solo = np.array(
+            [solo.size > 0 and np.abs(solo - t).min() <= SYNC_TOLERANCE_S for t in self.on_s], dtype=bool
+        )
 
     @property
     def finished(self) -> bool:
@@ -58,7 +81,12 @@ class AccompanimentSchedule:
             return
         on, off = self._predicted()
         for i, p in enumerate(self.notes):
-            if p.start is not None or p.dropped or on[i] > k:
+            if p.start is not None or p.dropped:
+                continue
+            if self.with_solo[i] and self.heard is not None:
+                if not (self.heard(self.on_s[i]) or on[i] + self.patience_steps <= k):
+                    continue
+            elif on[i] > k:
                 continue
             if off[i] <= k:
                 p.dropped = True  # would already be over: too late to play

@@ -178,7 +178,9 @@ def accompany(
 ) -> SessionResult:
     """Run the loop of the module doc for ``n_steps`` (or until the music is over); see :class:`SessionResult`."""
     follower.reset()
-    schedule = AccompanimentSchedule(part, follower.tempo, dt, lead_steps)
+    schedule = AccompanimentSchedule(
+        part, follower.tempo, dt, lead_steps, solo_onsets=follower.times, heard=follower.heard
+    )
     goal = LiveGoal(n_steps)
     player.begin(goal, seed)
     estimates: list[Estimate] = []

@@ -36,7 +36,7 @@ def follow_command(
     out: Annotated[Path, Opt("--out", help="Output dir: alignment.json.")],
     performance: Annotated[Path | None, Opt("--performance", help="The performance, a MIDI file.")] = None,
     method: Annotated[str, Opt("--method", help=METHOD_HELP)] = "hmm",
-    tempo_model: Annotated[str, Opt("--tempo-model", help=TEMPO_HELP)] = "linear",
+    tempo_model: Annotated[str, Opt("--tempo-model", help=TEMPO_HELP)] = "moving-average",
     part: Annotated[str, Opt("--part", help="Follow the whole score (all) or one hand (rh / lh).")] = "all",
     live: Annotated[
         str | None,
@@ -90,7 +90,7 @@ def accompany_command(
         str, Opt("--policy", help="Who plays: ik (default), oracle, or any `pianoverse eval` --policy.")
     ] = "ik",
     method: Annotated[str, Opt("--method", help=METHOD_HELP)] = "hmm",
-    tempo_model: Annotated[str, Opt("--tempo-model", help=TEMPO_HELP)] = "linear",
+    tempo_model: Annotated[str, Opt("--tempo-model", help=TEMPO_HELP)] = "moving-average",
     lead_steps: Annotated[
         int, Opt("--lead-steps", help="Schedule the robot this many 50 ms steps early.")
     ] = 0,

@@ -76,6 +76,11 @@ class Follower:
     def _locate(self, event: NoteEvent) -> int:
         raise NotImplementedError
 
+    def heard(self, score_s: float) -> bool:
+        """Whether the onset at ``score_s`` has been heard (matched) already."""
+        j = int(np.searchsorted(self.times, score_s + 1e-6, side="right")) - 1
+        return j >= 0 and abs(self.times[j] - score_s) <= 0.025 and j in self._anchored
+
     def update(self, event: NoteEvent) -> Estimate:
         """Take one performed note-on (in time order) and return the estimate after it."""
         j = int(np.clip(self._locate(event), 0, len(self.onsets) - 1))
