@@ -77,7 +77,7 @@ def test_env_plays_the_live_goal(tmp_path, twinkle):
 
     def spy(k):
         act = step(k)
-        seen.append(player.env.piano_task.goal_current[:-1].astype(bool))
+        seen.append(player.env.unwrapped.piano_task.goal_current[:-1].astype(bool))
         return act
 
     player.step = spy

@@ -9,20 +9,49 @@ so a rerun skips finished stages and resumes a half-finished one.
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
+import sys
 import time
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 
-from pianoverse.yamlfile import read_mapping
-
-DEFAULT_RECIPE = Path("recipes/demo.yaml")
+from pianoverse.config import from_dict, read_mapping
 
 
 class DemoError(ValueError):
     """A demo recipe that cannot run; the message names the file and the field."""
+
+
+@dataclass
+class DemoTrainFields:
+    recipe: str
+    steps: int = 1500
+    batch_size: int = 64
+
+
+@dataclass
+class DemoEvalFields:
+    ood_split: str = "ood"
+    ood_count: int = 2
+    episodes: int = 1
+    max_steps: int | None = None
+
+
+@dataclass
+class DemoFields:
+    """``recipes/demo.yaml`` as typed by :func:`pianoverse.config.from_dict`."""
+
+    dataset_card: str
+    train: DemoTrainFields
+    out: str = "runs/demo"
+    workers: int = 2
+    eval: DemoEvalFields = field(default_factory=DemoEvalFields)
 
 
 @dataclass(frozen=True)
@@ -40,25 +69,34 @@ class DemoConfig:
 
     @classmethod
     def load(cls, path: Path, out: Path | None = None) -> DemoConfig:
+        """Read a demo recipe; a relative path in it is looked up in the recipe's folder and above (the repo root
+        for ``recipes/demo.yaml``, the package data for the installed one), so the demo runs from any directory."""
+        path = Path(path)
         if not path.is_file():
-            raise DemoError(f"{path}: demo recipe not found (run from the repo root, or pass --recipe)")
-        raw = read_mapping(path, "demo recipe", DemoError)
-        try:
-            train, ev = raw.get("train", {}), raw.get("eval", {})
-            return cls(
-                out=Path(out or raw.get("out", "runs/demo")),
-                workers=int(raw.get("workers", 2)),
-                dataset_card=Path(raw["dataset_card"]),
-                train_recipe=Path(train["recipe"]),
-                train_steps=int(train.get("steps", 1500)),
-                train_batch_size=int(train.get("batch_size", 64)),
-                ood_split=str(ev.get("ood_split", "ood")),
-                ood_count=int(ev.get("ood_count", 2)),
-                episodes=int(ev.get("episodes", 1)),
-                max_steps=int(ev["max_steps"]) if ev.get("max_steps") else None,
-            )
-        except (KeyError, TypeError, ValueError) as e:
-            raise DemoError(f"{path}: bad demo recipe ({type(e).__name__}: {e})") from None
+            raise DemoError(f"{path}: demo recipe not found")
+        f = from_dict(DemoFields, read_mapping(path, "demo recipe", DemoError), str(path), error=DemoError)
+        return cls(
+            out=Path(out or f.out),
+            workers=f.workers,
+            dataset_card=_near(path, f.dataset_card, "dataset_card"),
+            train_recipe=_near(path, f.train.recipe, "train.recipe"),
+            train_steps=f.train.steps,
+            train_batch_size=f.train.batch_size,
+            ood_split=f.eval.ood_split,
+            ood_count=f.eval.ood_count,
+            episodes=f.eval.episodes,
+            max_steps=f.eval.max_steps or None,
+        )
+
+
+def _near(recipe: Path, value: str, field_name: str) -> Path:
+    """``value`` if absolute, else the first of ``<recipe dir or a parent>/value`` that exists."""
+    if Path(value).is_absolute():
+        return Path(value)
+    for d in [recipe.resolve().parent, *recipe.resolve().parents]:
+        if (d / value).exists():
+            return d / value
+    raise DemoError(f"{recipe}: {field_name}: {value!r} not found (looked in {recipe.parent} and above)")
 
 
 def _stage(console: Console, n: int, title: str) -> float:
@@ -111,7 +149,6 @@ def _trained_step(ckpt: Path) -> int:
 
 
 def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
-    from pianoverse import training
     from pianoverse.data.spec import load_card
 
     out = cfg.out / "fmt"
@@ -131,8 +168,70 @@ def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
     resume = (ckpt / "train_config.json").is_file()
     if out.exists() and not resume:
         raise DemoError(f"{out} exists but holds no checkpoint to resume; remove it and rerun")
-    training.run(cfg.train_recipe, overrides if not resume else [], resume=resume)
+    log = cfg.out / "fmt.train.log"
+    console.print(f"lerobot-train's config and log: {log}")
+    train_logged(cfg.train_recipe, overrides if not resume else [], resume, log, cfg.train_steps, console)
     return ckpt
+
+
+STEP = re.compile(r"\bstep:(\d+(?:\.\d+)?)([KMB]?)\b")
+_SCALE = {"": 1, "K": 1_000, "M": 1_000_000, "B": 1_000_000_000}
+
+
+def logged_step(line: str) -> int | None:
+    """The training step of a lerobot-train log line (``step:1K smpl:...``), else None."""
+    m = STEP.search(line)
+    return int(float(m.group(1)) * _SCALE[m.group(2)]) if m else None
+
+
+def train_logged(
+    recipe: Path, overrides: list[str], resume: bool, log: Path, steps: int, console: Console
+) -> None:
+    """``pianoverse train`` in a child process whose output (LeRobot's config dump and log) goes to ``log``;
+    the console shows a progress bar over the logged steps. A failed run raises DemoError naming the log."""
+    from rich.progress import Progress
+
+    cmd = [sys.executable, "-c", "from pianoverse.cli import app; app()", "train", str(recipe), *overrides]
+    if resume:
+        cmd.append("--resume")
+    with log.open("ab") as fh, Progress(console=console, transient=True) as bar:
+        task = bar.add_task("FMT training (steps)", total=steps)
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=quiet_env())
+        seen = 0
+        while proc.poll() is None:
+            time.sleep(2.0)
+            seen = _follow(log, seen, lambda step: bar.update(task, completed=step))
+        _follow(log, seen, lambda step: bar.update(task, completed=step))
+    if proc.returncode != 0:
+        tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
+        raise DemoError(f"training failed (exit {proc.returncode}); last lines of {log}:\n{tail}")
+
+
+def _follow(log: Path, offset: int, on_step: Any) -> int:
+    """Read ``log`` from ``offset``; report the last step seen; return the new offset."""
+    with log.open("rb") as fh:
+        fh.seek(offset)
+        chunk = fh.read()
+    for line in chunk.decode(errors="replace").splitlines():
+        if (step := logged_step(line)) is not None:
+            on_step(step)
+    return offset + len(chunk)
+
+
+# Third-party warnings every process of the demo would print, all known and harmless here.
+KNOWN_WARNINGS = ("ignore:'audioop' is deprecated:DeprecationWarning",)
+
+
+def quiet_env() -> dict[str, str]:
+    """The environment for child processes: the known third-party warnings filtered (PYTHONWARNINGS)."""
+    have = os.environ.get("PYTHONWARNINGS", "")
+    return {**os.environ, "PYTHONWARNINGS": ",".join(x for x in (have, *KNOWN_WARNINGS) if x)}
+
+
+def filter_known_warnings() -> None:
+    """Filter :data:`KNOWN_WARNINGS` in this process and in every process it starts."""
+    os.environ.update({"PYTHONWARNINGS": quiet_env()["PYTHONWARNINGS"]})
+    warnings.filterwarnings("ignore", message="'audioop' is deprecated", category=DeprecationWarning)
 
 
 def demo_songs(cfg: DemoConfig) -> list[tuple[str, str]]:
@@ -186,11 +285,15 @@ def _group_f1(info: dict[str, Any]) -> dict[str, dict[str, float]]:
 
 
 def run_demo(
-    recipe: Path = DEFAULT_RECIPE, out: Path | None = None, console: Console | None = None
+    recipe: Path | None = None, out: Path | None = None, console: Console | None = None
 ) -> dict[str, Any]:
-    """Run (or resume) the demo; returns a summary and writes it to ``<out>/demo_summary.json``."""
+    """Run (or resume) the demo (default: the packaged ``recipes/demo.yaml``); returns a summary and writes it to
+    ``<out>/demo_summary.json``."""
+    from pianoverse.resources import demo_recipe
+
     console = console or Console()
-    cfg = DemoConfig.load(recipe, out)
+    filter_known_warnings()
+    cfg = DemoConfig.load(recipe or demo_recipe(), out)
     cfg.out.mkdir(parents=True, exist_ok=True)
     t_all = time.monotonic()
 

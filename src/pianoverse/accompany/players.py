@@ -93,7 +93,7 @@ class EnvPlayer:
         self.name = name
 
     def begin(self, goal: LiveGoal, seed: int) -> None:
-        self.env.piano_task.use_live_goal(goal.notes, goal.sustains)
+        self.env.unwrapped.piano_task.use_live_goal(goal.notes, goal.sustains)
         self._obs, _ = self.env.reset(seed=seed)
         self.policy.reset(seed)
         self._done = False
@@ -109,7 +109,7 @@ class EnvPlayer:
     def played_messages(self) -> list:
         from pianoverse.env.media import played_messages
 
-        return played_messages(self.env)
+        return played_messages(self.env.unwrapped)
 
     def close(self) -> None:
         self.env.close()

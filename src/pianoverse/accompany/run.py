@@ -73,11 +73,11 @@ def make_player(policy: str, part: Score, n_steps: int, workdir: Path, device: s
     """The player ``policy`` names; env players get an env whose episode is ``n_steps`` of live goal."""
     if policy == "oracle":
         return OraclePlayer(DT)
-    from pianoverse.env.gym_env import PianoEnv
+    from pianoverse.env import make
 
     task = write_score_midi(part, Path(workdir) / "accompaniment_score.mid")
     options = {"stretch": 1.0, "trim_silence": False, "max_episode_steps": n_steps + 1}
-    env = PianoEnv(task=str(task), options=options, render_mode=None)
+    env = make(str(task), options, render_mode=None)
     if policy == "ik":
         try:
             from pianoverse.control import IKController

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
+
+from pianoverse.cli.common import USAGE, fail
 
 Opt = typer.Option
 SCORE_HELP = "A catalogue segment id, a .mid file, or a .musicxml / .mxl file."
@@ -13,9 +15,8 @@ METHOD_HELP = "Follower: oltw (parangonar OLTW), toltw (tempo-aware OLTW) or hmm
 TEMPO_HELP = "Tempo model: reactive, moving-average or linear."
 
 
-def _fail(msg: str, code: int = 2) -> None:
-    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
-    raise typer.Exit(code)
+def _fail(msg: str) -> NoReturn:
+    fail(msg, USAGE)
 
 
 def _open_port(name: str):

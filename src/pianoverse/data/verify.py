@@ -22,7 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.atomic import atomic_write_json
 from pianoverse.data import features as F
+from pianoverse.music.selector import song_id_of_task
 
 _SKIP_CHECKSUM = {F.CHECKSUMS_FILE}
 _STATS_RTOL, _STATS_ATOL = 1e-4, 1e-5
@@ -44,8 +46,6 @@ def _tracked_files(root: Path) -> list[str]:
 
 def write_checksums(root: Path) -> dict[str, Any]:
     """meta/pianoverse_checksums.json: sha256 and size of every file under data/ and meta/ (itself excluded)."""
-    from pianoverse.data.build import atomic_json
-
     manifest = {
         "algorithm": "sha256",
         "files": {
@@ -53,7 +53,7 @@ def write_checksums(root: Path) -> dict[str, Any]:
             for rel in _tracked_files(root)
         },
     }
-    atomic_json(root / F.CHECKSUMS_FILE, manifest)
+    atomic_write_json(root / F.CHECKSUMS_FILE, manifest, sort_keys=True)
     return manifest
 
 
@@ -137,7 +137,8 @@ class _Stats:
         self.n += len(x)
 
 
-def _column_array(table: Any, name: str) -> np.ndarray:
+def column_array(table: Any, name: str) -> np.ndarray:
+    """A parquet column as a numpy array; fixed-size list columns become (rows, size)."""
     import pyarrow as pa
 
     col = table.column(name).combine_chunks()
@@ -170,15 +171,15 @@ def _check_data(
                 f"{rel}: columns differ from meta/info.json (missing {sorted(expected_cols - cols)}, extra {sorted(cols - expected_cols)})"
             )
             continue
-        ep = _column_array(table, "episode_index").astype(np.int64)
-        idx = _column_array(table, "index").astype(np.int64)
+        ep = column_array(table, "episode_index").astype(np.int64)
+        idx = column_array(table, "index").astype(np.int64)
         for e in np.unique(ep):
             sel = idx[ep == e]
             rec = per_ep.setdefault(int(e), [0, int(sel.min()), int(sel.max())])
             rec[0] += len(sel)
             rec[1], rec[2] = min(rec[1], int(sel.min())), max(rec[2], int(sel.max()))
         for key, st in stats.items():
-            st.add(_column_array(table, key))
+            st.add(column_array(table, key))
     return per_ep, stats
 
 
@@ -275,7 +276,7 @@ def _check_side_table(root: Path, rows: list[dict], problems: list[str]) -> None
     if len(side) != len(rows):
         problems.append(f"{rel}: {len(side)} rows, meta/episodes lists {len(rows)} episodes")
     for s, r in zip(side, rows, strict=False):
-        if s["length"] != r["length"] or [s["song_id"]] != list(r["tasks"]):
+        if s["length"] != r["length"] or [s["song_id"]] != [song_id_of_task(t) for t in r["tasks"]]:
             problems.append(
                 f"{rel}: episode {s['episode_index']} says song {s['song_id']!r} / {s['length']} frames, "
                 f"meta/episodes says {list(r['tasks'])} / {r['length']}"
