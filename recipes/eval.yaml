@@ -6,6 +6,7 @@ songs: train-12,ood-20       # catalogue splits (in, ood, train-N, ood-N) and/or
 out: outputs/eval/fmt_cpu
 episodes: 1                  # per song; episode i is seeded with seed + i
 workers: 2                   # one process per song at a time (pianoverse.runners)
+batch_envs: 1                # > 1: batched mode, N episodes in lockstep per process, one policy call per step
 backend: local               # or ray
 max_steps: null              # null = the song's length, capped at RP1M's 550-step chunk (env option)
 video: false                 # MP4 of episode 0 of the first `media_songs` songs (costly on CPU: ~0.4 s per frame)

@@ -31,6 +31,13 @@ def eval_command(
     ] = None,
     episodes: Annotated[int | None, Opt("--episodes", help="Episodes per song (default 1).")] = None,
     workers: Annotated[int | None, Opt("--workers", help="Parallel worker processes (default 1).")] = None,
+    batch_envs: Annotated[
+        int | None,
+        Opt(
+            "--batch-envs",
+            help="Episodes stepped in lockstep per process, one batched policy call (default 1).",
+        ),
+    ] = None,
     max_steps: Annotated[
         int | None, Opt("--max-steps", help="Cap each episode at this many control steps.")
     ] = None,
@@ -59,6 +66,7 @@ def eval_command(
         **{"policy": policy, "songs": songs, "out": str(out) if out else None, "episodes": episodes},
         **{
             "workers": workers,
+            "batch_envs": batch_envs,
             "max_steps": max_steps,
             "video": video,
             "audio": audio,

@@ -21,6 +21,9 @@ class EvalConfig:
     out: str = ""
     episodes: int = 1
     workers: int = 1
+    batch_envs: int = (
+        1  # > 1: batched mode, this many episodes in lockstep per process (pianoverse.eval.lockstep)
+    )
     max_steps: int | None = None
     video: bool = False
     audio: bool = False
@@ -55,6 +58,8 @@ class EvalConfig:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if self.batch_envs < 1:
+            raise ValueError(f"batch_envs must be >= 1, got {self.batch_envs}")
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if self.backend not in BACKENDS:
@@ -87,4 +92,5 @@ class EvalConfig:
             backend=self.backend,
             report=report,
             songs_label=self.songs,
+            batch_envs=self.batch_envs,
         )

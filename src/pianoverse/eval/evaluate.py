@@ -1,4 +1,10 @@
-"""``evaluate()``: songs -> parallel rollouts -> ``eval_info.json`` (+ report). The library side of ``pianoverse eval``."""
+"""``evaluate()``: songs -> rollouts -> ``eval_info.json`` (+ report). The library side of ``pianoverse eval``.
+
+Two ways to run the episodes, same ``eval_info.json``: ``workers`` (one episode at a time per process, songs
+spread over processes) or ``batched`` (``batch_envs`` > 1: :mod:`pianoverse.eval.lockstep`, N episodes per
+process in lockstep with one batched policy call per control step; with ``workers`` > 1 each process takes
+an equal share of the songs). ``eval_info.json`` records which under ``pianoverse.mode``.
+"""
 
 from __future__ import annotations
 
@@ -69,8 +75,11 @@ def evaluate(
     backend: str = "local",
     report: bool = True,
     songs_label: str | None = None,
+    batch_envs: int = 1,
 ) -> dict[str, Any]:
     """Evaluate ``policy`` on ``songs``; ``video`` / ``audio`` = how many songs get media for their episode 0."""
+    if batch_envs < 1:
+        raise ValueError(f"--batch-envs must be >= 1, got {batch_envs}")
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     if max_steps is not None and max_steps < 1:
@@ -98,7 +107,11 @@ def evaluate(
         for i, (g, t) in enumerate(songs)
     ]
     t0 = time.perf_counter()
-    per_song, failed = _run(jobs, workers, backend)
+    mode = "batched" if batch_envs > 1 else "workers"
+    if mode == "batched":
+        per_song, failed = _run_batched(jobs, batch_envs, workers, backend)
+    else:
+        per_song, failed = _run(jobs, workers, backend)
     eval_s = time.perf_counter() - t0
     if not per_song:
         detail = "; ".join(f"{f['task_id']}: {f['error'].splitlines()[0]}" for f in failed[:3])
@@ -112,6 +125,8 @@ def evaluate(
         "max_steps": max_steps,
         "seed": seed,
         "workers": workers,
+        "mode": mode,  # "batched": lockstep envs in a process; "workers": one episode at a time per process
+        "batch_envs": batch_envs,
         "env_options": dict(env_options or {}),
         "step_s": sum(r.step_s for r in results),
         "n_steps": sum(r.n_steps for r in results),
@@ -156,4 +171,31 @@ def _run(
     done = [r.value for r in results if r.ok]
     failed = [{"task_group": r.item.task_group, "task_id": r.item.task_id, "error": r.error or ""}
               for r in results if not r.ok]  # fmt: skip
+    return done, failed
+
+
+def _run_batched(
+    jobs: list[SongJob], batch_envs: int, workers: int, backend: str
+) -> tuple[list[list[EpisodeResult]], list[dict[str, str]]]:
+    """Lockstep waves of ``batch_envs`` episodes; with ``workers`` > 1 the songs are dealt out to processes."""
+    from pianoverse.eval.lockstep import evaluate_group, evaluate_songs_lockstep
+
+    if workers <= 1 and backend == "local":
+        return evaluate_songs_lockstep(jobs, batch_envs)
+    from pianoverse.runners import run_tasks
+
+    groups = [jobs[w::workers] for w in range(workers) if jobs[w::workers]]
+    results = run_tasks(evaluate_group, [(g, batch_envs) for g in groups], workers=workers, backend=backend)
+    done: list[list[EpisodeResult]] = []
+    failed: list[dict[str, str]] = []
+    for r in results:
+        if r.ok:
+            done.extend(r.value[0])
+            failed.extend(r.value[1])
+        else:  # the whole process failed: each of its songs is reported
+            failed.extend(
+                {"task_group": j.task_group, "task_id": j.task_id, "error": r.error or ""} for j in r.item[0]
+            )
+    order = {(j.task_group, j.task_id): k for k, j in enumerate(jobs)}
+    done.sort(key=lambda song: order[(song[0].task_group, song[0].task_id)])  # per_task in requested order
     return done, failed

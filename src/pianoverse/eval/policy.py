@@ -5,12 +5,22 @@ Accepted: ``zero`` / ``random`` (baselines), a LeRobot policy checkpoint (dir or
 (``pianoverse.rl.load_specialist``). Every adaptor takes the env's raw Dict observation and returns a
 float32 action of shape ``(ACTION_DIM,)`` in ``[-1, 1]``.
 
+Batched evaluation (:mod:`pianoverse.eval.lockstep`) steps N envs at once and needs a :class:`BatchPolicy`:
+``reset_batch(seeds, tasks)`` then ``act_batch(obs)`` with every observation array stacked on a leading
+axis of N. The built-in adaptors implement it (one network call per control step for LeRobot policies);
+any other per-env adaptor (e.g. an IK controller with its own state) is batched by :func:`as_batch_policy`,
+which loops over deep copies of it. Randomness is drawn per episode from its own seed, so episode ``i``
+plays the same in a batch as alone.
+
 A :class:`PolicySpec` is a small picklable description; each worker process loads its own copy.
 """
 
 from __future__ import annotations
 
+import copy
+import inspect
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -32,6 +42,52 @@ class PolicyAdapter(Protocol):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
 
 
+class BatchPolicy(Protocol):
+    """What the lockstep loop needs: N episodes at once, one call per control step."""
+
+    name: str
+
+    def reset_batch(self, seeds: Sequence[int], tasks: Sequence[str]) -> None: ...
+
+    def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...  # (N, ...) arrays -> (N, ACTION_DIM)
+
+
+class LoopedBatch:
+    """A per-env adaptor made a :class:`BatchPolicy` by one copy per env, stepped in a loop.
+
+    Copies (``copy.deepcopy``) keep per-episode state such as an IK controller's warm start apart; an adaptor
+    that can do better (one network call for the batch) implements ``act_batch`` itself.
+    """
+
+    def __init__(self, policy: PolicyAdapter, n: int) -> None:
+        self.name = policy.name
+        self.copies = [policy] + [copy.deepcopy(policy) for _ in range(n - 1)]
+
+    def reset_batch(self, seeds: Sequence[int], tasks: Sequence[str]) -> None:
+        if len(seeds) > len(self.copies):
+            raise ValueError(f"{self.name}: {len(seeds)} episodes for {len(self.copies)} copies")
+        for policy, seed, task in zip(self.copies, seeds, tasks, strict=True):
+            if hasattr(policy, "task"):
+                policy.task = task
+            policy.reset(seed)
+        self._n = len(seeds)
+
+    def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        rows = [{k: v[i] for k, v in obs.items()} for i in range(self._n)]
+        return np.stack([p.act(o) for p, o in zip(self.copies, rows, strict=False)]).astype(np.float32)
+
+
+def as_batch_policy(policy: PolicyAdapter | BatchPolicy, n: int) -> BatchPolicy:
+    """``policy`` itself when it has ``act_batch``, else a :class:`LoopedBatch` of ``n`` copies."""
+    if hasattr(policy, "act_batch") and hasattr(policy, "reset_batch"):
+        return policy  # type: ignore[return-value]
+    return LoopedBatch(policy, n)  # type: ignore[arg-type]
+
+
+def _batch_size(obs: dict[str, np.ndarray]) -> int:
+    return int(np.asarray(next(iter(obs.values()))).shape[0])
+
+
 class ZeroPolicy:
     """Action 0 everywhere: the hands hold their neutral pose. F1 baseline for 'does nothing'."""
 
@@ -43,6 +99,12 @@ class ZeroPolicy:
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return np.zeros(ACTION_DIM, dtype=np.float32)
 
+    def reset_batch(self, seeds: Sequence[int], tasks: Sequence[str]) -> None:
+        pass
+
+    def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.zeros((_batch_size(obs), ACTION_DIM), dtype=np.float32)
+
 
 class RandomPolicy:
     """Uniform actions in [-1, 1]; seeded by the episode seed so a rerun reproduces the same numbers."""
@@ -50,20 +112,29 @@ class RandomPolicy:
     name = "random"
 
     def __init__(self) -> None:
-        self._rng = np.random.default_rng(0)
+        self._rngs = [np.random.default_rng(0)]
 
     def reset(self, seed: int) -> None:
-        self._rng = np.random.default_rng(seed)
+        self.reset_batch([seed], [""])
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self._rng.uniform(-1.0, 1.0, ACTION_DIM).astype(np.float32)
+        return self._rngs[0].uniform(-1.0, 1.0, ACTION_DIM).astype(np.float32)
+
+    def reset_batch(self, seeds: Sequence[int], tasks: Sequence[str]) -> None:
+        self._rngs = [np.random.default_rng(s) for s in seeds]  # one stream per episode
+
+    def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.stack([r.uniform(-1.0, 1.0, ACTION_DIM) for r in self._rngs]).astype(np.float32)
 
 
 class LeRobotPolicyAdapter:
-    """Runs a LeRobot ``PreTrainedPolicy`` with its pre/post processors, one env (batch of 1).
+    """Runs a LeRobot ``PreTrainedPolicy`` with its pre/post processors, for one env or a batch of N.
 
     Mirrors one step of ``lerobot_eval.rollout``: ``preprocess_observation`` -> ``task`` -> preprocessor
-    -> ``select_action`` -> postprocessor, so numbers match ``lerobot-eval`` on the same env.
+    -> ``select_action`` -> postprocessor, so numbers match ``lerobot-eval`` on the same env. When the
+    policy's ``select_action`` takes ``noise`` (pianoverse's fmt / fm_unet / ddim_unet), the sampler's initial
+    noise comes from one ``torch.Generator`` per episode, so an episode draws the same noise alone or in a
+    batch (for one episode it is the same stream ``torch.manual_seed(seed)`` gave).
     """
 
     def __init__(self, policy: Any, preprocessor: Any, postprocessor: Any, name: str, task: str = "") -> None:
@@ -72,29 +143,60 @@ class LeRobotPolicyAdapter:
         self.postprocessor = postprocessor
         self.name = name
         self.task = task
+        self._tasks = [task]
+        self._generators: list[Any] = []
+        self._takes_noise = "noise" in inspect.signature(policy.select_action).parameters
         policy.eval()
 
     def reset(self, seed: int) -> None:
-        """New episode: clear the policy's queues and seed torch with the episode seed (reproducible noise)."""
+        """New episode: clear the policy's queues and seed its noise with the episode seed (reproducible)."""
+        self.reset_batch([seed], [self.task])
+
+    def reset_batch(self, seeds: Sequence[int], tasks: Sequence[str]) -> None:
+        """New episodes, one per batch row: clear the queues, one noise generator per episode seed."""
         import torch
 
-        torch.manual_seed(seed)
+        torch.manual_seed(int(seeds[0]))  # whatever else the policy draws from the global generator
+        self._generators = [torch.Generator().manual_seed(int(s)) for s in seeds]
+        self._tasks = list(tasks)
         self.policy.reset()
         for proc in (self.preprocessor, self.postprocessor):
             if hasattr(proc, "reset"):
                 proc.reset()
 
+    def _noise(self) -> Any:
+        """Initial sampler noise (N, horizon, A) when the next call samples a chunk, else None."""
+        if not self._takes_noise:
+            return None
+        queues = getattr(self.policy, "queues", None)
+        if queues is not None and len(queues.actions) > 0:
+            return None  # the queue still holds actions: no chunk is sampled this step
+        import torch
+
+        shape = (int(self.policy.config.horizon), ACTION_DIM)
+        noise = torch.stack([torch.randn(shape, generator=g) for g in self._generators])
+        return noise.to(self.policy.config.device)
+
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        self._tasks = [self.task]
+        batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+        return self.act_batch(batch)[0]
+
+    def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         import torch
         from lerobot.envs.utils import preprocess_observation
 
         batch = preprocess_observation({k: np.asarray(v) for k, v in obs.items()})
-        batch["task"] = [self.task]
+        batch["task"] = list(self._tasks)
         batch = self.preprocessor(batch)
+        noise = self._noise()
         with torch.inference_mode():
-            action = self.policy.select_action(batch)
+            if noise is None:
+                action = self.policy.select_action(batch)
+            else:
+                action = self.policy.select_action(batch, noise=noise)
         action = self.postprocessor(action)
-        out = action.detach().cpu().numpy().reshape(-1).astype(np.float32)
+        out = action.detach().cpu().numpy().reshape(_batch_size(obs), -1).astype(np.float32)
         return np.clip(out, -1.0, 1.0)
 
 
@@ -112,6 +214,13 @@ class SpecialistAdapter:
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         action = self.specialist.act(obs, deterministic=True)
         return np.asarray(action, dtype=np.float32).reshape(-1)
+
+    def reset_batch(self, seeds: Sequence[int], tasks: Sequence[str]) -> None:
+        self.reset(int(seeds[0]))  # deterministic and stateless: nothing per episode
+
+    def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        action = self.specialist.act(obs, deterministic=True)  # flatten_obs concatenates on the last axis
+        return np.asarray(action, dtype=np.float32).reshape(_batch_size(obs), -1)
 
 
 @dataclass(frozen=True)

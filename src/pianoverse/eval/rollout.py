@@ -1,4 +1,7 @@
-"""Replay a policy in the piano env over a list of songs, one worker process per song at a time.
+"""Replay a policy in the piano env over a list of songs, one episode at a time (one worker process per song).
+
+:mod:`pianoverse.eval.lockstep` is the batched alternative (N episodes per process, one policy call per step);
+both write each episode through :func:`episode_result`.
 
 Per step we record which keys the piano reports as pressed and which keys the score asks for (the goal row
 the step is scored against), exactly the two arrays RoboPianist's ``MidiEvaluationWrapper`` compares
@@ -152,8 +155,6 @@ def _safe(name: str) -> str:
 def evaluate_song(job: SongJob) -> list[EpisodeResult]:
     """Run ``job.episodes`` episodes of one song; write traces (+ media) under ``job.out_dir``."""
     policy = _policy(job.policy)
-    out = Path(job.out_dir)
-    stem = f"{_safe(job.task_group)}_{_safe(job.task_id)}"
     results: list[EpisodeResult] = []
     env = make_env(job.task_id, job.env_options, job.max_steps, render=job.video_episodes > 0)
     if hasattr(policy, "task"):  # what lerobot-eval puts in batch["task"]: the env's task_description
@@ -161,37 +162,41 @@ def evaluate_song(job: SongJob) -> list[EpisodeResult]:
     try:
         for ep in range(job.episodes):
             seed = job.seed + ep
-            render = ep < job.video_episodes
             t0 = time.perf_counter()
-            trace = run_episode(env, policy, seed=seed, render=render)
-            step_s = time.perf_counter() - t0
-            rollout_rel = Path(ROLLOUT_DIR) / f"{stem}_ep{ep}.npz"
-            trace.save(out / rollout_rel)
-            video = audio = None
-            if render or ep < job.audio_episodes:
-                video, audio = _write_media(
-                    trace, env, out / MEDIA_DIR / f"{stem}_ep{ep}", render, ep < job.audio_episodes
-                )
-            results.append(
-                EpisodeResult(
-                    task_group=job.task_group,
-                    task_id=job.task_id,
-                    episode=ep,
-                    seed=seed,
-                    n_steps=trace.n_steps,
-                    sum_reward=float(trace.rewards.sum()),
-                    max_reward=float(trace.rewards.max()) if trace.n_steps else float("nan"),
-                    success=trace.success,
-                    metrics=episode_metrics(trace),
-                    step_s=step_s,
-                    rollout_path=str(rollout_rel),
-                    video_path=video,
-                    audio_path=audio,
-                )
-            )
+            trace = run_episode(env, policy, seed=seed, render=ep < job.video_episodes)
+            results.append(episode_result(job, ep, seed, trace, time.perf_counter() - t0, env))
     finally:
         env.close()
     return results
+
+
+def episode_result(
+    job: SongJob, ep: int, seed: int, trace: EpisodeTrace, step_s: float, env: Any
+) -> EpisodeResult:
+    """Write episode ``ep``'s trace (+ media) under ``job.out_dir`` and score it; shared by both eval modes."""
+    out = Path(job.out_dir)
+    stem = f"{_safe(job.task_group)}_{_safe(job.task_id)}"
+    rollout_rel = Path(ROLLOUT_DIR) / f"{stem}_ep{ep}.npz"
+    trace.save(out / rollout_rel)
+    render, audio = ep < job.video_episodes, ep < job.audio_episodes
+    video_path = audio_path = None
+    if render or audio:
+        video_path, audio_path = _write_media(trace, env, out / MEDIA_DIR / f"{stem}_ep{ep}", render, audio)
+    return EpisodeResult(
+        task_group=job.task_group,
+        task_id=job.task_id,
+        episode=ep,
+        seed=seed,
+        n_steps=trace.n_steps,
+        sum_reward=float(trace.rewards.sum()),
+        max_reward=float(trace.rewards.max()) if trace.n_steps else float("nan"),
+        success=trace.success,
+        metrics=episode_metrics(trace),
+        step_s=step_s,
+        rollout_path=str(rollout_rel),
+        video_path=video_path,
+        audio_path=audio_path,
+    )
 
 
 def _write_media(
