@@ -34,3 +34,19 @@ def test_readme_commands_exist() -> None:
     for cmd in commands:
         result = runner.invoke(app, [*cmd.split(), "--help"])
         assert result.exit_code == 0, f"README lists `pianoverse {cmd}` but it fails: {result.output[-400:]}"
+
+
+def test_readme_cpu_lerobot_train_example_uses_the_cpu_preset() -> None:
+    """The CPU `lerobot-train` example must not train the 123M paper model: its size flags are fmt-cpu-small's."""
+    import json
+
+    preset = json.loads((README.parent / "policies" / "presets" / "fmt-cpu-small.json").read_text())
+    text = README.read_text().replace("\\\n", " ")
+    examples = [
+        line for line in text.splitlines() if line.startswith("lerobot-train ") and "device=cpu" in line
+    ]
+    assert examples, "README has no CPU lerobot-train example"
+    for line in examples:
+        flags = dict(f.lstrip("-").split("=", 1) for f in line.split()[1:] if f.startswith("--"))
+        for key in ("dim", "n_layers", "n_heads"):
+            assert flags.get(f"policy.{key}") == str(preset[key]), (key, line)

@@ -1,9 +1,18 @@
-"""``pianoverse train RECIPE.yaml``: a recipe file -> the same ``lerobot-train`` run, in this process.
+"""``pianoverse train RECIPE.yaml``: a recipe file -> one training run, in this process (or under accelerate).
 
 A recipe names a policy preset (``policies/presets/*.json``), the ``lerobot-train`` settings (nested as its
-``--a.b=value`` flags) and a data source. Running it is exactly ``lerobot-train <flags>``: the recipe is
-flattened into flags and LeRobot's own ``train()`` parses them, so checkpoints, resume, logging and Hub push
-behave as with the console script. ``pianoverse train RECIPE --dry-run`` prints that command.
+``--a.b=value`` flags) and a data source. The recipe is flattened into those flags; then:
+
+* ``data_source: lerobot`` (default): the run is exactly ``lerobot-train <flags>`` — LeRobot's own ``train()``
+  parses them, so checkpoints, resume, logging and Hub push behave as with the console script;
+* any other source (``windowed``: :class:`pianoverse.data.loader.WindowedFrames`, or one registered with
+  :func:`register_data_source`): LeRobot's trainer has no hook for another dataset, so the run is
+  ``python -m pianoverse.train_loop --data_source=NAME <flags>``, our loop on LeRobot's building blocks
+  (:mod:`pianoverse.train_loop` lists them), with the same flags and checkpoint layout.
+
+``pianoverse train RECIPE --dry-run`` prints the command that will run. Several processes (GPUs, or CPU
+processes): ``accelerate launch --num_processes N $(which pianoverse) train RECIPE`` (``batch_size`` is per
+process).
 
 Recipe keys::
 
@@ -11,15 +20,6 @@ Recipe keys::
     data_source: lerobot                        # a name from DATA_SOURCES (pluggable, see register_data_source)
     epochs: 2000                                # optional: sets train.steps = ceil(epochs * frames / batch_size)
     train: {dataset: {repo_id: ..., root: ...}, policy: {...}, batch_size: ..., output_dir: ..., ...}
-
-Data sources: ``lerobot`` (default) is LeRobot's ``make_train_eval_datasets`` (a ``LeRobotDataset`` with the
-policy's delta timestamps). ``windowed`` reads the same windows with :class:`pianoverse.data.loader.WindowedFrames`
-(one vectorised gather per batch). Another source is a function ``TrainPipelineConfig -> (train_ds, eval_ds |
-None)`` whose dataset behaves like a ``LeRobotDataset`` to ``lerobot_train.train``: ``__getitem__`` gives the
-same tensors (windows + ``*_is_pad``), plus ``meta`` (a ``LeRobotDatasetMetadata``: stats, features, episodes
-with ``dataset_from_index``/``dataset_to_index``), ``episodes``, ``num_frames``, ``num_episodes`` and
-``absolute_to_relative_idx`` (the EpisodeAwareSampler reads them); a dataset with a ``collate_fn`` attribute
-(batches assembled by ``__getitems__``) gets that collate function in lerobot-train's DataLoader.
 """
 
 from __future__ import annotations
@@ -28,82 +28,26 @@ import contextlib
 import json
 import math
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pianoverse.data_sources import (  # noqa: F401  (re-exported: the recipe API)
+    DATA_SOURCES,
+    LEROBOT,
+    WindowedTrainSet,
+    register_data_source,
+    windowed_datasets,
+)
 from pianoverse.yamlfile import read_mapping
 
 RECIPE_KEYS = {"preset", "data_source", "epochs", "train", "description"}
-DataSource = Callable[[Any], tuple[Any, Any]]
-# None = LeRobot's own make_train_eval_datasets
-DATA_SOURCES: dict[str, DataSource | None] = {"lerobot": None}
-
-
-class _MetaWithCollate:
-    """LeRobotDatasetMetadata proxy: lerobot-train picks its (patched) ``lerobot_collate_fn`` only when
-    ``meta.has_language_columns`` is true, which is how a batch-assembling dataset gets its collate function."""
-
-    def __init__(self, meta: Any):
-        self._meta = meta
-        self.has_language_columns = True
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._meta, name)
-
-
-class WindowedTrainSet:
-    """:class:`pianoverse.data.loader.WindowedFrames` with the attributes lerobot_train.train() reads."""
-
-    def __init__(self, frames: Any, meta: Any, episodes: list[int] | None = None):
-        from pianoverse.data.loader import passthrough_collate
-
-        self.frames, self.meta = frames, _MetaWithCollate(meta)
-        self.collate_fn = passthrough_collate
-        # lerobot-train's EpisodeAwareSampler yields absolute rows: map them onto our items for a subset
-        self.episodes = episodes
-        rows = frames.rows
-        self.absolute_to_relative_idx = None if rows is None else {int(r): i for i, r in enumerate(rows)}
-        self.num_frames, self.num_episodes = len(frames), meta.total_episodes
-
-    def __len__(self) -> int:
-        return len(self.frames)
-
-    def __getitem__(self, i: int) -> dict[str, Any]:
-        return self.frames[i]
-
-    def __getitems__(self, indices: Sequence[int]) -> dict[str, Any]:
-        return self.frames.__getitems__(indices)
-
-
-def windowed_datasets(cfg: Any) -> tuple[WindowedTrainSet, None]:
-    """Data source ``windowed``: the policy's windows from WindowedFrames (all or ``dataset.episodes``; no eval split)."""
-    from lerobot.datasets.factory import resolve_delta_timestamps
-    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-
-    from pianoverse.data.loader import WindowedFrames
-
-    if cfg.dataset.eval_split:
-        raise RecipeError("data_source 'windowed' has no eval split: unset dataset.eval_split")
-    meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
-    episodes = None if cfg.dataset.episodes is None else sorted({int(e) for e in cfg.dataset.episodes})
-    frames = WindowedFrames(
-        meta.root, delta_timestamps=resolve_delta_timestamps(cfg.policy, meta), episodes=episodes
-    )
-    return WindowedTrainSet(frames, meta, episodes), None
-
-
-DATA_SOURCES["windowed"] = windowed_datasets
+TRAIN_LOOP_MODULE = "pianoverse.train_loop"
 
 
 class RecipeError(ValueError):
     """A recipe file cannot be used; the message names the file and the problem."""
-
-
-def register_data_source(name: str, factory: DataSource) -> None:
-    """Make ``data_source: <name>`` in a recipe use ``factory(cfg) -> (train_dataset, eval_dataset | None)``."""
-    DATA_SOURCES[name] = factory
 
 
 @dataclass
@@ -212,60 +156,49 @@ def build_args(recipe: Recipe, overrides: Sequence[str] = (), resume: bool = Fal
 
 
 @contextlib.contextmanager
-def _data_source(name: str) -> Iterator[None]:
-    """Swap the dataset factory lerobot_train.train() calls, for the duration of one run."""
-    factory = DATA_SOURCES[name]
-    if factory is None:
-        yield
-        return
-    import lerobot.scripts.lerobot_train as lt
-
-    saved = lt.make_train_eval_datasets, lt.lerobot_collate_fn
-    collate: dict[str, Any] = {}
-
-    def make(cfg: Any) -> tuple[Any, Any]:
-        train_set, eval_set = factory(cfg)
-        collate["fn"] = getattr(train_set, "collate_fn", None)
-        return train_set, eval_set
-
-    def collate_fn(batch: Any) -> Any:
-        return (collate.get("fn") or saved[1])(batch)
-
-    lt.make_train_eval_datasets, lt.lerobot_collate_fn = make, collate_fn
-    try:
-        yield
-    finally:
-        lt.make_train_eval_datasets, lt.lerobot_collate_fn = saved
-
-
-@contextlib.contextmanager
-def _argv(args: list[str]) -> Iterator[None]:
+def _argv(program: str, args: list[str]) -> Iterator[None]:
+    """LeRobot's config parser reads ``sys.argv``: set it for the one call."""
     saved = sys.argv
-    sys.argv = ["lerobot-train", *args]
+    sys.argv = [program, *args]
     try:
         yield
     finally:
         sys.argv = saved
 
 
+def _runner(recipe: Recipe) -> list[str]:
+    """The program (argv prefix) a recipe runs: lerobot-train, or the train loop with the data source named."""
+    if recipe.data_source == LEROBOT:
+        return ["lerobot-train"]
+    return ["python", "-m", TRAIN_LOOP_MODULE, f"--data_source={recipe.data_source}"]
+
+
 def run(recipe_path: str | Path, overrides: Sequence[str] = (), resume: bool = False) -> Path:
-    """Train from a recipe with LeRobot's trainer; returns the output directory."""
+    """Train from a recipe (see the module docstring for which loop runs); returns the output directory."""
     recipe = load_recipe(recipe_path)
     args = build_args(recipe, overrides, resume)
-    from lerobot.scripts import lerobot_train
     from lerobot.utils.import_utils import register_third_party_plugins
 
     from pianoverse.policies import register_all
 
     register_third_party_plugins()
     register_all()
-    with _argv(args), _data_source(recipe.data_source):
-        lerobot_train.train()
+    if recipe.data_source == LEROBOT:
+        from lerobot.scripts import lerobot_train
+
+        with _argv("lerobot-train", args):
+            lerobot_train.train()
+    else:
+        from pianoverse import train_loop
+
+        with _argv(TRAIN_LOOP_MODULE, args):
+            train_loop.train(data_source=DATA_SOURCES[recipe.data_source])
     return recipe.output_dir
 
 
 def command_line(recipe_path: str | Path, overrides: Sequence[str] = (), resume: bool = False) -> str:
-    """The equivalent ``lerobot-train`` command (for --dry-run and docs)."""
+    """The command that ``run`` is equivalent to (for --dry-run and docs)."""
     import shlex
 
-    return shlex.join(["lerobot-train", *build_args(load_recipe(recipe_path), overrides, resume)])
+    recipe = load_recipe(recipe_path)
+    return shlex.join([*_runner(recipe), *build_args(recipe, overrides, resume)])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -14,10 +15,13 @@ def register(app: typer.Typer) -> None:
         recipe: Path = typer.Argument(..., help="Recipe YAML, e.g. recipes/train_fmt_cpu.yaml."),
         resume: bool = typer.Option(False, "--resume", help="Continue from OUTPUT_DIR/checkpoints/last."),
         dry_run: bool = typer.Option(
-            False, "--dry-run", help="Print the equivalent lerobot-train command and exit."
+            False,
+            "--dry-run",
+            help="Print the command that would run (lerobot-train or the train loop) and exit.",
         ),
     ) -> None:
         """Train a policy (fmt, fm_unet, ddim_unet) from a recipe; extra --key=value flags override it."""
+        from pianoverse.train_loop import UnsupportedConfigError
         from pianoverse.training import RecipeError, command_line, run
 
         try:
@@ -25,7 +29,8 @@ def register(app: typer.Typer) -> None:
                 typer.echo(command_line(recipe, ctx.args, resume))
                 return
             out = run(recipe, ctx.args, resume)
-        except RecipeError as e:
+        except (RecipeError, UnsupportedConfigError) as e:
             typer.secho(f"error: {e}", fg="red", err=True)
             raise typer.Exit(2) from None
-        typer.echo(f"checkpoints in {out / 'checkpoints'}")
+        if os.environ.get("RANK", "0") == "0":  # under accelerate / torchrun, one line for the whole run
+            typer.echo(f"checkpoints in {out / 'checkpoints'}")

@@ -1,0 +1,262 @@
+"""The training loop for data sources that are not LeRobot's own: LeRobot's building blocks, our dataset.
+
+``lerobot-train`` builds its dataset with ``make_train_eval_datasets(cfg)`` and has no hook for another one, so
+``pianoverse train`` with ``data_source: windowed`` (or any registered source) runs this loop instead of
+patching LeRobot's module. It is ``lerobot_train.train`` reduced to what offline training of our policies
+needs, built from the same LeRobot functions: ``make_policy``, ``make_pre_post_processors``,
+``make_optimizer_and_scheduler``, ``update_policy`` (forward, backward, clipping, optimiser and scheduler
+step), ``EpisodeAwareSampler`` + ``compute_sampler_state`` (data order and sample-exact resume),
+``MetricsTracker``, ``save_checkpoint`` / ``load_training_state`` (the same checkpoint layout, so
+``lerobot-eval``, ``--resume`` and ``from_pretrained`` work on its output) and ``accelerate``.
+
+What it leaves out, with a clear error if asked for: evaluation in an env during training (``--env.*``;
+use ``pianoverse eval`` on the checkpoints), held-out loss (``dataset.eval_split``), PEFT, reward models,
+sample weighting, FSDP and Hub checkpoint pushes mid-run.
+
+Several processes: under ``accelerate launch --num_processes N`` every rank builds the same sampler
+permutation (a function of seed and epoch) and ``accelerator.prepare`` deals its batches out
+(``BatchSamplerShard``), so each rank gathers only its own frames from the memory-mapped windows, and DDP
+averages the gradients: ``batch_size`` is per process, the global batch is ``N * batch_size``, as in
+``lerobot-train``.
+
+``PIANOVERSE_TRAIN_TRACE=DIR`` writes ``DIR/rank<r>.jsonl``: per step the frame indices the rank trained on
+and its loss, and at the end a checksum of the weights (to audit sharding and gradient sync).
+"""
+
+# no `from __future__ import annotations`: LeRobot's parser.wrap reads train()'s annotation as a class
+import json
+import logging
+import os
+import time
+from collections.abc import Callable
+from itertools import cycle
+from pathlib import Path
+from typing import Any
+
+import torch
+from lerobot.configs import parser
+from lerobot.configs.train import TrainPipelineConfig
+
+TRACE_ENV = "PIANOVERSE_TRAIN_TRACE"
+DataSource = Callable[[Any], tuple[Any, Any]]
+
+
+class UnsupportedConfigError(ValueError):
+    """The config asks for a lerobot-train feature this loop does not implement (the message names it)."""
+
+
+def _unsupported(cfg: TrainPipelineConfig) -> None:
+    """Refuse the lerobot-train features this loop does not implement, naming the flag."""
+    checks = {
+        "--env.* (eval in an env during training; run `pianoverse eval` on the checkpoints)": cfg.env
+        is not None,
+        "--dataset.eval_split": bool(cfg.dataset.eval_split),
+        "--dataset.streaming": bool(cfg.dataset.streaming),
+        "--peft.*": cfg.peft is not None,
+        "--sample_weighting.*": cfg.sample_weighting is not None,
+        "--save_checkpoint_to_hub": bool(getattr(cfg, "save_checkpoint_to_hub", False)),
+        "reward model training": bool(cfg.is_reward_model_training),
+    }
+    asked = [name for name, on in checks.items() if on]
+    if asked:
+        raise UnsupportedConfigError(
+            f"this data source trains with pianoverse.train_loop, which does not support {asked}"
+        )
+
+
+def _accelerator(cfg: TrainPipelineConfig) -> Any:
+    """The Accelerator lerobot-train makes: precision from ``policy.dtype``, CPU when ``policy.device=cpu``."""
+    from accelerate import Accelerator
+    from accelerate.utils import DistributedDataParallelKwargs
+
+    mixed = {"bfloat16": "bf16", "float16": "fp16", "float32": "no"}.get(getattr(cfg.policy, "dtype", None))
+    return Accelerator(
+        step_scheduler_with_optimizer=False,
+        mixed_precision=mixed,
+        kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)],
+        cpu=cfg.policy.device == "cpu",
+    )
+
+
+class _Trace:
+    """``PIANOVERSE_TRAIN_TRACE``: one JSON line per step (frames, loss) per rank; nothing when unset."""
+
+    def __init__(self, rank: int) -> None:
+        root = os.environ.get(TRACE_ENV)
+        self.file = None
+        if root:
+            Path(root).mkdir(parents=True, exist_ok=True)
+            self.file = (Path(root) / f"rank{rank}.jsonl").open("a")
+
+    def step(self, step: int, batch: dict[str, Any], loss: float) -> None:
+        if self.file is not None:
+            frames = [int(i) for i in batch["index"].reshape(-1).tolist()] if "index" in batch else []
+            self.file.write(json.dumps({"step": step, "frames": frames, "loss": loss}) + "\n")
+
+    def close(self, policy: torch.nn.Module) -> None:
+        if self.file is not None:
+            total = float(sum(p.detach().double().sum() for p in policy.parameters()))
+            self.file.write(json.dumps({"weights_sum": total}) + "\n")
+            self.file.close()
+
+
+@parser.wrap()
+def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> None:
+    """Offline training of ``cfg.policy`` on ``data_source(cfg)``'s train set (see the module docstring)."""
+    from lerobot.common.train_utils import (
+        get_step_checkpoint_dir,
+        load_training_state,
+        save_checkpoint,
+        should_save_checkpoint,
+        update_last_checkpoint,
+    )
+    from lerobot.datasets import EpisodeAwareSampler, compute_sampler_state
+    from lerobot.optim.factory import make_optimizer_and_scheduler
+    from lerobot.policies import make_policy, make_pre_post_processors
+    from lerobot.scripts.lerobot_train import update_policy
+    from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
+    from lerobot.utils.random_utils import set_seed
+    from lerobot.utils.utils import init_logging
+
+    if data_source is None:
+        raise UnsupportedConfigError(
+            "train_loop.train needs a data_source (a function cfg -> (train_set, None))"
+        )
+    cfg.validate()
+    _unsupported(cfg)
+    accelerator = _accelerator(cfg)
+    init_logging(accelerator=accelerator)
+    main = accelerator.is_main_process
+    if cfg.seed is not None:
+        set_seed(cfg.seed, accelerator=accelerator)
+    if main:  # the main rank builds the frame cache first; the others then open it
+        dataset, _ = data_source(cfg)
+    accelerator.wait_for_everyone()
+    if not main:
+        dataset, _ = data_source(cfg)
+
+    policy = make_policy(cfg=cfg.policy, ds_meta=dataset.meta, rename_map=cfg.rename_map)
+    pretrained = cfg.policy.pretrained_path
+    processor_kwargs: dict[str, Any] = {}
+    if not (pretrained and cfg.resume):
+        processor_kwargs["dataset_stats"] = dataset.meta.stats
+    if pretrained is not None:
+        processor_kwargs["preprocessor_overrides"] = {"device_processor": {"device": accelerator.device.type}}
+    preprocessor, postprocessor = make_pre_post_processors(
+        policy_cfg=cfg.policy, pretrained_path=pretrained, **processor_kwargs
+    )
+    optimizer, lr_scheduler = make_optimizer_and_scheduler(cfg, policy)
+    step = 0
+    if cfg.resume:
+        step, optimizer, lr_scheduler = load_training_state(cfg.checkpoint_path, optimizer, lr_scheduler)
+
+    sampler = EpisodeAwareSampler(
+        dataset.meta.episodes["dataset_from_index"],
+        dataset.meta.episodes["dataset_to_index"],
+        episode_indices_to_use=dataset.episodes,
+        drop_n_last_frames=getattr(cfg.policy, "drop_n_last_frames", 0),
+        shuffle=True,
+        seed=cfg.seed if cfg.seed is not None else 0,
+        absolute_to_relative_idx=dataset.absolute_to_relative_idx,
+    )
+    if cfg.resume and step > 0:  # same data order as an uninterrupted run (same world size and batch)
+        sampler.load_state_dict(
+            compute_sampler_state(step, len(sampler), cfg.batch_size, accelerator.num_processes)
+        )
+    dataloader = torch.utils.data.DataLoader(
+        dataset,
+        batch_size=cfg.batch_size,
+        sampler=sampler,
+        num_workers=cfg.num_workers,
+        collate_fn=getattr(dataset, "collate_fn", None),
+        pin_memory=accelerator.device.type == "cuda",
+        drop_last=False,
+    )
+    policy, optimizer, dataloader, lr_scheduler = accelerator.prepare(
+        policy, optimizer, dataloader, lr_scheduler
+    )
+    meters = {
+        "loss": AverageMeter("loss", ":.3f", reduction="mean"),
+        "grad_norm": AverageMeter("grdn", ":.3f"),
+        "lr": AverageMeter("lr", ":0.1e"),
+        "update_s": AverageMeter("updt_s", ":.3f", reduction="max"),
+        "dataloading_s": AverageMeter("data_s", ":.3f", reduction="max"),
+    }
+    tracker = MetricsTracker(
+        cfg.batch_size,
+        dataset.num_frames,
+        dataset.num_episodes,
+        meters,
+        initial_step=step,
+        accelerator=accelerator,
+    )
+    trace = _Trace(accelerator.process_index)
+    if main:
+        logging.info(
+            f"pianoverse.train_loop: {cfg.steps} steps, batch {cfg.batch_size} x {accelerator.num_processes} "
+            f"process(es), {dataset.num_frames} frames, output {cfg.output_dir}"
+        )
+    batches = cycle(dataloader)
+    policy.train()
+    for _ in range(step, cfg.steps):
+        t0 = time.perf_counter()
+        raw = next(batches)
+        batch = preprocessor(raw)
+        tracker.dataloading_s = time.perf_counter() - t0
+        tracker, _ = update_policy(
+            tracker, policy, batch, optimizer, cfg.optimizer.grad_clip_norm, accelerator=accelerator,
+            lr_scheduler=lr_scheduler,
+        )  # fmt: skip
+        step += 1
+        trace.step(step, raw, float(tracker.loss.val))
+        tracker.step()
+        if cfg.log_freq > 0 and step % cfg.log_freq == 0:
+            tracker.reduce_across_ranks()
+            if main:
+                logging.info(tracker)
+            tracker.reset_averages()
+        if cfg.save_checkpoint and should_save_checkpoint(step, cfg.save_freq, cfg.steps):
+            if main:
+                checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
+                save_checkpoint(
+                    checkpoint_dir=checkpoint_dir, step=step, cfg=cfg, policy=accelerator.unwrap_model(policy),
+                    optimizer=optimizer, scheduler=lr_scheduler, preprocessor=preprocessor,
+                    postprocessor=postprocessor, num_processes=accelerator.num_processes,
+                    batch_size=cfg.batch_size,
+                )  # fmt: skip
+                update_last_checkpoint(checkpoint_dir)
+            accelerator.wait_for_everyone()
+    trace.close(accelerator.unwrap_model(policy))
+    if main and getattr(cfg.policy, "push_to_hub", False):
+        unwrapped = accelerator.unwrap_model(policy)
+        unwrapped.push_model_to_hub(cfg, dataset_meta=dataset.meta)
+        preprocessor.push_to_hub(cfg.policy.repo_id)
+        postprocessor.push_to_hub(cfg.policy.repo_id)
+    accelerator.wait_for_everyone()
+    accelerator.end_training()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m pianoverse.train_loop --data_source=windowed <lerobot-train flags>``: what ``pianoverse train``
+    runs for a recipe whose data source is not ``lerobot`` (``--dry-run`` prints this command)."""
+    import sys
+
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    from pianoverse.data_sources import DATA_SOURCES, LEROBOT
+    from pianoverse.policies import register_all
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    names = [a.split("=", 1)[1] for a in args if a.startswith("--data_source=")]
+    name = names[-1] if names else "windowed"
+    if name == LEROBOT or name not in DATA_SOURCES:
+        known = sorted(k for k in DATA_SOURCES if k != LEROBOT)
+        raise SystemExit(f"error: --data_source={name!r}: one of {known} (for 'lerobot' run lerobot-train)")
+    register_third_party_plugins()
+    register_all()
+    sys.argv = [__name__, *(a for a in args if not a.startswith("--data_source="))]
+    train(data_source=DATA_SOURCES[name])
+
+
+if __name__ == "__main__":
+    main()
