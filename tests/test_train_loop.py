@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 import pianoverse
-from pianoverse.policies.synthetic import make_dataset
+from pianoverse.testing import policy_dataset
 from pianoverse.training import command_line
 
 REPO = Path(pianoverse.__file__).resolve().parents[2]
@@ -30,7 +30,7 @@ TINY_FMT = {"dim": 32, "n_layers": 1, "n_heads": 4, "dropout": 0.0, "optimizer_l
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("data") / "tiny"
-    make_dataset(root, repo_id="local/tiny", episodes=3, frames=40)
+    policy_dataset(root, repo_id="local/tiny", episodes=3, frames=40)
     return root
 
 

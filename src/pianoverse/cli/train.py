@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from pianoverse.cli.common import USAGE, fail
+
 
 def register(app: typer.Typer) -> None:
     @app.command("train", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
@@ -30,7 +32,6 @@ def register(app: typer.Typer) -> None:
                 return
             out = run(recipe, ctx.args, resume)
         except (RecipeError, UnsupportedConfigError) as e:
-            typer.secho(f"error: {e}", fg="red", err=True)
-            raise typer.Exit(2) from None
+            fail(str(e), USAGE)
         if os.environ.get("RANK", "0") == "0":  # under accelerate / torchrun, one line for the whole run
             typer.echo(f"checkpoints in {out / 'checkpoints'}")
