@@ -129,9 +129,10 @@ def eval_command(
     except (FileNotFoundError, ConfigError, ValueError) as e:
         _fail(str(e))
     cfg = dataclasses.replace(sp.config, song=song) if song else sp.config
-    env = make_env(cfg)
+    env = make_env(cfg)  # a residual specialist's env wraps its prior: there the residual actor acts alone
+    actor = getattr(sp, "residual", sp)
     rng = np.random.default_rng(seed)
-    m = evaluate(lambda o: sp.act(o, deterministic=not stochastic, rng=rng), env, episodes, seed)
+    m = evaluate(lambda o: actor.act(o, deterministic=not stochastic, rng=rng), env, episodes, seed)
     env.close()
     table = Table(title=f"{path} on {cfg.song or cfg.env_id} ({episodes} episode(s))")
     for k in m:

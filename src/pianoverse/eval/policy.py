@@ -106,8 +106,10 @@ class SpecialistAdapter:
         self.name = name
 
     def reset(self, seed: int) -> None:
-        if hasattr(self.specialist, "reset"):
-            self.specialist.reset()
+        if hasattr(
+            self.specialist, "reset"
+        ):  # a residual specialist resets its prior (pianoverse.rl.residual)
+            self.specialist.reset(seed)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         action = self.specialist.act(obs, deterministic=True)

@@ -36,6 +36,13 @@ import torch
 from pianoverse.atomic import atomic_write_json, atomic_write_text
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.replay import ReplayBuffer
+from pianoverse.rl.residual import (
+    ResidualConfig,
+    ResidualEnv,
+    ResidualSpecialist,
+    make_prior,
+    zero_residual_start,
+)
 from pianoverse.yamlfile import read_mapping
 
 PIANO_ENV_ID = "pianoverse/Piano-v0"
@@ -74,10 +81,14 @@ class SpecialistConfig:
     # robopianist-rl bootstraps through it (it is a time limit, not an absorbing failure). True = do the same.
     # Must be False when `terminated` means failure (env option wrong_press_termination, most gymnasium envs).
     bootstrap_terminal: bool = True
+    # Residual DroQ (pianoverse.rl.residual): action = clip(prior + scale * residual). None = plain DroQ.
+    residual: ResidualConfig | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["droq"]["hidden_dims"] = list(self.droq.hidden_dims)
+        if self.residual is None:
+            del d["residual"]  # a plain run's config.json stays what it was before residuals existed
         return d
 
 
@@ -101,8 +112,17 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
         raise ConfigError(f"{source}: unknown droq field(s) {unknown}; known: {sorted(known_droq)}")
     if "env" in data and not isinstance(data["env"], dict):
         raise ConfigError(f"{source}: 'env' must be a mapping of env options")
+    residual = data.pop("residual", None)
+    if residual is not None:
+        known_res = {f.name for f in dataclasses.fields(ResidualConfig)}
+        if not isinstance(residual, dict) or set(residual) - known_res:
+            raise ConfigError(f"{source}: 'residual' must be a mapping with fields among {sorted(known_res)}")
+        try:
+            residual = ResidualConfig(**residual)
+        except ValueError as e:
+            raise ConfigError(f"{source}: {e}") from None
     try:
-        cfg = SpecialistConfig(droq=DroQConfig(**droq_data), **data)
+        cfg = SpecialistConfig(droq=DroQConfig(**droq_data), residual=residual, **data)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"{source}: {e}") from None
     for name, typ in (("steps", int), ("seed", int), ("eval_interval", int), ("checkpoint_interval", int)):
@@ -129,7 +149,10 @@ def load_recipe(path: str | Path, **overrides: Any) -> SpecialistConfig:
 
 
 def make_env(cfg: SpecialistConfig):
-    """gymnasium.make(env_id, task=song, **env) — importing pianoverse.env registers the piano env."""
+    """gymnasium.make(env_id, task=song, **env) — importing pianoverse.env registers the piano env.
+
+    A residual run's env is wrapped in :class:`ResidualEnv`: its actions are residuals around the prior's.
+    """
     import gymnasium as gym
 
     if cfg.env_id.startswith("pianoverse/"):
@@ -137,7 +160,11 @@ def make_env(cfg: SpecialistConfig):
     kwargs = dict(cfg.env)
     if cfg.song:
         kwargs["task"] = cfg.song
-    return gym.make(cfg.env_id, **kwargs)
+    env = gym.make(cfg.env_id, **kwargs)
+    if cfg.residual is not None:
+        prior = make_prior(cfg.residual, int(np.prod(env.action_space.shape)), env, cfg.env)
+        env = ResidualEnv(env, prior, cfg.residual.scale)
+    return env
 
 
 def flatten_obs(obs: Any) -> np.ndarray:
@@ -175,7 +202,8 @@ class ActionScaler:
 
 
 def key_metrics(infos: list[dict[str, Any]]) -> dict[str, float]:
-    """Per-step key precision / recall / F1 of one episode (averaged over timesteps, RoboPianist's metric).
+    """Per-step key precision / recall / F1 of one episode (averaged over timesteps, RoboPianist's metric),
+    sustain F1 and note-onset F1.
 
     The piano env puts :func:`pianoverse.metrics.episode_metrics` into the last step's info; when a caller
     stopped early, the metrics are recomputed from the per-step key data with the same function. Returns {} for
@@ -193,7 +221,7 @@ def key_metrics(infos: list[dict[str, Any]]) -> dict[str, float]:
         m = rec.compute()
     if m is None:
         return {}
-    return {k: float(m[k]) for k in ("precision", "recall", "f1", "sustain_f1") if k in m}
+    return {k: float(m[k]) for k in ("precision", "recall", "f1", "sustain_f1", "onset_f1") if k in m}
 
 
 def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, seed: int) -> dict[str, float]:
@@ -319,6 +347,8 @@ def train(
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)
+    if cfg.residual is not None:  # residual DroQ: the deterministic policy starts as the prior, exactly
+        zero_residual_start(agent.actor)
     # np.zeros pages are only committed when written, so a 1M buffer costs memory as it fills.
     replay = ReplayBuffer(cfg.droq.replay_size, obs_dim, act_dim, cfg.droq.obs_dtype)
     step, episode, wall_before = 0, 0, 0.0
@@ -330,8 +360,8 @@ def train(
     if ckpt is not None:
         st = torch.load(ckpt / "state.pt", weights_only=True)
         old = st["config"]
-        for key in ("droq", "env_id", "env", "song", "seed"):
-            if old[key] != cfg.to_dict()[key]:
+        for key in ("droq", "env_id", "env", "song", "seed", "residual"):
+            if old.get(key) != cfg.to_dict().get(key):
                 raise ConfigError(f"{ckpt}: cannot resume, '{key}' differs from the checkpoint's config")
         agent.load_training_state(st["agent"])
         with np.load(ckpt / "replay.npz") as z:
@@ -360,7 +390,7 @@ def train(
             obs = flatten_obs(obs)
             ep_ret, done = 0.0, False
             while not done:
-                if step < cfg.droq.warmup_steps:
+                if step < cfg.droq.warmup_steps:  # (a residual run: uniform residuals around the prior)
                     a = rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
                 else:
                     a = agent.act(torch.from_numpy(obs)[None], deterministic=False)[0].numpy()
@@ -511,8 +541,8 @@ class Specialist:
         return a[0] if single else a
 
 
-def load_specialist(path: str | Path) -> Specialist:
-    """Load ``config.json`` + ``model.safetensors`` from a specialist directory."""
+def load_specialist(path: str | Path) -> Specialist | ResidualSpecialist:
+    """Load ``config.json`` + ``model.safetensors`` from a specialist directory (a residual one with its prior)."""
     from safetensors import safe_open
 
     from pianoverse.rl.droq import Actor
@@ -534,9 +564,14 @@ def load_specialist(path: str | Path) -> Specialist:
         actor_sd = {k[len("actor.") :]: f.get_tensor(k) for k in f.keys() if k.startswith("actor.")}
     actor = Actor(int(meta["obs_dim"]), int(meta["action_dim"]), cfg.droq)
     actor.load_state_dict(actor_sd)
-    return Specialist(
+    sp = Specialist(
         cfg, actor, np.array(json.loads(meta["action_low"])), np.array(json.loads(meta["action_high"]))
     )
+    if cfg.residual is not None:  # the actor is a residual: put it back on top of the prior the config names
+        return ResidualSpecialist(
+            sp, make_prior(cfg.residual, sp.action_dim, env_options=cfg.env), cfg.residual.scale
+        )
+    return sp
 
 
 def song_dirname(song: str) -> str:

@@ -1,0 +1,225 @@
+"""Residual DroQ: zero start = the prior, exploration bounded by the scale, resume, train-many, load and eval."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from pianoverse.rl import residual
+from pianoverse.rl.droq import DroQ, DroQConfig
+from pianoverse.rl.residual import PRIOR_KEY, ResidualConfig, ResidualEnv, ResidualSpecialist, compose
+from pianoverse.rl.specialist import (
+    ConfigError,
+    SpecialistConfig,
+    config_from_dict,
+    flatten_obs,
+    load_recipe,
+    load_specialist,
+    train,
+    train_many,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+EP = 40  # MountainCarContinuous-v0 (actions in [-1, 1], like the piano's) cut to 40-step episodes
+SONGS = ["robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau"]
+
+
+class WavePrior:
+    """A stateful, deterministic test prior: a sine of the steps since reset, near the action bounds."""
+
+    def __init__(self, action_dim: int) -> None:
+        self.action_dim, self.t = action_dim, 0
+
+    def reset(self, seed: int) -> None:
+        self.t = 0
+
+    def act(self, obs) -> np.ndarray:
+        self.t += 1
+        return np.full(self.action_dim, 0.97 * np.sin(0.3 * self.t), np.float32)
+
+
+@pytest.fixture
+def wave_prior(monkeypatch):
+    monkeypatch.setitem(residual.PRIORS, "wave", lambda action_dim, env, env_options: WavePrior(action_dim))
+    return "wave"
+
+
+def _tiny(prior: str = "zero", scale: float = 0.1, **kw) -> SpecialistConfig:
+    droq = DroQConfig(
+        hidden_dims=(16, 16), batch_size=8, warmup_steps=20, replay_size=1000, update_interval=1
+    )
+    base = dict(env_id="MountainCarContinuous-v0", env={"max_episode_steps": EP}, steps=2 * EP,
+                eval_interval=EP, checkpoint_interval=EP, droq=droq, bootstrap_terminal=False,
+                residual=ResidualConfig(prior=prior, scale=scale))  # fmt: skip
+    base.update(kw)
+    return SpecialistConfig(**base)
+
+
+def _weights(run: Path) -> dict[str, torch.Tensor]:
+    return load_file(str(run / "model.safetensors"))
+
+
+def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_compose_clips_and_stays_within_scale():
+    prior = np.array([0.0, 0.95, -0.95, 1.0], np.float32)
+    for residual_action in (np.ones(4), -np.ones(4), np.full(4, 7.0), np.zeros(4)):
+        out = compose(prior, residual_action, 0.1)
+        assert np.all(np.abs(out) <= 1.0) and np.all(np.abs(out - prior) <= 0.1 + 1e-7)
+    assert np.array_equal(compose(prior, np.zeros(4), 0.1), prior)
+    np.testing.assert_allclose(compose(prior, np.ones(4), 0.1), [0.1, 1.0, -0.85, 1.0], atol=1e-7)
+
+
+def test_wrapper_observes_the_prior_and_rejects_other_action_spaces(wave_prior):
+    env = ResidualEnv(gym.make("MountainCarContinuous-v0"), WavePrior(1), 0.2)
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == {"observation", PRIOR_KEY} and env.observation_space.contains(obs)
+    assert flatten_obs(obs).shape == (3,) and flatten_obs(obs)[-1] == obs[PRIOR_KEY][0]
+    nxt, _, _, _, info = env.step(np.ones(1, np.float32))
+    assert np.array_equal(info[PRIOR_KEY], obs[PRIOR_KEY])  # the step used the prior's action the obs showed
+    assert np.isclose(info["executed_action"][0], min(obs[PRIOR_KEY][0] + 0.2, 1.0))
+    with pytest.raises(ValueError, match=r"Box\(-1, 1\)"):
+        ResidualEnv(gym.make("Pendulum-v1"), WavePrior(1), 0.1)
+
+
+def test_training_explores_within_scale_of_the_prior(wave_prior, monkeypatch, tmp_path):
+    """Warm-up draws uniform residuals and SAC samples are tanh-squashed: every executed action is prior ± scale."""
+    deviations: list[float] = []
+    step = ResidualEnv.step
+
+    def recording_step(self, action):
+        out = step(self, action)
+        deviations.append(float(np.abs(out[4]["executed_action"] - out[4][PRIOR_KEY]).max()))
+        return out
+
+    monkeypatch.setattr(ResidualEnv, "step", recording_step)
+    train(_tiny(wave_prior, scale=0.05, steps=3 * EP), tmp_path / "run", progress=False)
+    warmup = 20
+    assert len(deviations) > 3 * EP  # training steps and evaluation steps
+    assert max(deviations) <= 0.05 + 1e-6
+    assert max(deviations[:warmup]) > 0.025 and max(deviations[warmup : 3 * EP]) > 0.0  # it does explore
+
+
+def test_zero_start_is_the_prior_exactly(wave_prior, tmp_path):
+    cfg = _tiny(wave_prior, steps=EP, droq=dataclasses.replace(_tiny().droq, warmup_steps=EP + 1))
+    train(
+        cfg, tmp_path / "run", progress=False
+    )  # no update before the warm-up ends: the saved actor = step 0
+    sp = load_specialist(tmp_path / "run")
+    assert isinstance(sp, ResidualSpecialist) and sp.config == cfg
+    env, prior = gym.make("MountainCarContinuous-v0"), WavePrior(1)
+    obs, _ = env.reset(seed=3)
+    sp.reset(3)
+    for _ in range(10):
+        a = sp.act(obs)
+        assert np.array_equal(a, prior.act(obs)) and np.array_equal(
+            sp.act(obs), a
+        )  # same obs: prior not re-stepped
+        obs = env.step(a)[0]
+    with pytest.raises(ValueError, match="one observation at a time"):
+        sp.act(np.stack([obs, obs]))
+    # And the learner itself: a fresh residual actor's mean action is 0 for any observation.
+    agent = DroQ(3, 1, cfg.droq)
+    residual.zero_residual_start(agent.actor)
+    assert torch.equal(agent.act(torch.randn(64, 3), deterministic=True), torch.zeros(64, 1))
+
+
+def test_resume_reproduces_an_uninterrupted_residual_run_exactly(wave_prior, tmp_path):
+    cfg = _tiny(wave_prior, steps=3 * EP)
+    train(cfg, tmp_path / "straight", progress=False)
+    killed = train(cfg, tmp_path / "resumed", progress=False, stop_after_steps=EP)
+    assert killed.step == EP
+    train(cfg, tmp_path / "resumed", resume=True, progress=False)
+    assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "resumed"))
+
+    def rows(run: str) -> list[dict]:
+        return [
+            {k: v for k, v in r.items() if k != "wall_s"}
+            for r in json.loads((tmp_path / run / "curve.json").read_text())
+        ]
+
+    assert rows("straight") == rows("resumed")
+    other = dataclasses.replace(cfg, residual=ResidualConfig(prior=wave_prior, scale=0.3), steps=4 * EP)
+    with pytest.raises(ConfigError, match="'residual' differs"):
+        train(other, tmp_path / "resumed", resume=True, progress=False)
+
+
+def test_configs_and_recipes(tmp_path):
+    plain = load_recipe(REPO / "recipes" / "specialist_droq.yaml")
+    assert plain.residual is None and "residual" not in plain.to_dict()  # plain config.json files unchanged
+    res = load_recipe(REPO / "recipes" / "specialist_residual_droq_cpu.yaml")
+    assert res.residual == ResidualConfig(prior="ik", scale=0.1, prior_options={})
+    assert config_from_dict(res.to_dict()) == res
+    twin = load_recipe(REPO / "recipes" / "specialist_droq_cpu_curve.yaml")
+    assert dataclasses.replace(res, residual=None, steps=twin.steps, droq=twin.droq) == twin
+    assert dataclasses.replace(res.droq, replay_size=twin.droq.replay_size) == twin.droq
+    bad = tmp_path / "bad.yaml"
+    for text, msg in (("residual: {scale: 0}\n", "scale"), ("residual: {prior: nope}\n", "prior"),
+                      ("residual: {scael: 0.1}\n", "fields among")):  # fmt: skip
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=rf"bad.yaml.*{msg}"):
+            load_recipe(bad)
+
+
+def _piano_cfg(**kw) -> SpecialistConfig:
+    droq = DroQConfig(hidden_dims=(16, 16), batch_size=8, warmup_steps=100, replay_size=200)
+    base = dict(song=SONGS[0], steps=24, eval_interval=24, checkpoint_interval=24, droq=droq,
+                env={"max_episode_steps": 24}, residual=ResidualConfig(prior="ik", scale=0.1))  # fmt: skip
+    base.update(kw)
+    return SpecialistConfig(**base)
+
+
+def test_ik_residual_on_the_piano_starts_as_the_ik_controller(tmp_path):
+    """Step 0 of residual DroQ plays exactly the IK's actions, through every loading path."""
+    from pianoverse.control.ik import IKController
+    from pianoverse.eval.policy import PolicySpec, load_policy
+    from pianoverse.rl.specialist import EVAL_SEED_OFFSET, key_metrics, make_env
+
+    cfg = _piano_cfg()
+    res = train(cfg, tmp_path / "piano", progress=False)  # 24 steps < warm-up: the saved residual is step 0's
+    sp = load_specialist(tmp_path / "piano")
+    assert isinstance(sp, ResidualSpecialist) and (sp.obs_dim, sp.action_dim) == (1144, 39)
+    adapter = load_policy(PolicySpec(str(tmp_path / "piano")))  # what `pianoverse eval --policy DIR` runs
+    plain = make_env(dataclasses.replace(cfg, residual=None))
+    ik = IKController.from_env(plain)
+    obs, _ = plain.reset(seed=7)
+    ik.reset(7)
+    adapter.reset(7)
+    for _ in range(12):
+        a = ik.act(obs)
+        assert np.array_equal(adapter.act(obs), a)
+        obs = plain.step(a)[0]
+    # The in-training evaluation (residual env, residual actor) scored what the IK alone scores.
+    obs, _ = plain.reset(seed=EVAL_SEED_OFFSET)  # the IK alone on the evaluation episode
+    ik.reset(EVAL_SEED_OFFSET)
+    infos, done = [], False
+    while not done:
+        obs, _, term, trunc, info = plain.step(ik.act(obs))
+        infos.append(info)
+        done = term or trunc
+    plain.close()
+    alone = key_metrics(infos)
+    assert res.metrics["f1"] == alone["f1"] and res.metrics["onset_f1"] == alone["onset_f1"]
+
+
+def test_train_many_fans_out_residual_specialists(tmp_path):
+    cfg = _piano_cfg(steps=12, eval_interval=12, env={"max_episode_steps": 12})
+    manifest = train_many(SONGS, cfg, tmp_path / "many", workers=2, progress=False)
+    for song in SONGS:
+        entry = manifest["songs"][song]
+        assert entry["status"] == "done", entry.get("error")
+        d = tmp_path / "many" / entry["dir"]
+        assert json.loads((d / "config.json").read_text())["residual"]["prior"] == "ik"
+        sp = load_specialist(d)
+        assert isinstance(sp, ResidualSpecialist) and sp.config.song == song
+    again = train_many(SONGS, cfg, tmp_path / "many", workers=2, progress=False)  # finished songs are skipped
+    assert all(e["status"] == "done" for e in again["songs"].values())
