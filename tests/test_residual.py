@@ -223,3 +223,34 @@ def test_train_many_fans_out_residual_specialists(tmp_path):
         assert isinstance(sp, ResidualSpecialist) and sp.config.song == song
     again = train_many(SONGS, cfg, tmp_path / "many", workers=2, progress=False)  # finished songs are skipped
     assert all(e["status"] == "done" for e in again["songs"].values())
+
+
+def test_cli_eval_and_hub_round_trip_of_a_residual_specialist(tmp_path):
+    import typer
+    from typer.testing import CliRunner
+
+    from pianoverse.cli.specialist import register
+    from pianoverse.hub import local_hub, use_endpoint
+
+    app = typer.Typer()
+    register(app)
+    app.callback()(lambda: None)
+    train(_tiny("zero", steps=EP), tmp_path / "run", progress=False)
+    runner = CliRunner()
+    r = runner.invoke(app, ["specialist", "eval", str(tmp_path / "run"), "--episodes", "2"])
+    assert r.exit_code == 0, r.output
+    assert "eval_return" in r.output
+    with local_hub(tmp_path / "hub") as endpoint, use_endpoint(endpoint):
+        r = runner.invoke(
+            app, ["specialist", "push", str(tmp_path / "run"), "--repo-id", "pianoverse-test/res"]
+        )
+        assert r.exit_code == 0, r.output
+        r = runner.invoke(
+            app, ["specialist", "pull", "pianoverse-test/res", "--out", str(tmp_path / "pulled")]
+        )
+        assert r.exit_code == 0, r.output
+    pulled = load_specialist(tmp_path / "pulled")
+    assert (
+        isinstance(pulled, ResidualSpecialist) and pulled.config == load_specialist(tmp_path / "run").config
+    )
+    assert _same(_weights(tmp_path / "run"), _weights(tmp_path / "pulled"))

@@ -106,9 +106,7 @@ class SpecialistAdapter:
         self.name = name
 
     def reset(self, seed: int) -> None:
-        if hasattr(
-            self.specialist, "reset"
-        ):  # a residual specialist resets its prior (pianoverse.rl.residual)
+        if hasattr(self.specialist, "reset"):  # a residual specialist: its prior's episode
             self.specialist.reset(seed)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:

@@ -1,0 +1,137 @@
+"""Learning curves of plain vs residual DroQ specialists, side by side (GitHub issue 11 §3).
+
+    .venv/bin/python benchmarks/specialist_curves.py runs/curves [--png runs/curves/curves.png] [--no-step0]
+
+Reads every run directory under the root (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh``
+writes them; any specialist run dir works, its method is taken from its config.json) and prints, per song, one
+row per evaluation step with eval F1 and onset F1 of each method, then a summary row per run: steps reached,
+wall time and env steps/s. Step 0 is evaluated here (``--no-step0`` skips it): the untrained policy the run
+started from, rebuilt from the run's seed exactly as ``train`` builds it, scored on the same evaluation episode.
+For a residual run that is the prior alone (its residual starts at zero). The load average is printed beside the
+figures because the machine the curves come from is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from rich.console import Console  # noqa: E402
+from rich.table import Table  # noqa: E402
+
+from pianoverse.rl.droq import DroQ  # noqa: E402
+from pianoverse.rl.residual import zero_residual_start  # noqa: E402
+from pianoverse.rl.specialist import (  # noqa: E402
+    EVAL_SEED_OFFSET,
+    SpecialistConfig,
+    config_from_dict,
+    evaluate,
+    make_env,
+    obs_dim_of,
+)
+
+
+def method_of(cfg: SpecialistConfig) -> str:
+    return "plain DroQ" if cfg.residual is None else f"residual DroQ ({cfg.residual.prior}, {cfg.residual.scale:g})"
+
+
+def step0(cfg: SpecialistConfig) -> dict[str, float]:
+    """The evaluation ``train`` would have made before its first step (same init, same eval episode)."""
+    torch.set_num_threads(1)
+    env = make_env(cfg)
+    obs_dim, act_dim = obs_dim_of(env.observation_space), int(np.prod(env.action_space.shape))
+    torch.manual_seed(cfg.seed)
+    agent = DroQ(obs_dim, act_dim, cfg.droq)
+    if cfg.residual is not None:
+        zero_residual_start(agent.actor)
+
+    def policy(flat: np.ndarray) -> np.ndarray:
+        return agent.act(torch.from_numpy(flat)[None], deterministic=True)[0].numpy()
+
+    try:
+        return evaluate(policy, env, cfg.eval_episodes, EVAL_SEED_OFFSET + cfg.seed)
+    finally:
+        env.close()
+
+
+def load_run(run: Path, with_step0: bool) -> dict:
+    cfg = config_from_dict(json.loads((run / "config.json").read_text()), str(run / "config.json"))
+    curve = json.loads((run / "curve.json").read_text()) if (run / "curve.json").is_file() else []
+    if with_step0:
+        cached = run / "step0.json"
+        if not cached.is_file():
+            cached.write_text(json.dumps(step0(cfg)))
+        curve = [{"step": 0, "wall_s": 0.0, **json.loads(cached.read_text())}, *curve]
+    return {"dir": run, "cfg": cfg, "method": method_of(cfg), "curve": curve}
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("root", type=Path, help="directory holding the run directories")
+    ap.add_argument("--png", type=Path, default=None, help="also plot the curves (needs matplotlib)")
+    ap.add_argument("--no-step0", action="store_true", help="do not evaluate the untrained policies")
+    args = ap.parse_args()
+    runs = [load_run(d, not args.no_step0) for d in sorted(args.root.iterdir()) if (d / "config.json").is_file()]
+    if not runs:
+        raise SystemExit(f"{args.root}: no run directories (with config.json) found")
+    console = Console()
+    songs = list(dict.fromkeys(r["cfg"].song for r in runs))
+    for song in songs:
+        mine = [r for r in runs if r["cfg"].song == song]
+        table = Table(title=f"{song}: eval F1 / onset F1 (mean action, 1 episode) vs env steps")
+        table.add_column("step", justify="right")
+        for r in mine:
+            table.add_column(f"{r['method']} F1", justify="right")
+            table.add_column("onset F1", justify="right")
+        steps = sorted({row["step"] for r in mine for row in r["curve"]})
+        for s in steps:
+            cells = [str(s)]
+            for r in mine:
+                row = next((x for x in r["curve"] if x["step"] == s), {})
+                cells += [_fmt(row.get("f1")), _fmt(row.get("onset_f1"))]
+            table.add_row(*cells)
+        console.print(table)
+    summary = Table(title="runs: steps reached, wall time, throughput")
+    for col in ("song", "method", "steps", "wall (min)", "env steps/s", "final F1", "best F1"):
+        summary.add_column(col, justify="left" if col in ("song", "method") else "right")
+    for r in runs:
+        last = r["curve"][-1] if r["curve"] else {}
+        wall, step = last.get("wall_s") or 0.0, last.get("step", 0)
+        best = max((x.get("f1") or 0.0 for x in r["curve"]), default=None)
+        summary.add_row(r["cfg"].song, r["method"], str(step), f"{wall / 60:.1f}",
+                        f"{step / wall:.2f}" if wall else "-", _fmt(last.get("f1")), _fmt(best))  # fmt: skip
+    console.print(summary)
+    load = os.getloadavg()
+    console.print(f"load average now: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} CPUs")
+    if args.png:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, len(songs), figsize=(5 * len(songs), 3.5), squeeze=False)
+        for ax, song in zip(axes[0], songs, strict=True):
+            for r in (r for r in runs if r["cfg"].song == song):
+                xs = [row["step"] for row in r["curve"]]
+                ax.plot(xs, [row.get("f1") for row in r["curve"]], marker="o", label=f"{r['method']} F1")
+                ax.plot(xs, [row.get("onset_f1") for row in r["curve"]], ls="--", label="onset F1")
+            ax.set(title=song, xlabel="env steps", ylim=(0, 1))
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(args.png, dpi=100)
+        console.print(f"wrote {args.png}")
+
+
+if __name__ == "__main__":
+    main()
