@@ -31,7 +31,7 @@ def _make_env(song: str, steps: int | None, render: bool):
 def rollout(
     song: Annotated[str, typer.Option("--song", help="Segment id, robopianist/<Name> or a .mid path.")],
     out: Annotated[Path, typer.Option("--out", help="Output directory (metrics.json, video, audio).")],
-    policy: Annotated[str, typer.Option("--policy", help="random | zero")] = "random",
+    policy: Annotated[str, typer.Option("--policy", help="random | zero | ik")] = "random",
     video: Annotated[
         bool, typer.Option("--video", help="Write rollout.mp4 (MuJoCo offscreen; slow on CPU).")
     ] = False,
@@ -51,13 +51,20 @@ def rollout(
     from pianoverse.env import media
     from pianoverse.env.rollout import run_episode, simple_policy
 
-    if policy not in ("random", "zero"):
+    if policy not in ("random", "zero", "ik"):
         typer.secho(
-            f"error: --policy must be 'random' or 'zero', got {policy!r}", fg=typer.colors.RED, err=True
+            f"error: --policy must be 'random', 'zero' or 'ik', got {policy!r}", fg=typer.colors.RED, err=True
         )
         raise typer.Exit(2)
     env = _make_env(song, steps, video)
-    act = simple_policy(policy, env.action_space.shape[0], seed)
+    if policy == "ik":
+        from pianoverse.control import IKController
+
+        ctrl = IKController.from_env(env)
+        ctrl.reset(seed)
+        act = ctrl.act
+    else:
+        act = simple_policy(policy, env.action_space.shape[0], seed)
     with Progress(transient=True) as bar:
         job = bar.add_task(f"{song} ({policy})", total=env.max_episode_steps)
         result = run_episode(

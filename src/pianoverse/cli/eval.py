@@ -7,7 +7,9 @@ from typing import Annotated
 
 import typer
 
-POLICY_HELP = "Checkpoint dir / Hub repo (LeRobot fmt, fm_unet, ...), a specialist dir, or 'zero' / 'random'."
+POLICY_HELP = (
+    "Checkpoint dir / Hub repo (LeRobot fmt, fm_unet, ...), a specialist dir, or 'zero' / 'random' / 'ik'."
+)
 
 
 def _fail(msg: str) -> None:

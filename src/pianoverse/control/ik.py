@@ -54,22 +54,30 @@ IK_SOLVER = "daqp"  # what mink's dependency list brings (qpsolvers + daqp)
 class IKConfig:
     """Every knob of the controller (tuned on the train songs only; see benchmarks/specialists.py)."""
 
-    press_lead: int = 1  # start pressing this many steps before the onset (servo lag)
+    press_lead: int = 2  # start pressing this many steps before the onset (servo lag)
     release_lead: int = 0  # lift this many steps before the note's end
     min_lift_steps: int = 1  # a finger is up at least this long between two of its notes
     press_depth: float = 0.004  # m below the fully pressed key surface at the press point
-    hover_height: float = 0.012  # m above the key top, for a finger whose note comes later
-    idle_height: float = 0.025  # m above the white key tops, for fingers without a note
-    white_press_x: float = 0.045  # m from the white key's centre towards its front (+x): the wide part
-    black_press_x: float = 0.02  # m from the black key's centre towards its front
-    tip_cost: float = 1.0  # fingertip position task weight (y and z)
-    along_key_cost: float = 0.3  # weight of x (along the key): any point of the key top presses it
-    idle_cost: float = 0.3  # z-only weight of the fingers without a note
-    posture_cost: float = 0.02  # pull towards the neutral pose (slides excluded)
-    coupling_cost: float = 1.0  # J1 = J2 for the tendon-driven fingers
+    hover_height: float = 0.012  # m above the black key tops (what a moving finger must clear)
+    idle_height: float = 0.02  # m above the black key tops, for fingers without a note
+    white_tolerance: float = 0.005  # m: press a white key only once the fingertip is this close across it
+    black_tolerance: float = 0.003  # m: the same for a black key (10 mm wide)
+    white_press_x: float = 0.0  # m from the white key's centre towards its front (+x): the wide part
+    black_press_x: float = 0.02  # m from the black key's centre towards its front (its front third)
+    tip_cost: float = 3.0  # fingertip position task weight (y and z)
+    along_key_cost: float = 0.1  # weight of x (along the key): any point of the key top presses it
+    idle_cost: float = 0.5  # z-only weight of the fingers without a note (they must not press)
+    posture_cost: float = 0.005  # pull towards the neutral pose (slides excluded)
+    coupling_cost: float = 0.1  # J1 = J2 for the tendon-driven fingers
     damping: float = 1e-3  # Levenberg-Marquardt damping of the QP
-    iterations: int = 3  # QP steps per control step
-    servo_gain: float = 1.0  # command q + gain * (q_ik - q): > 1 leads the servo
+    iterations: int = 3  # QP steps per control step (warm-started from the last step's solution)
+    ready_height: float = 0.02  # m above the white keys: the fingertips of the ready pose (posture target)
+    ready_x: float = 0.0  # m, world x of the ready pose's fingertips (0 = the white keys' centre)
+    thumb_ahead: float = 0.03  # m, the thumb sits this much nearer the front than the fingers
+    servo_gain: float = 1.5  # command q + gain * (q_ik - q) for the hand joints: > 1 leads the servo
+    # The forearm slides are overdamped servos (kp 300, damping 67.5: tau = 0.225 s, 20% of a step's gap per
+    # 50 ms step); 1 / (1 - exp(-0.05 / 0.225)) = 5 would close the gap in one step.
+    slide_gain: float = 4.0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -120,25 +128,52 @@ class _HandIK:
         self.coupling = _CouplingTask(model.nv, hand.coupled, cfg.coupling_cost)
         self.limits = [mink.ConfigurationLimit(model)]
         self.cfg = cfg
+        self.gains = np.full(model.nq, cfg.servo_gain)
+        self.gains[list(hand.slide_qpos)] = cfg.slide_gain
+        self.warm: np.ndarray | None = None
+        self.ready = self.neutral
 
     def fingertips(self, q: np.ndarray) -> np.ndarray:
         self.configuration.update(q)
         return np.array(self.configuration.data.site_xpos[self.hand.tip_sites])
 
-    def solve(self, q: np.ndarray, targets: np.ndarray, costs: np.ndarray) -> np.ndarray:
-        """Joint targets that bring the 5 fingertips to ``targets`` (5, 3), per-axis weights ``costs`` (5, 3)."""
+    def solve(
+        self, q: np.ndarray, targets: np.ndarray, costs: np.ndarray, iterations: int | None = None
+    ) -> np.ndarray:
+        """Joint targets that bring the 5 fingertips to ``targets`` (5, 3), per-axis weights ``costs`` (5, 3).
+
+        The QP starts from the last solution when there is one (warm start: the solution converges over the
+        control steps instead of restarting from the lagging measured pose each step), else from ``q``.
+        """
         cfg = self.cfg
         for task, target, cost in zip(self.tips, targets, costs, strict=True):
             task.set_position_cost(cost)
             task.set_target(mink.SE3.from_translation(target))
         tasks = [*self.tips, self.posture, self.coupling]
-        self.configuration.update(q)
-        for _ in range(cfg.iterations):
+        self.configuration.update(q if self.warm is None else self.warm)
+        for _ in range(cfg.iterations if iterations is None else iterations):
             v = mink.solve_ik(
                 self.configuration, tasks, 1.0, IK_SOLVER, damping=cfg.damping, limits=self.limits
             )
             self.configuration.integrate_inplace(v, 1.0)
-        return np.array(self.configuration.q)
+        self.warm = np.array(self.configuration.q)
+        return self.warm
+
+    def set_ready_pose(self, tips: np.ndarray) -> None:
+        """Solve for the pose with the 5 fingertips at ``tips`` (5, 3) and make it the posture target.
+
+        The Shadow hand's zero pose holds the fingers straight 10 cm above the keys; a finger can only reach a
+        key from there by curling far, dragging its neighbours down with it. From a ready pose (wrist and
+        fingers curled, tips just above the keys) a press is a small motion of one finger.
+        """
+        saved = self.posture.cost.copy()
+        self.posture.set_cost(np.zeros_like(saved))
+        self.warm = None
+        q = self.solve(self.neutral, tips, np.ones((5, 3)), iterations=60)
+        self.posture.set_cost(saved)
+        self.posture.set_target(q)
+        self.ready = q
+        self.warm = None
 
 
 class IKController:
@@ -165,6 +200,7 @@ class IKController:
         self.keys: KeyGeometry = key_geometry(physics, task.piano)
         self.hands = [_HandIK(hand_model(h), self.config) for h in (task.right_hand, task.left_hand)]
         self._press_points, self._hover_points = self._key_points()
+        self._set_ready_poses(task)
         self._rows = env_options.n_steps_lookahead + 1
         self.schedule = Schedule(gap=self.config.min_lift_steps)
         self._t = 0
@@ -185,8 +221,24 @@ class IKController:
         x = np.minimum(x, k.centre[:, 0] + k.half_size[:, 0] - 0.005)
         drop = (x - k.hinge_x) * np.tan(k.max_angle)  # key surface travel at x when fully pressed
         press = np.stack([x, k.centre[:, 1], k.top - drop - c.press_depth], axis=1)
-        hover = np.stack([x, k.centre[:, 1], k.top + c.hover_height], axis=1)
+        hover_z = float(np.max(k.top)) + c.hover_height
+        hover = np.stack([x, k.centre[:, 1], np.full(len(x), hover_z)], axis=1)
         return press, hover
+
+    def _set_ready_poses(self, task) -> None:
+        """Each hand's posture target: its fingertips, as at rest in y, ``ready_height`` above the white keys."""
+        from dm_control import mjcf
+
+        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+        sites = list(task.right_hand.fingertip_sites) + list(task.left_hand.fingertip_sites)
+        rest = np.array(physics.bind(sites).xpos).reshape(2, FINGERS_PER_HAND, 3)
+        z = float(np.max(self.keys.top[~self.keys.is_black])) + self.config.ready_height
+        for hand, tips in zip(self.hands, rest, strict=True):
+            ready = tips.copy()
+            ready[:, 0] = self.config.ready_x
+            ready[0, 0] += self.config.thumb_ahead
+            ready[:, 2] = z
+            hand.set_ready_pose(ready)
 
     # Policy API (eval.policy.PolicyAdapter).
 
@@ -194,6 +246,8 @@ class IKController:
         """New episode: forget the plan (the controller has no randomness; ``seed`` is accepted for the API)."""
         del seed
         self.schedule.reset()
+        for hand in self.hands:
+            hand.warm = None
         self._t = 0
         self._last_goal = None
 
@@ -209,7 +263,7 @@ class IKController:
         keys = goal[:, : layout.N_KEYS] > 0.5
         tips = agent[layout.AGENT_POS["fingertip_positions"].slice].reshape(layout.N_FINGERTIPS, 3)
         self.schedule.update(keys, self._t, tips, self._press_points)
-        targets, costs = self._targets()
+        targets, costs = self._targets(tips)
         action = np.zeros(layout.ACTION_DIM)
         for h, (hand, block) in enumerate(zip(self.hands, ("rh_joints", "lh_joints"), strict=True)):
             q = hand.hand.joints_from_obs(agent[layout.AGENT_POS[block].slice])
@@ -217,18 +271,23 @@ class IKController:
             offset = np.mean(tips[h * FINGERS_PER_HAND : (h + 1) * FINGERS_PER_HAND] - fk, axis=0)
             sl = slice(h * FINGERS_PER_HAND, (h + 1) * FINGERS_PER_HAND)
             q_ik = hand.solve(q, targets[sl] - offset, costs[sl])
-            q_cmd = q + self.config.servo_gain * (q_ik - q)
+            q_cmd = q + hand.gains * (q_ik - q)
             n = hand.hand.model.nu
             action[h * n : (h + 1) * n] = hand.hand.normalised_action(q_cmd)
         action[-1] = 1.0 if goal[0, -1] > 0.5 else -1.0
         return action.astype(np.float32)
 
-    def _targets(self) -> tuple[np.ndarray, np.ndarray]:
-        """(10, 3) fingertip targets and (10, 3) per-axis task weights for this step."""
+    def _targets(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(10, 3) fingertip targets and (10, 3) per-axis task weights for this step, from the fingertips (10, 3).
+
+        A finger due to press goes down only once it is over its key (within the key's tolerance across it):
+        a finger that lands on the neighbouring key sticks there by friction and drags its hand.
+        """
         c, t = self.config, self._t
         targets = np.zeros((layout.N_FINGERTIPS, 3))
         costs = np.zeros((layout.N_FINGERTIPS, 3))
-        idle_z = float(np.max(self.keys.top[~self.keys.is_black])) + c.idle_height
+        idle_z = float(np.max(self.keys.top)) + c.idle_height
+        tolerance = np.where(self.keys.is_black, c.black_tolerance, c.white_tolerance)
         for f in range(layout.N_FINGERTIPS):
             note = self.schedule.current(f, t)
             if note is None:
@@ -241,6 +300,7 @@ class IKController:
                 press_from = max(press_from, prev_end - c.release_lead + c.min_lift_steps)
             release_at = None if note.end is None else note.end - c.release_lead
             pressing = t >= press_from and (release_at is None or t < release_at)
+            pressing &= abs(tips[f, 1] - self._press_points[note.key, 1]) < tolerance[note.key]
             point = self._press_points if pressing else self._hover_points
             targets[f] = point[note.key]
             costs[f] = (c.along_key_cost * c.tip_cost, c.tip_cost, c.tip_cost)

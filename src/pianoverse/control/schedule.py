@@ -67,6 +67,7 @@ class Schedule:
     """The per-finger plan: for each of the 10 fingers, its notes in time order."""
 
     gap: int = 1  # steps a finger is up between two of its notes
+    crossing_cost: float = 0.5  # m-equivalent penalty for a finger crossing a sounding neighbour
     plans: list[list[Note]] = field(default_factory=lambda: [[] for _ in range(N_FINGERS)])
     known: dict[tuple[int, int], Note] = field(default_factory=dict)
 
@@ -92,23 +93,49 @@ class Schedule:
     def _assign_group(self, group: list[Note], tips: np.ndarray, key_points: np.ndarray) -> None:
         start = group[0].start
         where = np.array(tips, dtype=np.float64, copy=True)
+        busy = np.zeros(N_FINGERS, dtype=bool)
         for f in range(N_FINGERS):
             plan = self.plans[f]
             if not plan:
                 continue
             last = plan[-1]
             if last.end is None or last.end + self.gap > start:
-                where[f] = FAR  # busy at that onset
+                busy[f] = True
             else:
                 where[f] = key_points[last.key]
-        free = np.flatnonzero(where[:, 0] < FAR / 2)
-        if free.size == 0:
+        if busy.all():
             return
         keys = np.array([n.key for n in group])
-        result = ot.assign(where, key_points[keys], np.arange(len(group)))
+        dist = np.linalg.norm(where[:, None, :] - key_points[keys][None, :, :], axis=-1)
+        cost = dist + self._crossing_penalty(group, start, key_points)
+        cost[busy] = FAR
+        result = ot.assign_cost(cost, np.arange(len(group)), dist)
         for f, i in zip(result.fingers, result.keys, strict=True):
-            if where[f, 0] < FAR / 2:
+            if not busy[f]:
                 self.plans[f].append(group[int(i)])
+
+    def _crossing_penalty(self, group: list[Note], start: int, key_points: np.ndarray) -> np.ndarray:
+        """(10, k) ``crossing_cost`` for each finger of a hand that would cross one of its sounding neighbours.
+
+        A hand's fingers are ordered across the keyboard (right hand: thumb lowest; left hand: thumb highest);
+        sending a finger past a neighbour that holds a key at the same time twists the hand out of reach.
+        """
+        penalty = np.zeros((N_FINGERS, len(group)))
+        ys = np.array([key_points[n.key, 1] for n in group])
+        for f in range(N_FINGERS):
+            hand, sign = f // FINGERS_PER_HAND, (1.0 if f < FINGERS_PER_HAND else -1.0)
+            for g in range(hand * FINGERS_PER_HAND, (hand + 1) * FINGERS_PER_HAND):
+                if g == f:
+                    continue
+                for n in self.plans[g]:
+                    overlaps = n.start <= start + 1 and (n.end is None or n.end + self.gap > start)
+                    if not overlaps:
+                        continue
+                    y = key_points[n.key, 1]
+                    # right hand: finger g above f (g > f) must play a higher key (larger y) than f
+                    wrong = sign * (g - f) * (y - ys) < 0
+                    penalty[f, wrong] += self.crossing_cost
+        return penalty
 
     def current(self, f: int, t: int) -> Note | None:
         """The first note of finger ``f`` that has not ended by step ``t``."""

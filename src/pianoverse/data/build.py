@@ -187,6 +187,8 @@ def get_expert(card: Card, song: str, work: Path) -> Expert:
     spec = card.spec
     sp = spec.specialists
     name = song_dirname(song)
+    if sp.ik is not None:
+        return ik_expert(spec)
     if sp.dir is not None:
         path = card.resolve_path(sp.dir, "specialists.dir") / name
         if not path.is_dir():
@@ -227,6 +229,26 @@ def get_expert(card: Card, song: str, work: Path) -> Expert:
         return specialist.act(obs, deterministic=True)
 
     return Expert(act=act, label=label, specialist_id=sid, env_kwargs=env_kwargs)
+
+
+def ik_expert(spec: BuildSpec) -> Expert:
+    """The IK specialist as the expert: deterministic, so rollouts differ only by ``rollouts.action_noise``.
+
+    Acting and labelling use two controllers: each keeps its own plan of the episode it is following (and
+    starts a new one when an observation does not continue the last), so DAgger labels of a student's states
+    never disturb the expert's rollouts.
+    """
+    from pianoverse.control.ik import IKConfig, IKController
+
+    cfg = IKConfig.from_dict(spec.specialists.ik)
+    actor, labeller = IKController(spec.env, cfg), IKController(spec.env, cfg)
+    digest = hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+    return Expert(
+        act=lambda obs, _rng: actor.act(obs),
+        label=labeller.act,
+        specialist_id=f"ik:{digest}",
+        env_kwargs=dict(spec.env),
+    )
 
 
 # --- one song -----------------------------------------------------------------------------------------------

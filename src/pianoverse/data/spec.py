@@ -57,12 +57,15 @@ class TrainSpec:
 
 @dataclass
 class SpecialistsSpec:
-    """Exactly one source: ``dir`` (``<dir>/<song_dirname>/``), ``hub`` (repo with one folder per song) or ``train``."""
+    """Exactly one source: ``dir`` (``<dir>/<song_dirname>/``), ``hub`` (repo with one folder per song),
+    ``train``, or ``ik``: the IK specialist (:mod:`pianoverse.control`), a mapping of IKConfig overrides
+    (``{}`` for the defaults)."""
 
     dir: str | None = None
     hub: str | None = None
     revision: str | None = None
     train: TrainSpec | None = None
+    ik: dict[str, Any] | None = None
     min_f1: float = 0.0  # skip a song whose expert rollouts average below this key F1
 
 
@@ -265,13 +268,20 @@ def validate(spec: BuildSpec, src: str) -> BuildSpec:
     _check(len(set(s.ids)) == len(s.ids), src, "songs.ids", "contains duplicates")
     _check(s.limit is None or s.limit >= 1, src, "songs.limit", "must be >= 1")
     sp = spec.specialists
-    sources = [n for n in ("dir", "hub", "train") if getattr(sp, n) is not None]
+    sources = [n for n in ("dir", "hub", "train", "ik") if getattr(sp, n) is not None]
     _check(
         len(sources) == 1,
         src,
         "specialists",
-        f"give exactly one of dir / hub / train, got {sources or 'none'}",
+        f"give exactly one of dir / hub / train / ik, got {sources or 'none'}",
     )
+    if sp.ik is not None:
+        from pianoverse.control.ik import IKConfig
+
+        try:
+            IKConfig.from_dict(sp.ik)
+        except (ValueError, TypeError) as e:
+            raise SpecError(f"{src}: specialists.ik: {e}") from None
     if sp.hub is not None:
         _check(bool(REPO_ID.match(sp.hub)), src, "specialists.hub", f"must be ORG/NAME, got {sp.hub!r}")
     if sp.train is not None:

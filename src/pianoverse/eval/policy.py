@@ -1,6 +1,6 @@
 """Load whatever ``--policy`` names and wrap it in one tiny interface the rollout loop uses.
 
-Accepted: ``zero`` / ``random`` (baselines), a LeRobot policy checkpoint (dir or Hub repo id whose
+Accepted: ``zero`` / ``random`` (baselines), ``ik`` (the IK specialist, :mod:`pianoverse.control`), a LeRobot policy checkpoint (dir or Hub repo id whose
 ``config.json`` has a LeRobot ``"type"`` such as ``fmt`` or ``fm_unet``), or an RL specialist dir
 (``pianoverse.rl.load_specialist``). Every adaptor takes the env's raw Dict observation and returns a
 float32 action of shape ``(ACTION_DIM,)`` in ``[-1, 1]``.
@@ -19,7 +19,7 @@ import numpy as np
 
 from pianoverse.env.layout import ACTION_DIM
 
-BASELINES = ("zero", "random")
+BASELINES = ("zero", "random", "ik")  # named policies that need no checkpoint
 
 
 class PolicyAdapter(Protocol):
@@ -219,6 +219,10 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
         return ZeroPolicy()
     if spec.ref == "random":
         return RandomPolicy()
+    if spec.ref == "ik":
+        from pianoverse.control.policy import IKPolicy
+
+        return IKPolicy()
     path = resolve_dir(spec.ref)
     kind = detect_kind(path)
     if kind == "lerobot":

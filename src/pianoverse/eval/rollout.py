@@ -156,6 +156,8 @@ def evaluate_song(job: SongJob) -> list[EpisodeResult]:
     stem = f"{_safe(job.task_group)}_{_safe(job.task_id)}"
     results: list[EpisodeResult] = []
     env = make_env(job.task_id, job.env_options, job.max_steps, render=job.video_episodes > 0)
+    if hasattr(policy, "bind_env"):  # the IK specialist reads the env's kinematics
+        policy.bind_env(env.unwrapped)
     if hasattr(policy, "task"):  # what lerobot-eval puts in batch["task"]: the env's task_description
         policy.task = getattr(env.unwrapped, "task_description", job.task_id)
     try:

@@ -68,9 +68,18 @@ def assign(fingertips: np.ndarray, targets: np.ndarray, key_ids: np.ndarray) -> 
         empty = np.zeros(0, dtype=np.int64)
         return Assignment(empty, empty, np.zeros(0))
     cost = np.linalg.norm(fingertips[:, None, :] - targets[None, :, :], axis=-1)  # (10, k)
+    return assign_cost(cost, key_ids)
+
+
+def assign_cost(cost: np.ndarray, key_ids: np.ndarray, distances: np.ndarray | None = None) -> Assignment:
+    """The same minimum-cost assignment on a given (fingers, k) ``cost`` (e.g. distance plus penalties).
+
+    ``distances`` (same shape) are what the :class:`Assignment` reports; by default the cost itself.
+    """
     fingers, cols = linear_sum_assignment(cost)
+    dist = cost if distances is None else distances
     return Assignment(
-        fingers.astype(np.int64), np.asarray(key_ids)[cols].astype(np.int64), cost[fingers, cols]
+        fingers.astype(np.int64), np.asarray(key_ids)[cols].astype(np.int64), dist[fingers, cols]
     )
 
 
