@@ -39,7 +39,11 @@ from pianoverse.rl.specialist import (  # noqa: E402
 
 
 def method_of(cfg: SpecialistConfig) -> str:
-    return "plain DroQ" if cfg.residual is None else f"residual DroQ ({cfg.residual.prior}, {cfg.residual.scale:g})"
+    return (
+        "plain DroQ"
+        if cfg.residual is None
+        else f"residual DroQ ({cfg.residual.prior}, {cfg.residual.scale:g})"
+    )
 
 
 def step0(cfg: SpecialistConfig) -> dict[str, float]:
@@ -82,7 +86,9 @@ def main() -> None:
     ap.add_argument("--png", type=Path, default=None, help="also plot the curves (needs matplotlib)")
     ap.add_argument("--no-step0", action="store_true", help="do not evaluate the untrained policies")
     args = ap.parse_args()
-    runs = [load_run(d, not args.no_step0) for d in sorted(args.root.iterdir()) if (d / "config.json").is_file()]
+    runs = [
+        load_run(d, not args.no_step0) for d in sorted(args.root.iterdir()) if (d / "config.json").is_file()
+    ]
     if not runs:
         raise SystemExit(f"{args.root}: no run directories (with config.json) found")
     console = Console()
