@@ -41,6 +41,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import mink
+import mujoco
 import numpy as np
 
 from pianoverse.control.hands import HandModel, KeyGeometry, hand_model, key_geometry
@@ -67,7 +68,8 @@ class IKConfig:
     tip_cost: float = 3.0  # fingertip position task weight (y and z)
     along_key_cost: float = 0.1  # weight of x (along the key): any point of the key top presses it
     idle_cost: float = 0.5  # z-only weight of the fingers without a note (they must not press)
-    posture_cost: float = 0.005  # pull towards the neutral pose (slides excluded)
+    posture_cost: float = 0.005  # pull towards the ready pose
+    slide_cost: float = 0.3  # pull of each forearm slide towards where it is (an idle hand stays put)
     coupling_cost: float = 0.1  # J1 = J2 for the tendon-driven fingers
     damping: float = 1e-3  # Levenberg-Marquardt damping of the QP
     iterations: int = 3  # QP steps per control step (warm-started from the last step's solution)
@@ -108,6 +110,30 @@ class _CouplingTask(mink.Task):
         return self._jac
 
 
+class _PointTask(mink.Task):
+    """A site's world position, with a weight per *world* axis.
+
+    mink's ``FrameTask`` works on the SE(3) body twist: its position weights act along the fingertip's own
+    axes, and with no orientation target the log map still mixes the rotation error into the translation. A
+    key is a world-aligned box, so the controller needs world axes (a z-only task for a hovering finger, a light
+    x along the key): error ``p - p_target`` and Jacobian ``jacp`` from ``mj_jacSite``.
+    """
+
+    def __init__(self, model, site_id: int) -> None:
+        super().__init__(cost=np.zeros(3), gain=1.0)
+        self.k = 3
+        self.site_id = site_id
+        self.target = np.zeros(3)
+        self._jacp = np.zeros((3, model.nv))
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        return configuration.data.site_xpos[self.site_id] - self.target
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        mujoco.mj_jacSite(configuration.model, configuration.data, self._jacp, None, self.site_id)
+        return self._jacp
+
+
 class _HandIK:
     """mink tasks and limits for one hand (its 5 fingertips, posture, coupling)."""
 
@@ -115,14 +141,12 @@ class _HandIK:
         self.hand = hand
         model = hand.model
         self.configuration = mink.Configuration(model)
-        self.tips = [
-            mink.FrameTask(name, "site", position_cost=cfg.tip_cost, orientation_cost=0.0)
-            for name in hand.tip_site_names
-        ]
+        self.tips = [_PointTask(model, int(site)) for site in hand.tip_sites]
         self.posture = mink.PostureTask(model, cost=cfg.posture_cost)
         posture_cost = np.full(model.nv, cfg.posture_cost)
-        posture_cost[list(hand.slide_qpos)] = 0.0
+        posture_cost[list(hand.slide_qpos)] = cfg.slide_cost
         self.posture.set_cost(posture_cost)
+        self.slides = list(hand.slide_qpos)
         self.neutral = np.clip(np.zeros(model.nq), model.jnt_range[:, 0], model.jnt_range[:, 1])
         self.posture.set_target(self.neutral)
         self.coupling = _CouplingTask(model.nv, hand.coupled, cfg.coupling_cost)
@@ -147,9 +171,12 @@ class _HandIK:
         """
         cfg = self.cfg
         for task, target, cost in zip(self.tips, targets, costs, strict=True):
-            task.set_position_cost(cost)
-            task.set_target(mink.SE3.from_translation(target))
+            task.cost = np.asarray(cost, dtype=np.float64)
+            task.target = np.asarray(target, dtype=np.float64)
         tasks = [*self.tips, self.posture, self.coupling]
+        target = np.array(self.ready, copy=True)
+        target[self.slides] = q[self.slides]  # the slides stay put unless a fingertip task moves them
+        self.posture.set_target(target)
         self.configuration.update(q if self.warm is None else self.warm)
         for _ in range(cfg.iterations if iterations is None else iterations):
             v = mink.solve_ik(
@@ -171,7 +198,6 @@ class _HandIK:
         self.warm = None
         q = self.solve(self.neutral, tips, np.ones((5, 3)), iterations=60)
         self.posture.set_cost(saved)
-        self.posture.set_target(q)
         self.ready = q
         self.warm = None
 
@@ -200,11 +226,13 @@ class IKController:
         self.keys: KeyGeometry = key_geometry(physics, task.piano)
         self.hands = [_HandIK(hand_model(h), self.config) for h in (task.right_hand, task.left_hand)]
         self._press_points, self._hover_points = self._key_points()
+        self._thumb_press, self._thumb_hover = self._key_points(self.config.thumb_ahead)
         self._set_ready_poses(task)
         self._rows = env_options.n_steps_lookahead + 1
         self.schedule = Schedule(gap=self.config.min_lift_steps)
         self._t = 0
         self._last_goal: np.ndarray | None = None
+        self._pressing = [None] * layout.N_FINGERTIPS
 
     @classmethod
     def from_env(cls, env: Any, config: IKConfig | dict[str, Any] | None = None) -> IKController:
@@ -214,10 +242,14 @@ class IKController:
 
     # Geometry.
 
-    def _key_points(self) -> tuple[np.ndarray, np.ndarray]:
-        """(88, 3) press points (front part of each key, pressed to full travel + depth) and hover points."""
+    def _key_points(self, ahead: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(88, 3) press points (front part of each key, pressed to full travel + depth) and hover points.
+
+        ``ahead`` moves the point towards the front of the key (the thumb reaches less far back than the
+        fingers), never past 5 mm from the key's front edge.
+        """
         k, c = self.keys, self.config
-        x = k.centre[:, 0] + np.where(k.is_black, c.black_press_x, c.white_press_x)
+        x = k.centre[:, 0] + np.where(k.is_black, c.black_press_x, c.white_press_x) + ahead
         x = np.minimum(x, k.centre[:, 0] + k.half_size[:, 0] - 0.005)
         drop = (x - k.hinge_x) * np.tan(k.max_angle)  # key surface travel at x when fully pressed
         press = np.stack([x, k.centre[:, 1], k.top - drop - c.press_depth], axis=1)
@@ -246,6 +278,7 @@ class IKController:
         """New episode: forget the plan (the controller has no randomness; ``seed`` is accepted for the API)."""
         del seed
         self.schedule.reset()
+        self._pressing: list[tuple[int, int] | None] = [None] * layout.N_FINGERTIPS
         for hand in self.hands:
             hand.warm = None
         self._t = 0
@@ -291,6 +324,7 @@ class IKController:
         for f in range(layout.N_FINGERTIPS):
             note = self.schedule.current(f, t)
             if note is None:
+                self._pressing[f] = None
                 targets[f] = (0.0, 0.0, idle_z)
                 costs[f] = (0.0, 0.0, c.idle_cost)
                 continue
@@ -300,8 +334,15 @@ class IKController:
                 press_from = max(press_from, prev_end - c.release_lead + c.min_lift_steps)
             release_at = None if note.end is None else note.end - c.release_lead
             pressing = t >= press_from and (release_at is None or t < release_at)
-            pressing &= abs(tips[f, 1] - self._press_points[note.key, 1]) < tolerance[note.key]
-            point = self._press_points if pressing else self._hover_points
+            was_pressing = self._pressing[f] == note.ident
+            tol = self.keys.half_size[note.key, 1] if was_pressing else tolerance[note.key]
+            pressing &= abs(tips[f, 1] - self._press_points[note.key, 1]) < tol
+            self._pressing[f] = note.ident if pressing else None
+            thumb = f % FINGERS_PER_HAND == 0
+            if thumb:
+                point = self._thumb_press if pressing else self._thumb_hover
+            else:
+                point = self._press_points if pressing else self._hover_points
             targets[f] = point[note.key]
             costs[f] = (c.along_key_cost * c.tip_cost, c.tip_cost, c.tip_cost)
         return targets, costs

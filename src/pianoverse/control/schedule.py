@@ -68,6 +68,7 @@ class Schedule:
 
     gap: int = 1  # steps a finger is up between two of its notes
     crossing_cost: float = 0.5  # m-equivalent penalty for a finger crossing a sounding neighbour
+    side_cost: float = 1.0  # m-equivalent penalty for a key beyond the other hand's nearest fingertip
     plans: list[list[Note]] = field(default_factory=lambda: [[] for _ in range(N_FINGERS)])
     known: dict[tuple[int, int], Note] = field(default_factory=dict)
 
@@ -107,12 +108,26 @@ class Schedule:
             return
         keys = np.array([n.key for n in group])
         dist = np.linalg.norm(where[:, None, :] - key_points[keys][None, :, :], axis=-1)
-        cost = dist + self._crossing_penalty(group, start, key_points)
+        cost = (
+            dist
+            + self._crossing_penalty(group, start, key_points)
+            + self._side_penalty(keys, tips, key_points)
+        )
         cost[busy] = FAR
         result = ot.assign_cost(cost, np.arange(len(group)), dist)
         for f, i in zip(result.fingers, result.keys, strict=True):
             if not busy[f]:
                 self.plans[f].append(group[int(i)])
+
+    def _side_penalty(self, keys: np.ndarray, tips: np.ndarray, key_points: np.ndarray) -> np.ndarray:
+        """(10, k) ``side_cost`` for a key beyond the other hand: the two hands must not cross over."""
+        y = key_points[keys, 1]
+        right_lowest = tips[:FINGERS_PER_HAND, 1].min()
+        left_highest = tips[FINGERS_PER_HAND:, 1].max()
+        penalty = np.zeros((N_FINGERS, len(keys)))
+        penalty[:FINGERS_PER_HAND] = self.side_cost * (y < left_highest)
+        penalty[FINGERS_PER_HAND:] = self.side_cost * (y > right_lowest)
+        return penalty
 
     def _crossing_penalty(self, group: list[Note], start: int, key_points: np.ndarray) -> np.ndarray:
         """(10, k) ``crossing_cost`` for each finger of a hand that would cross one of its sounding neighbours.

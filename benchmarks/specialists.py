@@ -1,0 +1,198 @@
+"""Specialists that need no learning, measured: per-song key F1 / onset F1 and wall time, zero policy vs IK.
+
+Songs (issue 11 §3): the 12 segments of ``train-12`` plus ``robopianist/CMajorScaleTwoHands`` and
+``robopianist/TwinkleTwinkleRousseau`` (group ``train``), and the first ``--ood`` held-out catalogue segments
+of ``ood-100`` (group ``ood``: never used to tune the controller). One deterministic episode per song and
+policy, full length unless ``--max-steps``. A second table gives the IK's per-step cost beside the env alone,
+measured in the same run on one core.
+
+Learned specialists (plain / residual DroQ) join the table from their ``pianoverse eval`` output dirs::
+
+    .venv/bin/python benchmarks/specialists.py --out runs/bench_specialists --workers 2 \\
+        --column droq-50k=runs/eval_droq_50k --column residual-50k=runs/eval_residual_50k
+
+(each dir's ``eval_info.json``: its per-song ``f1_mean`` / ``onset_f1_mean``). Results are cached per (policy,
+song) under ``--out``, so a rerun only runs what is missing. The command lives in ``recipes/specialists_ik.sh``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+EXTRA_SONGS = ("robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau")
+POLICIES = ("zero", "ik")
+
+
+def song_list(n_ood: int) -> list[tuple[str, str]]:
+    from pianoverse.music import catalog
+
+    cat = catalog()
+    train = [("train", s.id) for s in cat.select("train-12")] + [("train", s) for s in EXTRA_SONGS]
+    ood = [("ood", s.id) for s in cat.select("ood-100")[:n_ood]]
+    return train + ood
+
+
+def run_one(job: tuple[str, str, str, int | None, str]) -> dict:
+    """One episode of ``policy`` on ``song``; cached as JSON under ``cache``."""
+    policy, group, song, max_steps, cache = job
+    path = Path(cache) / f"{policy}__{song.replace('/', '_')}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    from pianoverse.eval.policy import PolicySpec, load_policy
+    from pianoverse.eval.rollout import episode_metrics, make_env, run_episode
+
+    t0 = time.perf_counter()
+    env = make_env(song, {}, max_steps)
+    adapter = load_policy(PolicySpec(policy))
+    if hasattr(adapter, "bind_env"):
+        adapter.bind_env(env.unwrapped)
+    trace = run_episode(env, adapter, seed=0)
+    env.close()
+    m = episode_metrics(trace)
+    row = {
+        "policy": policy,
+        "group": group,
+        "song": song,
+        "steps": trace.n_steps,
+        "f1": float(m["f1"]),
+        "onset_f1": float(m["onset_f1"]),
+        "wall_s": time.perf_counter() - t0,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(row))
+    os.replace(tmp, path)
+    return row
+
+
+def eval_dir_column(path: Path) -> dict[str, tuple[float, float]]:
+    """song -> (F1, onset F1) from a ``pianoverse eval`` output dir."""
+    info = json.loads((path / "eval_info.json").read_text())
+    out = {}
+    for task in info["per_task"]:
+        m = task["metrics"]
+        out[task["task_id"]] = (float(m["f1_mean"]), float(m["onset_f1_mean"]))
+    return out
+
+
+def step_cost(song: str, steps: int) -> dict[str, float]:
+    """CPU ms per control step: env alone (zero action) vs env + IK, same song, same process, one thread."""
+    from pianoverse.control import IKController
+    from pianoverse.eval.rollout import make_env
+
+    env = make_env(song, {}, steps).unwrapped
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    ctrl = IKController.from_env(env)
+
+    def run(use_ik: bool) -> tuple[float, float, float]:
+        obs, _ = env.reset(seed=0)
+        ctrl.reset(0)
+        n, ik_cpu, done = 0, 0.0, False
+        c0, w0 = time.process_time(), time.perf_counter()
+        while not done:
+            if use_ik:
+                a0 = time.process_time()
+                action = ctrl.act(obs)
+                ik_cpu += time.process_time() - a0
+            else:
+                action = zero
+            obs, _, term, trunc, _ = env.step(action)
+            n += 1
+            done = term or trunc
+        return (time.process_time() - c0) / n * 1e3, (time.perf_counter() - w0) / n * 1e3, ik_cpu / n * 1e3
+
+    env_cpu, env_wall, _ = run(False)
+    both_cpu, both_wall, ik_cpu = run(True)
+    env.close()
+    return {
+        "env_cpu_ms": env_cpu,
+        "env_wall_ms": env_wall,
+        "env_ik_cpu_ms": both_cpu,
+        "env_ik_wall_ms": both_wall,
+        "ik_cpu_ms": ik_cpu,
+    }
+
+
+def _fmt(x: float | None) -> str:
+    return "   -  " if x is None else f"{x:6.3f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("runs/bench_specialists"))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--ood", type=int, default=10, help="held-out segments (first N of ood-100)")
+    ap.add_argument("--max-steps", type=int, default=None, help="cap each episode (default: the whole song)")
+    ap.add_argument("--cost-steps", type=int, default=150, help="steps of the per-step cost measurement")
+    ap.add_argument("--column", action="append", default=[], help="NAME=EVAL_DIR: a learned specialist")
+    args = ap.parse_args()
+
+    songs = song_list(args.ood)
+    cache = args.out / "episodes"
+    jobs = [(p, g, s, args.max_steps, str(cache)) for p in POLICIES for g, s in songs]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        rows = list(pool.map(run_one, jobs))
+    wall = time.perf_counter() - t0
+    by = {(r["policy"], r["song"]): r for r in rows}
+    extra = {}
+    for spec in args.column:
+        name, _, d = spec.partition("=")
+        extra[name] = eval_dir_column(Path(d))
+
+    cols = list(POLICIES) + list(extra)
+    print(f"\n## Per-song key F1 / onset F1 (one episode each; wall s per run); load {os.getloadavg()}")
+    head = "| group | song | steps | " + " | ".join(f"{c} F1 | {c} onset F1" for c in cols) + " | IK wall s |"
+    print(head)
+    print("|" + "---|" * (head.count("|") - 1))
+    summary: dict[tuple[str, str], list[float]] = {}
+    for g, s in songs:
+        cells = []
+        for c in cols:
+            if c in POLICIES:
+                r = by[(c, s)]
+                f1, on = r["f1"], r["onset_f1"]
+            else:
+                f1, on = extra[c].get(s, (None, None))
+            if f1 is not None:
+                summary.setdefault((g, c), []).append(f1)
+            cells += [_fmt(f1), _fmt(on)]
+        ik = by[("ik", s)]
+        print(f"| {g} | {s} | {ik['steps']} | " + " | ".join(cells) + f" | {ik['wall_s']:.1f} |")
+    print("\n| group | " + " | ".join(f"{c} median F1" for c in cols) + " |")
+    print("|---|" + "---|" * len(cols))
+    for g in ("train", "ood"):
+        vals = [summary.get((g, c)) for c in cols]
+        print(f"| {g} | " + " | ".join(_fmt(statistics.median(v)) if v else "   -  " for v in vals) + " |")
+    print(f"\nall episodes: {wall:.0f} s wall with {args.workers} workers")
+
+    cost = step_cost(EXTRA_SONGS[1], args.cost_steps)
+    print(f"\n## Per-step cost, one process, one thread ({EXTRA_SONGS[1]}); load {os.getloadavg()}")
+    print("| run | CPU ms/step | wall ms/step | steps/s (CPU) |")
+    print("|---|---|---|---|")
+    print(
+        f"| env alone (zero action) | {cost['env_cpu_ms']:.2f} | {cost['env_wall_ms']:.2f} | "
+        f"{1e3 / cost['env_cpu_ms']:.0f} |"
+    )
+    print(
+        f"| env + IK | {cost['env_ik_cpu_ms']:.2f} | {cost['env_ik_wall_ms']:.2f} | "
+        f"{1e3 / cost['env_ik_cpu_ms']:.0f} |"
+    )
+    print(f"| IK alone (act) | {cost['ik_cpu_ms']:.2f} | - | {1e3 / cost['ik_cpu_ms']:.0f} |")
+    (args.out / "summary.json").write_text(json.dumps({"rows": rows, "cost": cost}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
