@@ -12,7 +12,7 @@ Learned specialists (plain / residual DroQ) join the table from their ``pianover
         --column droq-50k=runs/eval_droq_50k --column residual-50k=runs/eval_residual_50k
 
 (each dir's ``eval_info.json``: its per-song ``f1_mean`` / ``onset_f1_mean``). Results are cached per (policy,
-song) under ``--out``, so a rerun only runs what is missing. The command lives in ``recipes/specialists_ik.sh``.
+song) under ``--out``, so a rerun only runs what is missing. The recipe: ``recipes/specialists_ik.yaml``.
 """
 
 from __future__ import annotations
@@ -137,7 +137,18 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=None, help="cap each episode (default: the whole song)")
     ap.add_argument("--cost-steps", type=int, default=150, help="steps of the per-step cost measurement")
     ap.add_argument("--column", action="append", default=[], help="NAME=EVAL_DIR: a learned specialist")
+    ap.add_argument("--recipe", type=Path, default=None, help="recipes/specialists_ik.yaml: defaults for all")
     args = ap.parse_args()
+    if args.recipe is not None:
+        from pianoverse.yamlfile import read_mapping
+
+        recipe = read_mapping(args.recipe, "specialists recipe", ValueError)
+        columns = recipe.pop("columns", None) or {}
+        for key, value in recipe.items():
+            if not hasattr(args, key):
+                raise SystemExit(f"{args.recipe}: unknown key {key!r}")
+            setattr(args, key, Path(value) if key == "out" else value)
+        args.column += [f"{k}={v}" for k, v in columns.items()]
 
     songs = song_list(args.ood)
     cache = args.out / "episodes"

@@ -2,12 +2,12 @@
 # tests use it. Same pipeline as the paper-scale cards, with every count cut down:
 #   pianoverse dataset build dataset_cards/rp1m-plus-plus-tiny --out runs/rp1m-plus-plus-tiny --workers 2
 name: rp1m-plus-plus-tiny
-version: 1.0.0
+version: 1.1.0
 codebase_version: v3.0
 repo_id: pianoverse/rp1m-plus-plus-tiny
 description: >-
-  Three short robopianist pieces, one briefly trained DroQ specialist each, a few noisy rollouts per song and
-  three DAgger relabelling rounds.
+  Three short robopianist pieces played by the IK specialist (no learning), a few noisy rollouts per song and
+  three DAgger relabelling rounds labelled by the same controller.
 fps: 20
 env:
   max_episode_steps: 550          # RP1M chunk length (27.5 s); these pieces are shorter
@@ -17,16 +17,13 @@ songs:
     - seg-027d184bd438            # CMajorScaleOneHand, 7.5 s
     - seg-b1af9512e2ff            # TwinkleTwinkleLittleStar, 8 s
 specialists:
-  train:
-    recipe: recipes/specialist_droq_cpu_small.yaml # RP1M's DroQ, CPU sizes
-    steps: 6000                                    # 5000 warm-up + 1000 learning steps: a demo, not an expert
-    seed: 0
+  ik: {}                          # the OT-guided IK specialist (pianoverse.control), default IKConfig
   min_f1: 0.0
 rollouts:
   per_song: 4                     # RP1M: 500
   seed: 0
   action_noise: 0.05
-  deterministic: false            # seeded samples of the specialist's policy
+  deterministic: false            # (the IK specialist is deterministic: the action noise varies the rollouts)
 relabel:
   enabled: true
   student:
@@ -39,8 +36,7 @@ relabel:
     train_steps: 300
   rounds: 3
   episodes_per_round: 2
-  # A 6,000-step specialist plays worse than a hand at rest, so a fresh student's return already exceeds
-  # 0.9 x the expert's and the stop rule would end at round 0; the tiny card runs every round instead.
+  # The tiny card always runs every round (a demo of the loop, not a stopping rule).
   stop_return_fraction: null
   train_on_expert: true
   seed: 0

@@ -171,6 +171,25 @@ def stage_eval(console: Console, cfg: DemoConfig, policy: Path) -> dict[str, Any
     return info
 
 
+def stage_reference(console: Console, cfg: DemoConfig, policy: str) -> dict[str, Any]:
+    """The zero policy and the IK specialist on the demo's songs: the rows the FMT is read against."""
+    from pianoverse.eval.evaluate import EVAL_INFO, evaluate
+
+    out = cfg.out / f"eval_{policy}"
+    if (out / EVAL_INFO).is_file():
+        return json.loads((out / EVAL_INFO).read_text())
+    return evaluate(
+        policy,
+        demo_songs(cfg),
+        out,
+        episodes=cfg.episodes,
+        workers=cfg.workers,
+        max_steps=cfg.max_steps,
+        songs_label=f"demo reference: {policy}",
+        report=False,
+    )
+
+
 def _group_f1(info: dict[str, Any]) -> dict[str, dict[str, float]]:
     """Per split: mean / median key-press F1 over songs, and note-onset F1 (from eval_info's ``piano`` block)."""
     out = {}
@@ -208,6 +227,7 @@ def run_demo(
 
     t0 = _stage(console, 4, "eval in- and out-of-distribution")
     info = stage_eval(console, cfg, policy)
+    reference = {name: _group_f1(stage_reference(console, cfg, name)) for name in ("zero", "ik")}
     _done(console, t0, f"eval at {cfg.out / 'eval'}")
 
     report = (
@@ -223,6 +243,7 @@ def run_demo(
         "eval": str(cfg.out / "eval" / "eval_info.json"),
         "report": str(cfg.out / "eval" / "report.md"),
         "f1": _group_f1(info),
+        "reference_f1": reference,
         "dataset_episodes": report.get("episodes", {}).get("total"),
         "specialist_f1_median": round(
             report.get("expert_f1", {}).get("per_song", {}).get("median", float("nan")), 4
@@ -238,6 +259,11 @@ def run_demo(
         console.print(
             f"{'FMT F1 ' + group:>15}: mean {f1['f1_mean']:.3f} · median {f1['f1_median']:.3f} · "
             f"onset F1 {f1['onset_f1_mean']:.3f} over {f1['n_songs']} songs"
+        )
+    for group, f1 in summary["f1"].items():
+        zero, ik = (reference[n].get(group, {}).get("f1_mean", float("nan")) for n in ("zero", "ik"))
+        console.print(
+            f"{'F1 ' + group:>15}: zero policy {zero:.3f} · IK specialist {ik:.3f} · FMT {f1['f1_mean']:.3f}"
         )
     console.print(
         f"{'dataset':>15}: {summary['dataset_episodes']} episodes, {summary['dataset_frames']} frames; "
