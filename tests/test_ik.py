@@ -143,7 +143,7 @@ def test_env_rollout_policy_ik(tmp_path: Path) -> None:
 
 
 def test_card_ik_expert(tmp_path: Path) -> None:
-    from pianoverse.data.build import ik_expert
+    from pianoverse.data.experts import ik_expert
     from pianoverse.data.spec import SpecError, load_spec
 
     base = {
