@@ -164,7 +164,7 @@ def test_configs_and_recipes(tmp_path):
     assert dataclasses.replace(res.droq, replay_size=twin.droq.replay_size) == twin.droq
     bad = tmp_path / "bad.yaml"
     for text, msg in (("residual: {scale: 0}\n", "scale"), ("residual: {prior: nope}\n", "prior"),
-                      ("residual: {scael: 0.1}\n", "fields among")):  # fmt: skip
+                      ("residual: {scael: 0.1}\n", "unknown field")):  # fmt: skip
         bad.write_text(text)
         with pytest.raises(ConfigError, match=rf"bad.yaml.*{msg}"):
             load_recipe(bad)
@@ -227,10 +227,10 @@ def test_train_many_fans_out_residual_specialists(tmp_path):
 
 def test_cli_eval_and_hub_round_trip_of_a_residual_specialist(tmp_path):
     import typer
+    from fixtures.hub import local_hub, use_endpoint
     from typer.testing import CliRunner
 
     from pianoverse.cli.specialist import register
-    from pianoverse.hub import local_hub, use_endpoint
 
     app = typer.Typer()
     register(app)
