@@ -5,7 +5,7 @@
 Reads every run directory under the root (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh``
 writes them; any specialist run dir works, its method is taken from its config.json) and prints, per song, one
 row per evaluation step with eval F1 and onset F1 of each method, then a summary row per run: steps reached,
-wall time and env steps/s. Step 0 is evaluated here (``--no-step0`` skips it): the untrained policy the run
+wall time and env steps/s (from metrics.json when the run has stopped). Step 0 is evaluated here (``--no-step0`` skips it): the untrained policy the run
 started from, rebuilt from the run's seed exactly as ``train`` builds it, scored on the same evaluation episode.
 For a residual run that is the prior alone (its residual starts at zero). The load average is printed beside the
 figures because the machine the curves come from is shared.
@@ -73,7 +73,8 @@ def load_run(run: Path, with_step0: bool) -> dict:
         if not cached.is_file():
             cached.write_text(json.dumps(step0(cfg)))
         curve = [{"step": 0, "wall_s": 0.0, **json.loads(cached.read_text())}, *curve]
-    return {"dir": run, "cfg": cfg, "method": method_of(cfg), "curve": curve}
+    done = json.loads((run / "metrics.json").read_text()) if (run / "metrics.json").is_file() else {}
+    return {"dir": run, "cfg": cfg, "method": method_of(cfg), "curve": curve, "metrics": done}
 
 
 def _fmt(x: float | None) -> str:
@@ -91,7 +92,7 @@ def main() -> None:
     ]
     if not runs:
         raise SystemExit(f"{args.root}: no run directories (with config.json) found")
-    console = Console()
+    console = Console(width=160)
     songs = list(dict.fromkeys(r["cfg"].song for r in runs))
     for song in songs:
         mine = [r for r in runs if r["cfg"].song == song]
@@ -113,7 +114,9 @@ def main() -> None:
         summary.add_column(col, justify="left" if col in ("song", "method") else "right")
     for r in runs:
         last = r["curve"][-1] if r["curve"] else {}
-        wall, step = last.get("wall_s") or 0.0, last.get("step", 0)
+        # metrics.json (written when a run stops) has the step and wall time reached past the last evaluation.
+        wall = r["metrics"].get("wall_s", last.get("wall_s") or 0.0)
+        step = r["metrics"].get("step", last.get("step", 0))
         best = max((x.get("f1") or 0.0 for x in r["curve"]), default=None)
         summary.add_row(r["cfg"].song, r["method"], str(step), f"{wall / 60:.1f}",
                         f"{step / wall:.2f}" if wall else "-", _fmt(last.get("f1")), _fmt(best))  # fmt: skip
