@@ -208,7 +208,7 @@ class SpecialistAdapter:
         self.name = name
 
     def reset(self, seed: int) -> None:
-        if hasattr(self.specialist, "reset"):  # a residual specialist: its prior's episode
+        if hasattr(self.specialist, "reset"):
             self.specialist.reset(seed)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -221,6 +221,20 @@ class SpecialistAdapter:
     def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         action = self.specialist.act(obs, deterministic=True)  # flatten_obs concatenates on the last axis
         return np.asarray(action, dtype=np.float32).reshape(_batch_size(obs), -1)
+
+
+class ResidualSpecialistAdapter:
+    """A residual specialist (``pianoverse.rl.residual``): prior + residual, one episode at a time."""
+
+    def __init__(self, specialist: Any, name: str) -> None:
+        self.specialist = specialist
+        self.name = name
+
+    def reset(self, seed: int) -> None:
+        self.specialist.reset(seed)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.asarray(self.specialist.act(obs, deterministic=True), dtype=np.float32).reshape(-1)
 
 
 @dataclass(frozen=True)
@@ -341,4 +355,9 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
     except ImportError:  # the rl package re-export may not be there; the module is the source
         from pianoverse.rl.specialist import load_specialist
 
-    return SpecialistAdapter(load_specialist(path), name=f"specialist:{path.name}")
+    specialist = load_specialist(path)
+    if hasattr(
+        specialist, "prior"
+    ):  # residual: a stateful prior per episode, so one copy per env (LoopedBatch)
+        return ResidualSpecialistAdapter(specialist, name=f"residual-specialist:{path.name}")
+    return SpecialistAdapter(specialist, name=f"specialist:{path.name}")
