@@ -9,7 +9,9 @@ import typer
 
 from pianoverse.cli.common import USAGE, fail
 
-POLICY_HELP = "Checkpoint dir / Hub repo (LeRobot fmt, fm_unet, ...), a specialist dir, or 'zero' / 'random'."
+POLICY_HELP = (
+    "Checkpoint dir / Hub repo (LeRobot fmt, fm_unet, ...), a specialist dir, or 'zero' / 'random' / 'ik'."
+)
 
 
 Opt = typer.Option

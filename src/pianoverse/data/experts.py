@@ -1,13 +1,16 @@
-"""The build's experts: a song's specialist from a local dir, a Hub repo, or trained by the build from a recipe."""
+"""The build's experts: a song's specialist from a local dir, a Hub repo, trained by the build from a recipe, or
+the IK specialist (``specialists: {ik: ...}``, no training)."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
 
 from pianoverse.data.episodes import Expert, song_dirname
-from pianoverse.data.spec import Card
+from pianoverse.data.spec import BuildSpec, Card
 
 
 def get_expert(card: Card, song_id: str, work: Path) -> Expert:
@@ -16,6 +19,8 @@ def get_expert(card: Card, song_id: str, work: Path) -> Expert:
 
     spec = card.spec
     sp = spec.specialists
+    if sp.ik is not None:
+        return ik_expert(spec)
     name = song_dirname(song_id)
     if sp.dir is not None:
         path = card.resolve_path(sp.dir, "specialists.dir") / name
@@ -57,3 +62,23 @@ def get_expert(card: Card, song_id: str, work: Path) -> Expert:
         return specialist.act(obs, deterministic=True)
 
     return Expert(act=act, label=label, specialist_id=sid, env_kwargs=env_kwargs)
+
+
+def ik_expert(spec: BuildSpec) -> Expert:
+    """The IK specialist as the expert: deterministic, so rollouts differ only by ``rollouts.action_noise``.
+
+    Acting and labelling use two controllers: each keeps its own plan of the episode it is following (and
+    starts a new one when an observation does not continue the last), so DAgger labels of a student's states
+    never disturb the expert's rollouts.
+    """
+    from pianoverse.control.ik import IKConfig, IKController
+
+    cfg = IKConfig.from_dict(spec.specialists.ik)
+    actor, labeller = IKController(spec.env, cfg), IKController(spec.env, cfg)
+    digest = hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+    return Expert(
+        act=lambda obs, _rng: actor.act(obs),
+        label=labeller.act,
+        specialist_id=f"ik:{digest}",
+        env_kwargs=dict(spec.env),
+    )

@@ -1,6 +1,6 @@
 """Load whatever ``--policy`` names and wrap it in one tiny interface the rollout loop uses.
 
-Accepted: ``zero`` / ``random`` (baselines), a LeRobot policy checkpoint (dir or Hub repo id whose
+Accepted: ``zero`` / ``random`` (baselines), ``ik`` (the IK specialist, :mod:`pianoverse.control`), a LeRobot policy checkpoint (dir or Hub repo id whose
 ``config.json`` has a LeRobot ``"type"`` such as ``fmt`` or ``fm_unet``), or an RL specialist dir
 (``pianoverse.rl.load_specialist``). Every adaptor takes the env's raw Dict observation and returns a
 float32 action of shape ``(ACTION_DIM,)`` in ``[-1, 1]``.
@@ -29,7 +29,7 @@ import numpy as np
 
 from pianoverse.env.layout import ACTION_DIM
 
-BASELINES = ("zero", "random")
+BASELINES = ("zero", "random", "ik")  # named policies that need no checkpoint
 
 
 class PolicyAdapter(Protocol):
@@ -209,7 +209,7 @@ class SpecialistAdapter:
 
     def reset(self, seed: int) -> None:
         if hasattr(self.specialist, "reset"):
-            self.specialist.reset()
+            self.specialist.reset(seed)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         action = self.specialist.act(obs, deterministic=True)
@@ -221,6 +221,20 @@ class SpecialistAdapter:
     def act_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         action = self.specialist.act(obs, deterministic=True)  # flatten_obs concatenates on the last axis
         return np.asarray(action, dtype=np.float32).reshape(_batch_size(obs), -1)
+
+
+class ResidualSpecialistAdapter:
+    """A residual specialist (``pianoverse.rl.residual``): prior + residual, one episode at a time."""
+
+    def __init__(self, specialist: Any, name: str) -> None:
+        self.specialist = specialist
+        self.name = name
+
+    def reset(self, seed: int) -> None:
+        self.specialist.reset(seed)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.asarray(self.specialist.act(obs, deterministic=True), dtype=np.float32).reshape(-1)
 
 
 @dataclass(frozen=True)
@@ -328,6 +342,10 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
         return ZeroPolicy()
     if spec.ref == "random":
         return RandomPolicy()
+    if spec.ref == "ik":
+        from pianoverse.control.policy import IKPolicy
+
+        return IKPolicy()
     path = resolve_dir(spec.ref)
     kind = detect_kind(path)
     if kind == "lerobot":
@@ -337,4 +355,9 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
     except ImportError:  # the rl package re-export may not be there; the module is the source
         from pianoverse.rl.specialist import load_specialist
 
-    return SpecialistAdapter(load_specialist(path), name=f"specialist:{path.name}")
+    specialist = load_specialist(path)
+    if hasattr(
+        specialist, "prior"
+    ):  # residual: a stateful prior per episode, so one copy per env (LoopedBatch)
+        return ResidualSpecialistAdapter(specialist, name=f"residual-specialist:{path.name}")
+    return SpecialistAdapter(specialist, name=f"specialist:{path.name}")

@@ -39,6 +39,13 @@ from pianoverse.config import from_dict, read_mapping
 from pianoverse.env.factory import ENV_ID
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.replay import ReplayBuffer
+from pianoverse.rl.residual import (
+    ResidualConfig,
+    ResidualEnv,
+    ResidualSpecialist,
+    make_prior,
+    zero_residual_start,
+)
 
 OBS_KEYS = ("agent_pos", "environment_state")  # flat obs = concat in this order (env/layout.py)
 RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
@@ -75,10 +82,14 @@ class SpecialistConfig:
     # robopianist-rl bootstraps through it (it is a time limit, not an absorbing failure). True = do the same.
     # Must be False when `terminated` means failure (env option wrong_press_termination, most gymnasium envs).
     bootstrap_terminal: bool = True
+    # Residual DroQ (pianoverse.rl.residual): action = clip(prior + scale * residual). None = plain DroQ.
+    residual: ResidualConfig | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["droq"]["hidden_dims"] = list(self.droq.hidden_dims)
+        if self.residual is None:
+            del d["residual"]  # a plain run's config.json stays what it was before residuals existed
         return d
 
 
@@ -111,17 +122,24 @@ def load_recipe(path: str | Path, **overrides: Any) -> SpecialistConfig:
 
 def make_env(cfg: SpecialistConfig):
     """The piano env through :func:`pianoverse.env.make` (``cfg.env`` = its options); any other gymnasium id
-    through ``gymnasium.make(env_id, **env)`` (tests use small classic-control envs)."""
+    through ``gymnasium.make(env_id, **env)`` (tests use small classic-control envs). A residual run's env is
+    wrapped in :class:`ResidualEnv`: its actions are residuals around the prior's.
+    """
     import gymnasium as gym
 
     from pianoverse.env import ENV_ID, make
 
     if cfg.env_id == ENV_ID:
-        return make(cfg.song, options=cfg.env, render_mode="rgb_array")
-    kwargs = dict(cfg.env)
-    if cfg.song:
-        kwargs["task"] = cfg.song
-    return gym.make(cfg.env_id, **kwargs)
+        env = make(cfg.song, options=cfg.env, render_mode="rgb_array")
+    else:
+        kwargs = dict(cfg.env)
+        if cfg.song:
+            kwargs["task"] = cfg.song
+        env = gym.make(cfg.env_id, **kwargs)
+    if cfg.residual is not None:
+        prior = make_prior(cfg.residual, int(np.prod(env.action_space.shape)), env, cfg.env)
+        env = ResidualEnv(env, prior, cfg.residual.scale)
+    return env
 
 
 def flatten_obs(obs: Any) -> np.ndarray:
@@ -159,7 +177,8 @@ class ActionScaler:
 
 
 def key_metrics(infos: list[dict[str, Any]]) -> dict[str, float]:
-    """Per-step key precision / recall / F1 of one episode (averaged over timesteps, RoboPianist's metric).
+    """Per-step key precision / recall / F1 of one episode (averaged over timesteps, RoboPianist's metric),
+    sustain F1 and note-onset F1.
 
     The piano env puts :func:`pianoverse.metrics.episode_metrics` into the last step's info; when a caller
     stopped early, the metrics are recomputed from the per-step key data with the same function. Returns {} for
@@ -177,7 +196,7 @@ def key_metrics(infos: list[dict[str, Any]]) -> dict[str, float]:
         m = rec.compute()
     if m is None:
         return {}
-    return {k: float(m[k]) for k in ("precision", "recall", "f1", "sustain_f1") if k in m}
+    return {k: float(m[k]) for k in ("precision", "recall", "f1", "sustain_f1", "onset_f1") if k in m}
 
 
 def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, seed: int) -> dict[str, float]:
@@ -303,6 +322,8 @@ def train(
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)
+    if cfg.residual is not None:  # residual DroQ: the deterministic policy starts as the prior, exactly
+        zero_residual_start(agent.actor)
     # np.zeros pages are only committed when written, so a 1M buffer costs memory as it fills.
     replay = ReplayBuffer(cfg.droq.replay_size, obs_dim, act_dim, cfg.droq.obs_dtype)
     step, episode, wall_before = 0, 0, 0.0
@@ -314,8 +335,8 @@ def train(
     if ckpt is not None:
         st = torch.load(ckpt / "state.pt", weights_only=True)
         old = st["config"]
-        for key in ("droq", "env_id", "env", "song", "seed"):
-            if old[key] != cfg.to_dict()[key]:
+        for key in ("droq", "env_id", "env", "song", "seed", "residual"):
+            if old.get(key) != cfg.to_dict().get(key):
                 raise ConfigError(f"{ckpt}: cannot resume, '{key}' differs from the checkpoint's config")
         agent.load_training_state(st["agent"])
         with np.load(ckpt / "replay.npz") as z:
@@ -344,7 +365,7 @@ def train(
             obs = flatten_obs(obs)
             ep_ret, done = 0.0, False
             while not done:
-                if step < cfg.droq.warmup_steps:
+                if step < cfg.droq.warmup_steps:  # (a residual run: uniform residuals around the prior)
                     a = rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
                 else:
                     a = agent.act(torch.from_numpy(obs)[None], deterministic=False)[0].numpy()
@@ -495,8 +516,8 @@ class Specialist:
         return a[0] if single else a
 
 
-def load_specialist(path: str | Path) -> Specialist:
-    """Load ``config.json`` + ``model.safetensors`` from a specialist directory."""
+def load_specialist(path: str | Path) -> Specialist | ResidualSpecialist:
+    """Load ``config.json`` + ``model.safetensors`` from a specialist directory (a residual one with its prior)."""
     from safetensors import safe_open
 
     from pianoverse.rl.droq import Actor
@@ -518,9 +539,14 @@ def load_specialist(path: str | Path) -> Specialist:
         actor_sd = {k[len("actor.") :]: f.get_tensor(k) for k in f.keys() if k.startswith("actor.")}
     actor = Actor(int(meta["obs_dim"]), int(meta["action_dim"]), cfg.droq)
     actor.load_state_dict(actor_sd)
-    return Specialist(
+    sp = Specialist(
         cfg, actor, np.array(json.loads(meta["action_low"])), np.array(json.loads(meta["action_high"]))
     )
+    if cfg.residual is not None:  # the actor is a residual: put it back on top of the prior the config names
+        return ResidualSpecialist(
+            sp, make_prior(cfg.residual, sp.action_dim, env_options=cfg.env), cfg.residual.scale
+        )
+    return sp
 
 
 def song_dirname(song: str) -> str:
