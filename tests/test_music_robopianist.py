@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pianoverse.music import DEMO_PIECES, DEMO_SEGMENTS, load_midi, load_segment, segment_id
+from pianoverse.music import DEMO_PIECES, DEMO_SEGMENTS, SegmentConfig, load_midi, load_segment, segment_id
 from pianoverse.music.builtin import note_sequence_to_song
 from pianoverse.music.catalog import cache_path, load_source
 
@@ -38,7 +38,10 @@ def home(tmp_path_factory):
 @pytest.fixture(scope="module")
 def pieces(home):
     segs, report = load_source("robopianist")
-    return {s.path: s for s in segs}
+    first: dict = {}
+    for s in segs:  # a piece longer than one window (NocturneRousseau, 26 s) gives more: keep its first
+        first.setdefault(s.path, s)
+    return first
 
 
 def robopianist_roll(midi, dt=0.05) -> np.ndarray:
@@ -55,6 +58,7 @@ def robopianist_roll(midi, dt=0.05) -> np.ndarray:
 def test_every_library_piece_is_one_in_distribution_segment(pieces):
     assert list(pieces) == list(library.MIDI_NAME_TO_CALLABLE)
     for name, seg in pieces.items():
+        assert seg.n_steps <= 550 and seg.stretch == 1.25
         assert seg.source == "robopianist" and seg.split == "in"
         assert seg.song_id == f"robopianist:{name}"
         assert "robopianist" in seg.licence
@@ -68,13 +72,14 @@ def test_goal_roll_equals_note_trajectory(pieces, name):
     # The whole piece, untrimmed, converted note by note.
     song = note_sequence_to_song(midi.seq, song_id=name, title=name)
     np.testing.assert_array_equal(song.goal_roll(fps=20), robopianist_roll(midi))
-    # The segment is the piece from its first onset to its last offset (note_seq's cutter).
+    # The segment is the piece from its first onset to its last offset (note_seq's cutter), or to the end of
+    # the first window for a piece longer than one (21.96 s of score = 550 steps after the 1.25 stretch).
     start = min(n.start_time for n in midi.seq.notes)
-    end = max(n.end_time for n in midi.seq.notes)
+    end = min(max(n.end_time for n in midi.seq.notes), start + SegmentConfig().length_s)
     trimmed = midi_file.MidiFile(seq=sequences_lib.extract_subsequence(midi.seq, start, end))
     seg = pieces[name]
     roll = seg.goal_roll(fps=20)
-    assert roll.dtype == np.float32 and roll.shape == (seg.n_steps, 89)
+    assert roll.dtype == np.float32 and roll.shape == (int(seg.duration_s * 20 + 1), 89)  # unstretched
     np.testing.assert_array_equal(roll, robopianist_roll(trimmed))
     # And what we hand robopianist gives the same roll again.
     np.testing.assert_array_equal(roll, robopianist_roll(seg.to_midi_file()))
@@ -92,8 +97,10 @@ def test_fingering_is_kept_the_way_robopianist_reads_it(pieces):
         assert isinstance(mf, midi_file.MidiFile)
         assert mf.has_fingering()
         ours = sorted((n.start_time, n.pitch, n.part) for n in mf.seq.notes)
-        theirs = sorted((round(n.start_time - min(m.start_time for m in library.MIDI_NAME_TO_CALLABLE[name]().seq.notes), 9), n.pitch, n.part)
-                        for n in library.MIDI_NAME_TO_CALLABLE[name]().seq.notes)  # fmt: skip
+        piece = library.MIDI_NAME_TO_CALLABLE[name]().seq.notes
+        t0 = min(m.start_time for m in piece)
+        theirs = sorted((round(n.start_time - t0, 9), n.pitch, n.part) for n in piece
+                        if n.start_time - t0 < SegmentConfig().length_s)  # fmt: skip
         assert [(p, f) for _, p, f in ours] == [(p, f) for _, p, f in theirs]
         # Hands follow the fingering: parts 0-4 right, 5-9 left.
         assert [h == "left" for h in seg.hands] == [n.fingering >= 5 for n in seg.notes]

@@ -64,7 +64,7 @@ def test_segment_id_is_stable_and_content_derived():
 
 
 def test_cut_ids_match_recomputed_ids():
-    segs, _ = cut_song(scale_song())
+    segs, _ = cut_song(scale_song(step=0.3))  # a 2.4 s pattern: no two 21.96 s windows hold the same notes
     for s in segs:
         assert s.id == segment_id(s.notes, s.sustain)
     assert len({s.id for s in segs}) == len(segs)
@@ -74,25 +74,27 @@ def test_cut_ids_match_recomputed_ids():
 
 
 def test_cut_trims_silence_and_tiles_without_overlap():
-    song = scale_song(seconds=70.0, lead_in=3.0)
+    song = scale_song(seconds=70.0, lead_in=3.0, step=0.3)
     cfg = SegmentConfig()
     segs, drops = cut_song(song, cfg)
-    assert cfg.length_s == 27.5
-    # 70 s of music: two full 27.5 s windows and a 15 s tail (>= 10 s, kept).
-    assert [round(s.start_s, 3) for s in segs] == [3.0, 30.5, 58.0]
-    assert [round(s.duration_s, 3) for s in segs] == [27.5, 27.5, 15.0]
+    # 550 steps after the env's 1.25 stretch: int(T * 1.25 * 20 + 1) <= 550 for T <= 549 / 25 s of score.
+    assert cfg.stretch == 1.25 and cfg.length_s == pytest.approx(21.96)
+    # 70 s of music: three full 21.96 s windows (each starts on the next onset) and a 3.4 s tail (dropped).
+    assert [round(s.start_s, 3) for s in segs] == [3.0, 25.2, 47.4]
+    assert [round(s.duration_s, 3) for s in segs] == [21.96, 21.96, 21.96]
     for s in segs:
         assert s.notes[0].onset_s == 0.0  # leading silence trimmed
         assert all(0 <= n.onset_s < n.offset_s <= cfg.length_s for n in s.notes)
         assert s.n_notes == len(s.notes) and s.hands_used == 2
+        assert s.stretch == 1.25 and 549 <= s.n_steps <= 550  # the env plays the whole window
         independent_check(s)
     for a, b in zip(segs, segs[1:], strict=False):
         assert a.start_s + a.duration_s <= b.start_s + 1e-9  # no overlap
-    assert drops == {}
+    assert drops == {"too_short": 1}
 
 
 def test_tail_too_short_and_too_few_notes_are_counted():
-    song = scale_song(seconds=60.0)  # 27.5 + 27.5 + 5 s tail
+    song = scale_song(seconds=50.0)  # 22 + 22 + 6 s tail
     segs, drops = cut_song(song)
     assert len(segs) == 2 and drops["too_short"] == 1
     sparse = Song(
@@ -103,8 +105,11 @@ def test_tail_too_short_and_too_few_notes_are_counted():
 
 
 def test_configurable_length():
-    segs, _ = cut_song(scale_song(seconds=40.0), SegmentConfig(n_steps=200, min_steps=100))
+    segs, _ = cut_song(scale_song(seconds=40.0), SegmentConfig(n_steps=201, min_steps=100, stretch=1.0))
     assert [round(s.duration_s, 3) for s in segs] == [10.0, 10.0, 10.0, 10.0]
+    assert [s.n_steps for s in segs] == [201] * 4
+    segs, _ = cut_song(scale_song(seconds=40.0), SegmentConfig(n_steps=201, min_steps=100, stretch=2.0))
+    assert [round(s.duration_s, 3) for s in segs] == [5.0] * 8 and {s.n_steps for s in segs} == {201}
 
 
 def test_unplayable_onset_cuts_the_window_and_is_skipped():

@@ -7,10 +7,17 @@ Here they are computed for all steps at once with numpy; ``tests/test_metrics.py
 robopianist's ``MidiEvaluationWrapper`` on the same rollout.
 
 Note-onset metrics (pianoverse's addition, in the spirit of transcription metrics): a score note is *hit* when
-its key goes down (a rising edge of the key activation) within ``±tolerance`` of the note's onset (a rising
-edge of the goal), matched one-to-one per key. Onsets are placed at the start of their control step
-(``t * dt``), so the timing resolution is one control step (50 ms at 20 Hz) and a rollout that is perfect per
-step has zero onset error. ``onset_median_abs_error_ms`` is the median over the hit notes.
+its key goes down within ``±tolerance`` of the note's onset, matched one-to-one per key.
+``onset_median_abs_error_ms`` is the median over the hit notes. The env gives both sides in continuous time:
+
+* score onsets are the notes' own start times (after stretch / trim / buffer, as the env plays them), not the
+  goal roll's rising edges -- robopianist leaves a one-step gap before a re-struck key, so its rising edge comes
+  one control step late, and two notes of one key in consecutive steps would merge into one;
+* key-down times come from the key joints at every physics substep (2 ms at robopianist's 500 Hz), with the
+  threshold crossing interpolated linearly between substeps (:func:`key_down_events`), not from the 50 ms
+  control grid (where the error could only be 0, 25 or 50 ms).
+
+Without them (raw rolls from old traces) both fall back to the rolls' rising edges at ``t * dt``.
 """
 
 from __future__ import annotations
@@ -79,14 +86,59 @@ def match_onsets(
     return np.asarray(pairs, dtype=np.float64).reshape(-1, 2)
 
 
+def key_down_events(
+    qpos: np.ndarray, level: np.ndarray, dt: float, t0: float = 0.0, start_down: np.ndarray | None = None
+) -> np.ndarray:
+    """(n, 2) [time, key] of every key going down in a (S, K) key-joint trajectory sampled every ``dt`` s.
+
+    A key is down when its joint reaches ``level`` (robopianist: joint max - 0.5 degrees). Row ``s`` of ``qpos``
+    is the state at ``t0 + s * dt``; the state just before row 0 is ``start_down`` (default: all up, so a key
+    already down at row 0 goes down at ``t0``). The crossing time is interpolated linearly between samples.
+    """
+    q = np.asarray(qpos, dtype=np.float64)
+    down = q >= level
+    prev_down = np.zeros(q.shape[1], bool) if start_down is None else np.asarray(start_down, bool)
+    before = np.vstack([prev_down[None], down[:-1]])
+    steps, keys = np.nonzero(down & ~before)
+    times = np.full(len(steps), t0, dtype=np.float64)
+    inner = steps > 0
+    s, k = steps[inner], keys[inner]
+    q0, q1 = q[s - 1, k], q[s, k]
+    lv = np.broadcast_to(level, q.shape[1:])[k]
+    frac = np.clip((lv - q0) / np.maximum(q1 - q0, 1e-12), 0.0, 1.0)
+    times[inner] = t0 + (s - 1 + frac) * dt
+    return np.stack([times, keys.astype(np.float64)], axis=1).reshape(-1, 2)
+
+
 def onset_metrics(
-    goal_keys: np.ndarray, activation: np.ndarray, dt: float, tolerance: float = ONSET_TOLERANCE_S
+    goal_keys: np.ndarray,
+    activation: np.ndarray,
+    dt: float,
+    tolerance: float = ONSET_TOLERANCE_S,
+    score_onsets: np.ndarray | None = None,
+    key_downs: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """Note-level precision / recall / F1 and median |onset error| (ms) from (T, 88) goal and activation rolls."""
-    gs, gk = rising_edges(goal_keys)
-    ps, pk = rising_edges(activation)
-    pairs = match_onsets((gs * dt, gk), (ps * dt, pk), tolerance)
-    n_hit, n_score, n_played = len(pairs), len(gs), len(ps)
+    """Note-level precision / recall / F1 and median |onset error| (ms).
+
+    ``score_onsets`` / ``key_downs``: (n, 2) [time s, key] from the env (see module doc); score notes after the
+    last recorded step are left out. Without them, the rising edges of the (T, 88) goal / activation rolls.
+    """
+    n_steps = len(np.asarray(goal_keys))
+    if score_onsets is not None:
+        so = np.asarray(score_onsets, dtype=np.float64).reshape(-1, 2)
+        so = so[np.floor(so[:, 0] / dt + 1e-9) < n_steps]
+        gt, gk = so[:, 0], so[:, 1].astype(int)
+    else:
+        gs, gk = rising_edges(goal_keys)
+        gt = gs * dt
+    if key_downs is not None:
+        kd = np.asarray(key_downs, dtype=np.float64).reshape(-1, 2)
+        pt, pk = kd[:, 0], kd[:, 1].astype(int)
+    else:
+        ps, pk = rising_edges(activation)
+        pt = ps * dt
+    pairs = match_onsets((gt, gk), (pt, pk), tolerance)
+    n_hit, n_score, n_played = len(pairs), len(gt), len(pt)
     precision = n_hit / n_played if n_played else 1.0
     recall = n_hit / n_score if n_score else 1.0
     f1 = 2 * n_hit / (n_score + n_played) if (n_score + n_played) else 1.0
@@ -108,8 +160,10 @@ def episode_metrics(
     sustain_activation: np.ndarray,
     dt: float,
     onset_tolerance: float = ONSET_TOLERANCE_S,
+    score_onsets: np.ndarray | None = None,
+    key_downs: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """All metrics of one episode from its per-step rolls (T, 88) and sustain vectors (T,)."""
+    """All metrics of one episode from its per-step rolls (T, 88) and sustain vectors (T,), and the onsets."""
     p, r, f = per_step_prf(goal_keys, activation)
     sp, sr, sf = per_step_prf(np.reshape(goal_sustain, (-1, 1)), np.reshape(sustain_activation, (-1, 1)))
     out = {
@@ -121,7 +175,7 @@ def episode_metrics(
         "sustain_f1": float(sf.mean()) if sf.size else float("nan"),
         "n_steps": float(len(p)),
     }
-    out.update(onset_metrics(goal_keys, activation, dt, onset_tolerance))
+    out.update(onset_metrics(goal_keys, activation, dt, onset_tolerance, score_onsets, key_downs))
     return out
 
 
@@ -131,6 +185,7 @@ class RolloutRecorder:
 
     Feed it the env's ``info`` (:meth:`add_info`) or the raw arrays (:meth:`add`); :meth:`compute` returns the
     metrics dict of :func:`episode_metrics`. Used by the env itself (for ``is_success``), eval and specialists.
+    ``score_onsets`` (set by the env at reset) and the key-down events of each step's info give the onsets.
     """
 
     dt: float = 0.05
@@ -139,8 +194,21 @@ class RolloutRecorder:
     _act: list[np.ndarray] = field(default_factory=list)
     _goal_sus: list[float] = field(default_factory=list)
     _act_sus: list[float] = field(default_factory=list)
+    score_onsets: np.ndarray | None = None
+    _downs: list[np.ndarray] | None = None
 
-    def add(self, goal_keys, activation, goal_sustain: float = 0.0, sustain_activation: float = 0.0) -> None:
+    def add(
+        self,
+        goal_keys,
+        activation,
+        goal_sustain: float = 0.0,
+        sustain_activation: float = 0.0,
+        key_downs: np.ndarray | None = None,
+    ) -> None:
+        if key_downs is not None:
+            if self._downs is None:
+                self._downs = []
+            self._downs.append(np.asarray(key_downs, np.float64).reshape(-1, 2))
         self._goal.append(np.asarray(goal_keys, dtype=bool).reshape(-1))
         self._act.append(np.asarray(activation, dtype=bool).reshape(-1))
         self._goal_sus.append(float(np.asarray(goal_sustain).reshape(-1)[0]))
@@ -148,10 +216,16 @@ class RolloutRecorder:
 
     def add_info(self, info: dict) -> None:
         """Record one step from a :class:`pianoverse.env.gym_env.PianoEnv` ``info`` dict."""
-        self.add(info["goal_keys"], info["key_activation"], info["goal_sustain"], info["sustain_activation"])
+        self.add(info["goal_keys"], info["key_activation"], info["goal_sustain"], info["sustain_activation"],
+                 info.get("key_downs"))  # fmt: skip
 
-    def reset(self) -> None:
+    def reset(self, score_onsets: np.ndarray | None = None) -> None:
         self._goal, self._act, self._goal_sus, self._act_sus = [], [], [], []
+        self.score_onsets, self._downs = score_onsets, None
+
+    def key_downs(self) -> np.ndarray | None:
+        """(n, 2) [time, key] of the key-down events recorded so far (None when no step carried them)."""
+        return None if self._downs is None else np.concatenate(self._downs).reshape(-1, 2)
 
     def __len__(self) -> int:
         return len(self._goal)
@@ -174,4 +248,6 @@ class RolloutRecorder:
             a["sustain_activation"],
             self.dt,
             self.onset_tolerance,
+            self.score_onsets,
+            self.key_downs(),
         )

@@ -8,7 +8,8 @@
   ``options.max_episode_steps`` (RP1M: 550) caps it (``truncated``). ``max_episode_steps`` is the smaller one.
 * ``info`` every step: the unweighted reward terms ``r_ot, r_press, r_sustain, r_collision, r_energy``,
   ``ot_assignment`` ((10,) key per finger, -1 idle), ``key_activation`` (88,), ``goal_keys`` (88,),
-  ``sustain_activation``, ``goal_sustain``. On the last step also ``episode_metrics`` (see
+  ``sustain_activation``, ``goal_sustain``, ``key_downs`` ((n, 2) [time s, key] of the keys that went down
+  during the step, at physics-substep resolution, for the onset metric). On the last step also ``episode_metrics`` (see
   :mod:`pianoverse.metrics`) and ``is_success = f1 >= options.success_f1``; ``is_success`` is False before.
 """
 
@@ -111,7 +112,7 @@ class PianoEnv(gym.Env):
         if seed is not None:
             self._dm_env.random_state.seed(seed)
         ts = self._dm_env.reset()
-        self._recorder.reset()
+        self._recorder.reset(self.piano_task.score_onsets())
         self._t = 0
         self._done = False
         return self._flatten(ts.observation), {"task": self.task}
@@ -178,6 +179,7 @@ class PianoEnv(gym.Env):
         info["sustain_activation"] = bool(task.piano.sustain_activation[0])
         info["goal_keys"] = goal[:-1].astype(bool)
         info["goal_sustain"] = bool(goal[-1])
+        info["key_downs"] = task.last_step_key_downs
         info["is_success"] = False
         return info
 

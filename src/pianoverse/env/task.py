@@ -23,13 +23,33 @@ import numpy as np
 from dm_control import mjcf
 from mujoco_utils import collision_utils
 from robopianist.music import midi_file
+from robopianist.music.constants import MIN_MIDI_PITCH_PIANO
 from robopianist.suite import composite_reward
 from robopianist.suite.tasks.piano_with_shadow_hands import PianoWithShadowHands
 
+from pianoverse import metrics
 from pianoverse.env.options import EnvOptions
 from pianoverse.fingering import ot
 
 REWARD_TERMS = ("ot", "press", "sustain", "collision", "energy")
+# A key is down within 0.5 degrees of its joint's end stop [RP-code robopianist/models/piano/piano.py _KEY_THRESHOLD].
+KEY_DOWN_MARGIN = 0.00872665
+
+
+def trim_silence(midi: midi_file.MidiFile) -> midi_file.MidiFile:
+    """The MIDI from its first onset to its *latest* offset.
+
+    robopianist's ``MidiFile.trim_silence`` ends at ``seq.notes[-1].end_time``, the end of the last note in
+    sequence order, which cuts the tail of the song when an earlier note is held longer (a segment then ran
+    fewer steps than its notes last: TwinkleTwinkleRousseau 195 instead of 197).
+    """
+    from note_seq import sequences_lib
+
+    notes = midi.seq.notes
+    if not notes:
+        return midi
+    start, end = min(n.start_time for n in notes), max(n.end_time for n in notes)
+    return midi_file.MidiFile(seq=sequences_lib.extract_subsequence(midi.seq, start, end))
 
 
 class PianoverseTask(PianoWithShadowHands):
@@ -44,9 +64,9 @@ class PianoverseTask(PianoWithShadowHands):
         self._assignment = ot.assign(np.zeros((ot.N_FINGERS, 3)), np.zeros((0, 3)), np.zeros(0, dtype=int))
         self._initial_hand_pos: list[np.ndarray] | None = None
         super().__init__(
-            midi=midi,
+            midi=trim_silence(midi) if o.trim_silence else midi,
             n_steps_lookahead=o.n_steps_lookahead,
-            trim_silence=o.trim_silence,
+            trim_silence=False,  # done above
             wrong_press_termination=o.wrong_press_termination,
             initial_buffer_time=o.initial_buffer_time,
             disable_fingering_reward=True,  # no human fingering reward nor observation (RP1M)
@@ -126,6 +146,47 @@ class PianoverseTask(PianoWithShadowHands):
         self._resolve_ids(physics)
         self._raw_terms = dict.fromkeys(REWARD_TERMS, 0.0)
         self._assignment = ot.assign(np.zeros((ot.N_FINGERS, 3)), np.zeros((0, 3)), np.zeros(0, dtype=int))
+        self._key_downs_reset(physics)
+
+    # Key-down times at physics-substep resolution (the onset metric, pianoverse.metrics.key_down_events).
+
+    def _key_downs_reset(self, physics: mjcf.Physics) -> None:
+        joints = physics.bind(self.piano.joints)
+        self._key_qpos_adr = np.asarray(joints.qposadr, dtype=np.int64)
+        self._key_down_level = np.asarray(joints.range)[:, 1] - KEY_DOWN_MARGIN
+        self._key_q = np.array(physics.data.qpos[self._key_qpos_adr])
+        self._key_down = self._key_q >= self._key_down_level
+        self._n_substeps = 0
+        self._step_downs: list[np.ndarray] = []
+
+    def before_step(self, physics: mjcf.Physics, action: np.ndarray, random_state) -> None:
+        self._step_downs = []
+        super().before_step(physics, action, random_state)
+
+    def after_substep(self, physics: mjcf.Physics, random_state) -> None:
+        super().after_substep(physics, random_state)
+        q = physics.data.qpos[self._key_qpos_adr]
+        down = q >= self._key_down_level
+        if (down & ~self._key_down).any():
+            dt = self._options.physics_timestep
+            rows = np.stack([self._key_q, q])
+            ev = metrics.key_down_events(
+                rows, self._key_down_level, dt, self._n_substeps * dt, self._key_down
+            )
+            self._step_downs.append(ev)
+        self._key_q, self._key_down = np.array(q), down
+        self._n_substeps += 1
+
+    @property
+    def last_step_key_downs(self) -> np.ndarray:
+        """(n, 2) [time s since the episode start, key] of the keys that went down during the last step."""
+        return np.concatenate(self._step_downs) if self._step_downs else np.zeros((0, 2))
+
+    def score_onsets(self) -> np.ndarray:
+        """(n, 2) [onset s, key] of every note as the env plays it (after stretch, trim and initial buffer)."""
+        buffer = round(self._initial_buffer_time / self.control_timestep) * self.control_timestep
+        notes = [(n.start_time + buffer, n.pitch - MIN_MIDI_PITCH_PIANO) for n in self._midi.seq.notes]
+        return np.asarray(sorted(notes), dtype=np.float64).reshape(-1, 2)
 
     def _restore_hand_poses(self, physics: mjcf.Physics) -> None:
         """Undo the last episode's ``randomize_hand_positions`` offset before drawing a new one.

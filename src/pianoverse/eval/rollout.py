@@ -52,6 +52,10 @@ class EpisodeTrace:
     success: bool
     frames: list[np.ndarray] | None = None
     control_hz: float = float(CONTROL_HZ)
+    # (n, 2) [time s, key]: the score's note onsets and the keys' down times at physics-substep resolution
+    # (pianoverse.metrics); None for a trace without them (then onsets come from the step rolls).
+    score_onsets: np.ndarray | None = None
+    key_downs: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -68,6 +72,11 @@ class EpisodeTrace:
             target_sustain=self.target_sustain,
             rewards=self.rewards,
             control_hz=np.float64(self.control_hz),
+            **{
+                k: v
+                for k, v in (("score_onsets", self.score_onsets), ("key_downs", self.key_downs))
+                if v is not None
+            },
         )
         os.replace(tmp, path)
         return path
@@ -96,6 +105,8 @@ def run_episode(env: Any, policy: PolicyAdapter, seed: int, render: bool = False
     obs, _ = env.reset(seed=seed)
     dt = float(getattr(getattr(env.unwrapped, "options", None), "control_timestep", 1.0 / CONTROL_HZ))
     recorder = RolloutRecorder(dt=dt)
+    task = getattr(env.unwrapped, "piano_task", None)
+    recorder.reset(task.score_onsets() if task is not None else None)
     frames = [env.render()] if render else None
     rewards: list[float] = []
     success = False
@@ -119,6 +130,8 @@ def run_episode(env: Any, policy: PolicyAdapter, seed: int, render: bool = False
         success=success,
         frames=frames,
         control_hz=1.0 / dt,
+        score_onsets=recorder.score_onsets,
+        key_downs=recorder.key_downs(),
     )
 
 
@@ -132,6 +145,8 @@ def episode_metrics(trace: EpisodeTrace) -> dict[str, float]:
         trace.target_sustain,
         trace.played_sustain,
         dt=1.0 / trace.control_hz,
+        score_onsets=trace.score_onsets,
+        key_downs=trace.key_downs,
     )
 
 

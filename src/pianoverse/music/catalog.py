@@ -36,14 +36,15 @@ from pianoverse.music._io import atomic_write_bytes, atomic_write_json, pianover
 from pianoverse.music.segments import DEFAULT_CONFIG, Segment, SegmentConfig, cut_song
 from pianoverse.music.splits import DEFAULT_SOURCES, SPLITS_VERSION, select, song_split, subset_sizes
 
-CATALOG_VERSION = "2"  # bump when a change alters what a build produces
+# bump when a change alters what a build produces. 3: windows cut in stretched time (segments.py), + stretch
+CATALOG_VERSION = "3"
 SOURCES = ("robopianist", "music21", "user")
 USER_LICENCE = "user-supplied MIDI file: licence unknown, check it before publishing anything derived from it"
 MIDI_SUFFIXES = (".mid", ".midi", ".kar")
 
 _META_FIELDS = (
     "id", "song_id", "source", "title", "start_s", "duration_s", "n_notes", "split", "licence",
-    "collection", "composer", "hands_used", "path",
+    "collection", "composer", "hands_used", "path", "stretch",
 )  # fmt: skip
 _ARRAY_FIELDS = {
     "pitch": np.int16, "onset": np.float64, "offset": np.float64, "velocity": np.int16,
@@ -74,7 +75,9 @@ def segment_to_row(seg: Segment) -> dict[str, Any]:
 def row_to_segment(row: dict[str, Any]) -> Segment:
     arrays = {k: np.asarray(row[k], dtype=t) for k, t in _ARRAY_FIELDS.items()}
     ped = np.stack([np.asarray(row["sustain_on"], float), np.asarray(row["sustain_off"], float)], axis=1)
-    return Segment(**{k: row[k] for k in _META_FIELDS}, **arrays, sustain_arr=ped.reshape(-1, 2))
+    # A user index written before catalogue version 3 has no stretch: those windows were cut unstretched.
+    meta = {k: row.get(k, 1.0) if k == "stretch" else row[k] for k in _META_FIELDS}
+    return Segment(**meta, **arrays, sustain_arr=ped.reshape(-1, 2))
 
 
 def write_parquet(path: Path, segments: Sequence[Segment], report: dict[str, Any]) -> None:
@@ -90,7 +93,8 @@ def write_parquet(path: Path, segments: Sequence[Segment], report: dict[str, Any
         "sustain_on": pa.list_(pa.float64()), "sustain_off": pa.list_(pa.float64()),
     }  # fmt: skip
     meta_types = {k: pa.string() for k in _META_FIELDS}
-    meta_types.update(start_s=pa.float64(), duration_s=pa.float64(), n_notes=pa.int32(), hands_used=pa.int8())
+    meta_types.update(start_s=pa.float64(), duration_s=pa.float64(), n_notes=pa.int32(), hands_used=pa.int8(),
+                      stretch=pa.float64())  # fmt: skip
     schema = pa.schema([(k, meta_types[k]) for k in _META_FIELDS] + list(list_types.items()))
     schema = schema.with_metadata({"pianoverse": json.dumps(report, sort_keys=True)})
     table = pa.Table.from_pylist(rows, schema=schema)
@@ -117,7 +121,8 @@ def read_parquet(path: Path) -> tuple[list[Segment], dict[str, Any]]:
 
     table = pq.ParquetFile(path).read()  # not read_table: that imports pyarrow.dataset and pandas (1 s)
     report = json.loads((table.schema.metadata or {}).get(b"pianoverse", b"{}"))
-    cols = {k: table.column(k).to_pylist() for k in _META_FIELDS}
+    names = set(table.schema.names)  # a pre-version-3 file has no stretch (cut unstretched)
+    cols = {k: table.column(k).to_pylist() if k in names else [1.0] * table.num_rows for k in _META_FIELDS}
     lists = {}
     for k in list(_ARRAY_FIELDS) + ["sustain_on", "sustain_off"]:
         col = table.column(k).combine_chunks()

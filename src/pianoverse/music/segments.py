@@ -1,19 +1,24 @@
 """Songs → fixed-length segments with content-derived ids.
 
-A segment is a window of :attr:`SegmentConfig.n_steps` control steps (default 550 at 20 Hz = 27.5 s,
-RP1M's episode length). Windows start on a note (leading silence is trimmed), hold the notes whose
+A segment is a window of at most :attr:`SegmentConfig.n_steps` control steps (default 550 at 20 Hz =
+27.5 s, RP1M's episode length) *as the env plays it*, i.e. after the env's tempo stretch
+(:attr:`SegmentConfig.stretch`, RP1M's 1.25): a window lasts at most ``(n_steps - 1) / (fps * stretch)``
+= 21.96 s of the score, so robopianist's episode of ``int(21.96 * 1.25 * 20 + 1)`` = 550 steps plays every
+note of it and the env's 550-step cap never cuts a segment short. (Until catalogue version 3 windows were
+cut in unstretched time, 27.5 s, and the env dropped their last ~20%.) Each segment records the stretch it
+was cut for. Windows start on a note (leading silence is trimmed), hold the notes whose
 onset falls inside (offsets clipped to the window end, as ``note_seq``'s ``extract_subsequence``
 does), and never overlap. A window two hands cannot play (:mod:`pianoverse.music.hands`) is cut
 short at the first unplayable onset; the part before it is kept when it lasts at least
 ``min_steps``, and the next window starts at that onset. Windows with fewer than ``min_notes``
 notes, or shorter than ``min_steps`` (the tail of a song), are dropped; every drop is counted.
 
-Why ``min_steps`` is 200 (10 s), measured with music21 10.5.1 and the default sources: windows of
-550 steps that two hands can play give only 1,392 full-length (>= 27 s) distinct music21 segments,
-short of the 2,000 the catalogue must hold; keeping windows down to 10 s (the tail of a song, or the
-playable stretch before an unplayable chord) gives 2,413, of which 2,184 use both hands (the rest are
-single-line passages). Windows stay non-overlapping and at most 550 steps; ``duration_s`` says how
-long each one is.
+Why ``min_steps`` is 200 (10 s of score), measured with music21 10.5.1 and the default sources when windows
+were still cut in unstretched time: windows of 550 steps that two hands can play gave only 1,392
+full-length distinct music21 segments, short of the 2,000 the catalogue must hold; keeping windows down to
+10 s (the tail of a song, or the playable stretch before an unplayable chord) gave 2,413. Windows stay
+non-overlapping; ``duration_s`` says how long each one is in the score, ``n_steps`` how many control steps
+the env runs for it.
 
 Segment ids are ``seg-`` + 12 hex digits of a SHA-256 over the notes quantised to whole
 milliseconds — (pitch, onset ms, offset ms), relative to the segment start, sorted — and the
@@ -54,6 +59,9 @@ class SegmentConfig:
 
     n_steps: int = 550  # RP1M: 550 control steps per episode
     fps: float = CONTROL_FPS
+    # The env's tempo stretch the windows are cut for: RP1M slows every song by 25% [RP1M-paper App. B.2,
+    # Table 4] (pianoverse.env.options.RP1M_STRETCH, the env's default).
+    stretch: float = 1.25
     min_notes: int = 8
     # 10 s: shorter windows (song tails, stretches before an unplayable onset) are dropped.
     min_steps: int = 200
@@ -62,7 +70,8 @@ class SegmentConfig:
 
     @property
     def length_s(self) -> float:
-        return self.n_steps / self.fps
+        """Longest window in score seconds: robopianist runs ``int(T * stretch * fps + 1)`` steps for T s."""
+        return (self.n_steps - 1) / (self.fps * self.stretch)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -101,6 +110,7 @@ class Segment(NoteContainer):
     composer: str = ""
     hands_used: int = 2  # 1: every note in one hand; 2: both hands play
     path: str = ""
+    stretch: float = 1.0  # the env tempo stretch this segment was cut for (its n_steps fit the episode cap)
     pitch: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     onset: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     offset: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
@@ -135,8 +145,9 @@ class Segment(NoteContainer):
 
     @property
     def n_steps(self) -> int:
-        """Control steps robopianist will run for this segment at 20 Hz (``int(duration * 20 + 1)``)."""
-        return int(self.duration_s * CONTROL_FPS + 1)
+        """Control steps robopianist runs for this segment at 20 Hz and its stretch
+        (``int(duration * stretch * 20 + 1)``)."""
+        return int(self.duration_s * self.stretch * CONTROL_FPS + 1)
 
     def meta(self) -> dict[str, Any]:
         """The JSON-able metadata (what ``pianoverse songs list --json`` prints)."""
@@ -151,6 +162,8 @@ class Segment(NoteContainer):
             "duration_s": round(self.duration_s, 3),
             "n_notes": self.n_notes,
             "hands_used": self.hands_used,
+            "stretch": self.stretch,
+            "n_steps": self.n_steps,
             "split": self.split,
             "licence": self.licence,
             "path": self.path,
@@ -238,7 +251,7 @@ def cut_song(
                 return
             hands = hc.hands
         ped = clip_sustain(song.sustain, t0, t0 + dur, shift_s=t0)
-        out.append(make_segment(win, ped, hands, song=song, start_s=t0, **meta))
+        out.append(make_segment(win, ped, hands, song=song, start_s=t0, stretch=config.stretch, **meta))
 
     i = 0
     last_fail: float | None = None
