@@ -17,7 +17,9 @@ train_sizes:                              # nested catalogue subsets (pianoverse
   - train-500
   - train-700
   - train-900
-train_overrides: {}                       # the training recipes carry the paper settings (batch, epochs, lr)
+budget:                                   # every cell: 2,000 epochs of *its own* frames (the recipes' paper epochs;
+  epochs: 2000                            #   steps = ceil(2000 * cell frames / batch size), recorded per cell)
+train_overrides: {}                       # the training recipes carry the paper settings (batch, lr)
 baselines: [zero, random]                # untrained reference rows on the same eval splits
 eval:
   splits:

@@ -17,8 +17,9 @@ train_sizes:                              # nested, like the paper's: 1 song c 2
     songs: [robopianist/CMajorScaleOneHand]
   - name: tiny-2
     songs: [robopianist/CMajorScaleOneHand, robopianist/TwinkleTwinkleLittleStar]
-train_overrides:                          # very short training
-  steps: 200
+budget:                                   # very short training: 200 optimiser steps per cell (each cell.json
+  steps: 200                              #   records what that is in epochs of the cell's own frames)
+train_overrides:
   save_freq: 200
   log_freq: 100
   batch_size: 32

@@ -25,6 +25,7 @@ from pianoverse.eval.aggregate import PIANO_METRICS, EpisodeResult, build_eval_i
 
 REPO = Path(__file__).resolve().parents[1]
 BY_SONG = {"s1": [0, 1], "s2": [2], "s3": [3, 4, 5]}
+FRAMES = {0: 50, 1: 50, 2: 40, 3: 100, 4: 100, 5: 100}  # episode -> frames
 
 
 def _recipe(tmp_path: Path, **extra) -> Path:
@@ -37,7 +38,8 @@ def _recipe(tmp_path: Path, **extra) -> Path:
         "dataset": {"repo_id": "pianoverse/tiny", "root": "/data/tiny"},
         "models": {"ddim": "train_x.yaml", "fmt": "train_x.yaml"},
         "train_sizes": [{"name": "one", "first": 1}, {"name": "two", "songs": "s1,s3"}],
-        "train_overrides": {"steps": 7, "policy.dim": 32},
+        "budget": {"steps": 7},
+        "train_overrides": {"policy.dim": 32},
         "eval": {"splits": {"in": "s1", "ood": "s2"}, "episodes": 1, "max_steps": 5},
         "baselines": ["zero"],
     }
@@ -55,6 +57,7 @@ class FakeTrainer:
 
     def __call__(self, cell, cfg, songs, episodes):
         self.calls.append((cell.key, songs, episodes))
+        self.budgets = {**getattr(self, "budgets", {}), cell.key: cell.budget}
         return Path("zero")
 
 
@@ -92,6 +95,12 @@ def test_recipe_errors_name_the_file(tmp_path):
         load_compare_recipe(_recipe(tmp_path, baselines=["best"]))
     with pytest.raises(CompareError, match="torch_threads must be a positive integer"):
         load_compare_recipe(_recipe(tmp_path, torch_threads=0))
+    with pytest.raises(CompareError, match=r"no training budget for \['one', 'two'\]"):
+        load_compare_recipe(_recipe(tmp_path, budget=None))
+    with pytest.raises(CompareError, match="budget must be"):
+        load_compare_recipe(_recipe(tmp_path, budget={"epochs": 2, "steps": 3}))
+    with pytest.raises(CompareError, match="train_overrides must not set steps"):
+        load_compare_recipe(_recipe(tmp_path, train_overrides={"steps": 7}))
 
 
 def test_size_songs_and_cell_recipe(tmp_path):
@@ -103,7 +112,7 @@ def test_size_songs_and_cell_recipe(tmp_path):
         size_songs(type(two)(name="bad", songs=["nope"]), BY_SONG)
     from pianoverse.compare import Cell
 
-    cell = Cell("fmt", two, tmp_path / "cell")
+    cell = Cell("fmt", two, tmp_path / "cell", budget=cfg.budget.resolve(400, 8))
     recipe = yaml.safe_load(write_cell_recipe(cell, cfg, [0, 1, 3, 4, 5]).read_text())
     assert recipe["train"]["dataset"] == {
         "repo_id": "pianoverse/tiny",
@@ -124,14 +133,14 @@ def test_cell_loop_table_and_resume(tmp_path):
                "ddim__two/eval_ood": 0.2, "fmt__one/eval_in": 0.7, "fmt__one/eval_ood": 0.2,
                "fmt__two/eval_in": 0.8, "fmt__two/eval_ood": 0.4, "zero/eval_in": 0.05, "zero/eval_ood": 0.03}  # fmt: skip
     trainer, evaluator = FakeTrainer(), fake_evaluator(quality)
-    result = run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG)
+    result = run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG, frames=FRAMES)
     assert [c[0] for c in trainer.calls] == ["ddim__one", "ddim__two", "fmt__one", "fmt__two"]
     assert trainer.calls[1][1:] == (["s1", "s3"], [0, 1, 3, 4, 5])
     rows = {(r["model"], r["train_size"]): r for r in result.rows}
     assert rows[("fmt", "two")]["in_f1_mean"] == pytest.approx(0.8)
     assert rows[("fmt", "two")]["ood_f1_mean"] == pytest.approx(0.4)
     assert rows[("ddim", "one")]["n_train_songs"] == 1 and rows[("ddim", "two")]["n_train_episodes"] == 5
-    assert "| fmt | two | 2 | 5 | 0.800 ± 0.000 (n=1)" in result.markdown
+    assert "| fmt | two | 2 | 5 | 7 | 0.1 | 0.800 ± 0.000 (n=1)" in result.markdown  # 7 * 8 / 400 frames
     assert rows[("zero", "none")]["n_train_songs"] == 0 and rows[("zero", "none")][
         "ood_f1_mean"
     ] == pytest.approx(0.03)
@@ -142,7 +151,7 @@ def test_cell_loop_table_and_resume(tmp_path):
 
     # rerun: every cell is done, nothing is trained or evaluated again
     n_eval = len(evaluator.calls)
-    again = run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG)
+    again = run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG, frames=FRAMES)
     assert len(trainer.calls) == 4 and len(evaluator.calls) == n_eval
     assert again.rows == result.rows
 
@@ -152,7 +161,7 @@ def test_cell_loop_table_and_resume(tmp_path):
     import shutil
 
     shutil.rmtree(cell / "eval_ood")
-    run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG)
+    run_compare(cfg, trainer=trainer, evaluator=evaluator, by_song=BY_SONG, frames=FRAMES)
     assert len(trainer.calls) == 5 and evaluator.calls[n_eval:] == [(str(cell / "eval_ood"), "s2")]
 
 
@@ -161,11 +170,45 @@ def test_real_evaluator_in_the_cell_loop(tmp_path):
     cfg = load_compare_recipe(_recipe(tmp_path, models={"fmt": "train_x.yaml"}, train_sizes=[{"name": "one", "first": 1}], baselines=[],
                                       eval={"splits": {"in": "robopianist/TwinkleTwinkleRousseau"},
                                             "max_steps": 8}))  # fmt: skip
-    result = run_compare(cfg, trainer=FakeTrainer(), evaluator=pianoverse_evaluator, by_song=BY_SONG)
+    result = run_compare(
+        cfg, trainer=FakeTrainer(), evaluator=pianoverse_evaluator, by_song=BY_SONG, frames=FRAMES
+    )
     info = json.loads((Path(cfg.out) / "cells" / "fmt__one" / "eval_in" / "eval_info.json").read_text())
     assert info["per_task"][0]["metrics"]["n_steps"] == [8]
     assert result.rows[0]["in_f1_mean"] == pytest.approx(info["overall"]["piano"]["f1"]["mean"])
     assert result.rows[0]["in_precision"] == pytest.approx(1.0)  # zero policy: no presses
+
+
+def test_budget_is_epochs_of_each_cells_own_frames(tmp_path):
+    """A model recipe with the paper's ``epochs: 2000`` (counted on the whole dataset) must not set a cell's
+    budget: each cell gets the recipe's budget in epochs of *its own* frames, recorded in cell.json."""
+    path = _recipe(tmp_path, budget={"epochs": 2}, train_sizes=[{"name": "one", "first": 1},
+                   {"name": "two", "songs": "s1,s3"}, {"name": "big", "songs": "s3", "budget": {"steps": 3}}])  # fmt: skip
+    model = yaml.safe_load((tmp_path / "train_x.yaml").read_text())
+    model["epochs"] = 2000
+    model["train"]["batch_size"] = 10
+    (tmp_path / "train_x.yaml").write_text(yaml.safe_dump(model))
+    cfg = load_compare_recipe(path)
+    trainer = FakeTrainer()
+    run_compare(cfg, trainer=trainer, evaluator=fake_evaluator(dict.fromkeys(
+        [f"{m}__{s}/eval_{c}" for m in ("ddim", "fmt") for s in ("one", "two", "big") for c in ("in", "ood")]
+        + ["zero/eval_in", "zero/eval_ood"], 0.5)), by_song=BY_SONG, frames=FRAMES)  # fmt: skip
+    one, two, big = (trainer.budgets[f"fmt__{s}"] for s in ("one", "two", "big"))
+    assert (one["cell_frames"], one["steps"], one["epochs_of_cell_frames"]) == (
+        100,
+        20,
+        2.0,
+    )  # ceil(2*100/10)
+    assert (two["cell_frames"], two["steps"], two["epochs_of_cell_frames"]) == (400, 80, 2.0)
+    assert big == {"given": {"steps": 3}, "steps": 3, "batch_size": 10, "cell_frames": 300,
+                   "epochs_of_cell_frames": 0.1}  # fmt: skip
+    record = json.loads((Path(cfg.out) / "cells" / "fmt__two" / "cell.json").read_text())
+    assert record["budget"] == two
+    from pianoverse.compare import Cell
+
+    cell = Cell("fmt", cfg.train_sizes[1], tmp_path / "c", budget=two)
+    recipe = yaml.safe_load(write_cell_recipe(cell, cfg, [0, 1, 3, 4, 5]).read_text())
+    assert recipe["train"]["steps"] == 80 and "epochs" not in recipe  # no whole-dataset epochs left
 
 
 def test_shipped_recipes_load():
@@ -179,6 +222,7 @@ def test_shipped_recipes_load():
     assert set(cpu.train_sizes[0].songs) <= set(cpu.train_sizes[1].songs)  # nested, like the paper's sets
     assert cpu.eval.splits["ood"] not in cpu.train_sizes[1].songs
     assert cpu.torch_threads == 1 and paper.torch_threads is None
+    assert paper.budget.epochs == 2000 and cpu.budget.steps == 200
     from pianoverse.eval.config import EvalConfig
 
     ev = EvalConfig.from_yaml(REPO / "recipes" / "eval.yaml")

@@ -246,3 +246,30 @@ def test_hub_push_pull_round_trip(tmp_path):
     assert not (tmp_path / "pulled" / "checkpoints").exists()  # resume state stays local by default
     assert _same(_weights(tmp_path / "run"), _weights(tmp_path / "pulled"))
     assert load_specialist(tmp_path / "pulled").config == load_specialist(tmp_path / "run").config
+
+
+def test_a_run_stopped_by_wall_time_is_not_finished(tmp_path):
+    """``max_wall_time_s`` stops a run with metrics.json status "stopped": train-many resumes it (unless the caller
+    accepts stopped runs), and only a run that did all its steps is finished."""
+    import dataclasses
+
+    from pianoverse.rl.specialist import is_finished, run_status, song_dirname, train_many
+
+    cfg = _tiny(steps=2 * EP)
+    for name in ("resume", "accept"):
+        res = train(
+            dataclasses.replace(cfg, max_wall_time_s=1e-6), tmp_path / name / song_dirname(""), progress=False
+        )
+        assert (
+            res.step == EP
+            and res.metrics["status"] == "stopped"
+            and res.metrics["stop_reason"] == "max_wall_time_s"
+        )
+        assert run_status(tmp_path / name / song_dirname("")) == "stopped"
+        assert not is_finished(tmp_path / name / song_dirname(""))
+    manifest = train_many([""], cfg, tmp_path / "resume", progress=False)
+    entry = manifest["songs"][""]
+    assert entry["status"] == "done" and entry["metrics"]["status"] == "finished"
+    assert entry["metrics"]["step"] == 2 * EP and is_finished(tmp_path / "resume" / song_dirname(""))
+    kept = train_many([""], cfg, tmp_path / "accept", progress=False, accept_stopped=True)
+    assert kept["songs"][""]["status"] == "stopped" and kept["songs"][""]["metrics"]["step"] == EP

@@ -127,6 +127,13 @@ def test_epochs_become_steps(dataset, tmp_path):
     recipe.write_text(yaml.safe_dump(data))
     args = build_args(load_recipe(recipe))
     assert "--steps=15" in args  # ceil(2 epochs * 60 frames / batch 8)
+    # With dataset.episodes, epochs count the frames of those episodes only (compare's cells train on subsets).
+    data["train"]["dataset"]["episodes"] = [0]
+    recipe.write_text(yaml.safe_dump(data))
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    n0 = int(LeRobotDatasetMetadata("local/tiny", root=dataset).episodes[0]["length"])
+    assert n0 < 60 and f"--steps={-(-2 * n0 // 8)}" in build_args(load_recipe(recipe))
 
 
 def test_bad_recipes_are_clear(tmp_path, dataset):

@@ -13,6 +13,12 @@ Layout under ``out``::
     cells/<model>__<size>/cell.json           written last: its presence means the cell is done (skipped on rerun)
     compare.md / compare.csv / compare.json / f1_vs_songs.png
 
+Budget: every cell trains for an explicit budget, ``budget: {steps: N}`` (optimiser steps) or ``budget:
+{epochs: E}`` (epochs of *the cell's own* frames: steps = ceil(E * cell frames / batch size)), set once for all
+cells and optionally per training-set size. A training recipe's own ``epochs`` (counted on the whole dataset)
+is never used: it gave the 12-song cell ~75x more epochs of its data than the 900-song cell. Each cell's
+``cell.json`` and the table record the steps, batch size, cell frames and epochs of its own data.
+
 Resume: a finished cell is skipped; an interrupted training resumes from its last checkpoint; a finished
 evaluation (eval_info.json present) is not rerun.
 """
@@ -45,6 +51,7 @@ RECIPE_KEYS = {
     "eval",
     "torch_threads",
     "baselines",
+    "budget",
 }
 EVAL_KEYS = {"splits", "episodes", "max_steps", "workers", "seed", "env", "backend"}
 CELL_FILE = "cell.json"
@@ -56,6 +63,40 @@ class CompareError(ValueError):
 
 
 @dataclass
+class Budget:
+    """A cell's training budget: ``steps`` optimiser steps, or ``epochs`` of the cell's own frames."""
+
+    steps: int | None = None
+    epochs: float | None = None
+
+    def resolve(self, cell_frames: int, batch_size: int) -> dict[str, Any]:
+        """The optimiser steps for this cell, and what they mean in epochs of its own data."""
+        if self.steps is not None:
+            steps = self.steps
+        else:
+            assert self.epochs is not None
+            steps = max(1, math.ceil(self.epochs * cell_frames / batch_size))
+        given = {"steps": self.steps} if self.steps is not None else {"epochs": self.epochs}
+        epochs = steps * batch_size / cell_frames if cell_frames else float("nan")
+        return {"given": given, "steps": steps, "batch_size": batch_size, "cell_frames": cell_frames,
+                "epochs_of_cell_frames": epochs}  # fmt: skip
+
+
+def _budget(value: Any, where: str) -> Budget:
+    if not isinstance(value, dict) or len(value) != 1 or not set(value) <= {"steps", "epochs"}:
+        raise CompareError(
+            f"{where}: budget must be {{steps: N}} or {{epochs: E}} (epochs of the cell's frames)"
+        )
+    ((kind, n),) = value.items()
+    ok = isinstance(n, int) if kind == "steps" else isinstance(n, int | float)
+    if not ok or isinstance(n, bool) or n <= 0:
+        raise CompareError(
+            f"{where}: budget.{kind} must be a positive {'integer' if kind == 'steps' else 'number'}"
+        )
+    return Budget(**{kind: n})
+
+
+@dataclass
 class TrainSize:
     """One training-set size: a catalogue split (``train-300``), explicit songs, or the dataset's first N songs."""
 
@@ -63,6 +104,7 @@ class TrainSize:
     split: str | None = None
     songs: list[str] | None = None
     first: int | None = None
+    budget: Budget | None = None  # this size's own budget (else the recipe's)
 
 
 @dataclass
@@ -92,6 +134,12 @@ class CompareConfig:
     torch_threads: int | None = None
     # untrained reference rows evaluated on the same splits (pianoverse.eval.policy.BASELINES: zero, random)
     baselines: list[str] = field(default_factory=list)
+    budget: Budget | None = None  # every cell's budget unless its train size sets one
+
+    def budget_of(self, size: TrainSize) -> Budget:
+        budget = size.budget or self.budget
+        assert budget is not None  # load_compare_recipe checks every size has one
+        return budget
 
 
 @dataclass
@@ -101,6 +149,7 @@ class Cell:
     model: str
     size: TrainSize
     dir: Path
+    budget: dict[str, Any] | None = None  # Budget.resolve(...) for this cell, set by run_compare
 
     @property
     def key(self) -> str:
@@ -122,7 +171,7 @@ def _size(entry: Any, src: str) -> TrainSize:
         raise CompareError(
             f"{src}: each train_sizes entry is a split name or a mapping with 'name', got {entry!r}"
         )
-    unknown = set(entry) - {"name", "split", "songs", "first"}
+    unknown = set(entry) - {"name", "split", "songs", "first", "budget"}
     if unknown:
         raise CompareError(f"{src}: train_sizes[{entry['name']}] has unknown keys {sorted(unknown)}")
     given = [k for k in ("split", "songs", "first") if entry.get(k) is not None]
@@ -134,7 +183,8 @@ def _size(entry: Any, src: str) -> TrainSize:
     first = entry.get("first")
     if first is not None and (not isinstance(first, int) or first < 1):
         raise CompareError(f"{src}: train_sizes[{entry['name']}].first must be a positive integer")
-    return TrainSize(str(entry["name"]), entry.get("split"), songs, first)
+    budget = _budget(entry["budget"], f"{src}: train_sizes[{entry['name']}]") if "budget" in entry else None
+    return TrainSize(str(entry["name"]), entry.get("split"), songs, first, budget)
 
 
 def load_compare_recipe(path: str | Path) -> CompareConfig:
@@ -168,6 +218,18 @@ def load_compare_recipe(path: str | Path) -> CompareConfig:
     names = [s.name for s in sizes]
     if len(set(names)) != len(names):
         raise CompareError(f"{path}: train_sizes names must be unique, got {names}")
+    budget = _budget(raw["budget"], str(path)) if raw.get("budget") is not None else None
+    unbudgeted = [s.name for s in sizes if s.budget is None and budget is None]
+    if unbudgeted:
+        raise CompareError(
+            f"{path}: no training budget for {unbudgeted}: set budget: {{steps: N}} or {{epochs: E}} (epochs of "
+            "each cell's own frames), for all cells or per train size"
+        )
+    overrides = dict(raw.get("train_overrides") or {})
+    if {"steps", "epochs"} & set(overrides):
+        raise CompareError(
+            f"{path}: train_overrides must not set steps / epochs; give the budget with 'budget'"
+        )
     return CompareConfig(
         path=path,
         out=str(raw["out"]),
@@ -175,10 +237,11 @@ def load_compare_recipe(path: str | Path) -> CompareConfig:
         models=models,
         train_sizes=sizes,
         eval=settings,
-        train_overrides=dict(raw.get("train_overrides") or {}),
+        train_overrides=overrides,
         description=str(raw.get("description", "")),
         torch_threads=_threads(raw.get("torch_threads"), path),
         baselines=_baselines(raw.get("baselines"), path),
+        budget=budget,
     )
 
 
@@ -205,6 +268,11 @@ def _threads(value: Any, path: Path) -> int | None:
 
 def dataset_episodes_by_song(dataset: dict[str, Any]) -> dict[str, list[int]]:
     """Song id (the LeRobot task of an RP1M++ episode, see data/features.py) -> episode indices, in order."""
+    return dataset_index(dataset)[0]
+
+
+def dataset_index(dataset: dict[str, Any]) -> tuple[dict[str, list[int]], dict[int, int]]:
+    """(song id -> episode indices, episode index -> frames) from the dataset's LeRobot metadata."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
     try:
@@ -214,10 +282,12 @@ def dataset_episodes_by_song(dataset: dict[str, Any]) -> dict[str, list[int]]:
             f"dataset {dataset['repo_id']} (root={dataset.get('root')}) cannot be opened: {e}"
         ) from None
     out: dict[str, list[int]] = {}
+    frames: dict[int, int] = {}
     for ep in meta.episodes:
+        frames[int(ep["episode_index"])] = int(ep["length"])
         for task in ep["tasks"]:
             out.setdefault(str(task), []).append(int(ep["episode_index"]))
-    return out
+    return out, frames
 
 
 def size_songs(size: TrainSize, by_song: dict[str, list[int]]) -> list[str]:
@@ -254,18 +324,37 @@ def _deep_set(d: dict[str, Any], dotted: str, value: Any) -> None:
     d[keys[-1]] = value
 
 
+def cell_batch_size(cfg: CompareConfig, model: str) -> int:
+    """The batch size a cell of ``model`` trains with: train_overrides, else its recipe, else lerobot-train's."""
+    if "batch_size" in cfg.train_overrides:
+        return int(cfg.train_overrides["batch_size"])
+    train = (yaml.safe_load(cfg.models[model].read_text()) or {}).get("train") or {}
+    if "batch_size" in train:
+        return int(train["batch_size"])
+    from lerobot.configs.train import TrainPipelineConfig
+
+    return int(TrainPipelineConfig.__dataclass_fields__["batch_size"].default)
+
+
 def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Path:
-    """The model's training recipe, pointed at this cell's dataset slice and output dir."""
+    """The model's training recipe, pointed at this cell's dataset slice and output dir, for its budget."""
+    if cell.budget is None:
+        raise CompareError(f"cell {cell.key}: no resolved budget (run_compare sets it)")
     src = cfg.models[cell.model]
     recipe = yaml.safe_load(src.read_text())
+    recipe.pop("epochs", None)  # epochs of the whole dataset: replaced by the cell's explicit steps
     if recipe.get("preset"):
         recipe["preset"] = str((src.parent / recipe["preset"]).resolve())
     train = recipe.setdefault("train", {})
     train["dataset"] = {**(train.get("dataset") or {}), **cfg.dataset, "episodes": episodes}
     for k, v in cfg.train_overrides.items():
         _deep_set(train, k, v)
+    train["steps"] = int(cell.budget["steps"])
     train["output_dir"] = str((cell.dir / "train").resolve())
-    recipe["description"] = f"compare cell {cell.key} (from {src.name}): {len(episodes)} episodes"
+    recipe["description"] = (
+        f"compare cell {cell.key} (from {src.name}): {len(episodes)} episodes, {train['steps']} steps "
+        f"= {cell.budget['epochs_of_cell_frames']:.1f} epochs of its {cell.budget['cell_frames']} frames"
+    )
     path = cell.dir / "train_recipe.yaml"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(".train_recipe.yaml.tmp")
@@ -341,6 +430,7 @@ def run_cell(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[in
         "train_songs": songs,
         "checkpoint": str(ckpt),
         "train_s": train_s,
+        "budget": cell.budget,
         "eval": evals,
     }
     write_json_atomic(record, cell.dir / CELL_FILE)
@@ -380,8 +470,12 @@ def run_compare(
     trainer: Trainer = lerobot_trainer,
     evaluator: Evaluator = pianoverse_evaluator,
     by_song: dict[str, list[int]] | None = None,
+    frames: dict[int, int] | None = None,
 ) -> CompareResult:
-    """Every (model, size) cell in recipe order, skipping finished ones; then the table and the plot."""
+    """Every (model, size) cell in recipe order, skipping finished ones; then the table and the plot.
+
+    ``by_song`` / ``frames`` (song -> episodes, episode -> frames) default to the dataset's metadata.
+    """
     from rich.console import Console
 
     console = Console(stderr=True)
@@ -391,7 +485,9 @@ def run_compare(
         torch.set_num_threads(cfg.torch_threads)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    by_song = dataset_episodes_by_song(cfg.dataset) if by_song is None else by_song
+    if by_song is None or frames is None:
+        index = dataset_index(cfg.dataset)
+        by_song, frames = by_song or index[0], frames or index[1]
     sizes = {s.name: size_songs(s, by_song) for s in cfg.train_sizes}  # all checked before any training
     records = []
     cells = [Cell(m, s, out / "cells" / f"{m}__{s.name}") for m in cfg.models for s in cfg.train_sizes]
@@ -406,6 +502,8 @@ def run_compare(
         )
         songs = sizes[cell.size.name]
         episodes = sorted(e for s in songs for e in by_song[s])
+        cell_frames = sum(frames[e] for e in episodes)
+        cell.budget = cfg.budget_of(cell.size).resolve(cell_frames, cell_batch_size(cfg, cell.model))
         records.append(run_cell(cell, cfg, songs, episodes, trainer, evaluator))
     for name in cfg.baselines:
         records.append(run_baseline(name, cfg, out / "baselines" / name, evaluator))
@@ -422,6 +520,9 @@ def table_rows(records: list[dict[str, Any]], columns: list[str]) -> list[dict[s
         row: dict[str, Any] = {"model": r["model"], "train_size": r["train_size"],
                                "n_train_songs": r["n_train_songs"], "n_train_episodes": r["n_train_episodes"],
                                "train_s": round(float(r["train_s"]), 1)}  # fmt: skip
+        budget = r.get("budget") or {}
+        row["train_steps"] = budget.get("steps")
+        row["epochs_of_cell_frames"] = budget.get("epochs_of_cell_frames")
         for c in columns:
             e = r["eval"].get(c, {})
             row[f"{c}_n_songs"] = e.get("n_songs")
@@ -439,12 +540,13 @@ def _f(x: Any, d: int = 3) -> str:
 
 
 def markdown_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
-    head = ["model", "train set", "songs", "episodes"]
+    head = ["model", "train set", "songs", "episodes", "steps", "epochs (own data)"]
     for c in columns:
         head += [f"{c} F1 (mean ± std)", f"{c} F1 median", f"{c} P", f"{c} R"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [r["model"], r["train_size"], str(r["n_train_songs"]), str(r["n_train_episodes"])]
+        cells = [r["model"], r["train_size"], str(r["n_train_songs"]), str(r["n_train_episodes"]),
+                 "–" if r.get("train_steps") is None else str(r["train_steps"]), _f(r.get("epochs_of_cell_frames"), 1)]  # fmt: skip
         for c in columns:
             cells += [f"{_f(r[f'{c}_f1_mean'])} ± {_f(r[f'{c}_f1_std'])} (n={r[f'{c}_n_songs']})",
                       _f(r[f"{c}_f1_median"]), _f(r[f"{c}_precision"]), _f(r[f"{c}_recall"])]  # fmt: skip

@@ -9,7 +9,8 @@ Recipe keys::
 
     preset: ../policies/presets/fmt-base.json   # relative to the recipe file; its fields become --policy.*
     data_source: lerobot                        # a name from DATA_SOURCES (pluggable, see register_data_source)
-    epochs: 2000                                # optional: sets train.steps = ceil(epochs * frames / batch_size)
+    epochs: 2000                                # optional: train.steps = ceil(epochs * frames / batch_size), frames
+                                                # of train.dataset.episodes when given, else of the whole dataset
     train: {dataset: {repo_id: ..., root: ...}, policy: {...}, batch_size: ..., output_dir: ..., ...}
 
 Data sources: ``lerobot`` (default) is LeRobot's ``make_train_eval_datasets`` (a ``LeRobotDataset`` with the
@@ -184,7 +185,12 @@ def _steps_from_epochs(recipe: Recipe, flat: dict[str, Any]) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
     meta = LeRobotDatasetMetadata(flat["dataset.repo_id"], root=flat.get("dataset.root"))
-    return max(1, math.ceil(recipe.epochs * meta.total_frames / int(flat.get("batch_size", 8))))
+    frames = meta.total_frames
+    episodes = flat.get("dataset.episodes")
+    if episodes is not None:  # epochs of the episodes trained on, not of the whole dataset
+        chosen = {int(e) for e in (json.loads(episodes) if isinstance(episodes, str) else episodes)}
+        frames = sum(int(ep["length"]) for ep in meta.episodes if int(ep["episode_index"]) in chosen)
+    return max(1, math.ceil(recipe.epochs * frames / int(flat.get("batch_size", 8))))
 
 
 def build_args(recipe: Recipe, overrides: Sequence[str] = (), resume: bool = False) -> list[str]:

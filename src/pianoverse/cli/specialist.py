@@ -154,8 +154,14 @@ def train_many_command(
     recipe: Annotated[Path | None, typer.Option("--recipe", help="Recipe YAML shared by all songs.")] = None,
     retries: Annotated[int, typer.Option("--retries", help="Extra tries for a failing song.")] = 1,
     seed: Annotated[int | None, typer.Option("--seed", help="Run seed for every song.")] = None,
+    accept_stopped: Annotated[
+        bool,
+        typer.Option(
+            "--accept-stopped", help="Count runs stopped by max_wall_time_s as done instead of resuming them."
+        ),
+    ] = False,
 ) -> None:
-    """Train many specialists at once; rerunning skips finished songs and resumes unfinished ones."""
+    """Train many specialists at once; rerunning skips finished songs and resumes unfinished (and stopped) ones."""
     from rich.console import Console
     from rich.table import Table
 
@@ -166,7 +172,14 @@ def train_many_command(
     ids = resolve_songs(songs)
     try:
         manifest = train_many(
-            ids, cfg, out, workers=workers, backend=backend, retries=retries, address=address
+            ids,
+            cfg,
+            out,
+            workers=workers,
+            backend=backend,
+            retries=retries,
+            address=address,
+            accept_stopped=accept_stopped,
         )
     except (ConfigError, TaskError) as e:
         _fail(str(e))
@@ -180,7 +193,7 @@ def train_many_command(
         err = (e.get("error") or "").strip().splitlines()
         table.add_row(sid, e["status"], str(e.get("attempts", 0)), "-" if f1 is None else f"{f1:.3f}",
                       err[0][:80] if err else "")  # fmt: skip
-        failed += e["status"] != "done"
+        failed += e["status"] not in (("done", "stopped") if accept_stopped else ("done",))
     Console().print(table)
     if failed:
         raise typer.Exit(1)

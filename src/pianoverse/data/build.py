@@ -182,7 +182,7 @@ class Expert:
 
 def get_expert(card: Card, song: str, work: Path) -> Expert:
     """Load (or train) the song's specialist; env options = the specialist's own, overridden by spec.env."""
-    from pianoverse.rl.specialist import latest_checkpoint, load_recipe, load_specialist, train
+    from pianoverse.rl.specialist import is_finished, latest_checkpoint, load_recipe, load_specialist, train
 
     spec = card.spec
     sp = spec.specialists
@@ -213,7 +213,7 @@ def get_expert(card: Card, song: str, work: Path) -> Expert:
         cfg = load_recipe(recipe, song=song, steps=sp.train.steps, seed=sp.train.seed)
         cfg.env = {**cfg.env, **spec.env}
         path = work / "specialists" / name
-        if not (path / "metrics.json").is_file():
+        if not is_finished(path):  # a run stopped by max_wall_time_s is resumed, never used half-trained
             train(cfg, path, resume=latest_checkpoint(path) is not None, progress=False)
         sid = f"train:{recipe.name}@{sp.train.steps}/seed{sp.train.seed}"
     specialist = load_specialist(path)

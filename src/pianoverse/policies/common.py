@@ -325,13 +325,20 @@ class ChunkedPolicyMixin:
     """The closed-loop glue every pianoverse policy shares: one action per ``select_action`` from a queue that
     refills with a fresh chunk from ``predict_action_chunk`` (the subclass's sampler) when it runs dry.
 
-    Put before ``PreTrainedPolicy`` in the bases; the subclass sets ``self.queues = ActionQueues(...)``.
+    Put before ``PreTrainedPolicy`` in the bases; the subclass sets ``self.queues = ActionQueues(...)`` and, last
+    in ``__init__``, ``self.ema = WeightsEMA.for_policy(self, config)``.
     """
 
-    queues: ActionQueues
+    queues: ActionQueues  # and ``ema``: a pianoverse.policies.ema.WeightsEMA, or None (config.use_ema false)
 
     def get_optim_params(self):
         return self.parameters()
+
+    def update(self) -> None:
+        """Called by lerobot-train after every optimiser step: advance the EMA of the weights (if any)."""
+        ema = getattr(self, "ema", None)
+        if ema is not None:
+            ema.update()
 
     def reset(self) -> None:
         self.queues.reset()

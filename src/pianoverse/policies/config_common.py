@@ -6,10 +6,28 @@ observation window is frames ``[t - n_obs_steps + 1, t]`` and the predicted chun
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from lerobot.optim import AdamWConfig
 
+# EMA of weights [RP1M-paper App. C: DP-U uses EMA power 0.75; Diffusion Policy's EMAModel]; docs/references.md
+EMA_POWER = 0.75
+EMA_MAX_DECAY = 0.9999  # Diffusion Policy's EMAModel max_value
 
-class ChunkPolicyConfigMixin:
+
+@dataclass
+class EMAConfigMixin:
+    """EMA-of-weights fields, the same (and with the same defaults) for every pianoverse policy type, so the
+    {DDIM U-Net, FM U-Net, FMT} comparison compares like with like. See :mod:`pianoverse.policies.ema`."""
+
+    use_ema: bool = True
+    ema_power: float = EMA_POWER
+    ema_max_decay: float = EMA_MAX_DECAY
+    ema_min_decay: float = 0.0
+    ema_inv_gamma: float = 1.0
+
+
+class ChunkPolicyConfigMixin(EMAConfigMixin):
     """Mixed into a ``PreTrainedConfig`` dataclass with ``n_obs_steps``, ``horizon`` and ``optimizer_*`` fields."""
 
     n_obs_steps: int

@@ -5,7 +5,9 @@ A run directory holds::
     config.json          the SpecialistConfig (loadable as a recipe)
     model.safetensors    actor + critics, with the observation/action sizes in the header metadata
     curve.json/.csv      steps -> training return, eval return, eval key P/R/F1
-    metrics.json         final metrics (written last: its presence means "done")
+    metrics.json         final metrics, written last, with ``status``: "finished" (all ``steps`` done) or
+                         "stopped" (``max_wall_time_s`` ran out; ``--resume`` continues it). Only a finished
+                         run counts as done (:func:`is_finished`) unless the caller accepts stopped ones.
     checkpoints/         step_<n>/{state.pt, replay.npz} + LATEST, written atomically at episode ends
 
 Exact resume: checkpoints are taken only at episode boundaries and every episode resets the env with a seed
@@ -44,6 +46,8 @@ RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
 EVAL_INTERVAL = 10_000  # [RP-paper Table 3: eval every 10k steps, 1 episode, mean action]
 EVAL_SEED_OFFSET = 1_000_003  # eval episodes use seeds disjoint from training episodes
 CHECKPOINT_DIR, LATEST = "checkpoints", "LATEST"
+METRICS_FILE = "metrics.json"
+FINISHED, STOPPED = "finished", "stopped"
 
 
 class ConfigError(ValueError):
@@ -289,6 +293,23 @@ class TrainResult:
     metrics: dict[str, Any]
 
 
+def run_status(out: str | Path) -> str | None:
+    """ "finished", "stopped" (by ``max_wall_time_s``) or None (no metrics.json: never ended, or still running).
+
+    A metrics.json written before the field existed says it through ``stop_reason``.
+    """
+    path = Path(out) / METRICS_FILE
+    if not path.is_file():
+        return None
+    m = json.loads(path.read_text())
+    return m.get("status") or (STOPPED if m.get("stop_reason") == "max_wall_time_s" else FINISHED)
+
+
+def is_finished(out: str | Path) -> bool:
+    """True only for a run that did all its steps (a wall-time-stopped run is not finished)."""
+    return run_status(out) == FINISHED
+
+
 def train(
     cfg: SpecialistConfig,
     out: str | Path,
@@ -421,6 +442,7 @@ def train(
         "wall_s": wall_before + time.monotonic() - t0,
         "steps_per_s": (step - start_step) / max(time.monotonic() - t0, 1e-9),
         "stop_reason": stop_reason,
+        "status": FINISHED if step >= cfg.steps else STOPPED,
         **last_eval,
     }
     if step >= cfg.steps or stop_reason == "max_wall_time_s":
@@ -584,11 +606,13 @@ def train_many(
     address: str | None = None,
     fn: Callable[[dict[str, Any]], Any] = train_song_task,
     progress: bool = True,
+    accept_stopped: bool = False,
 ) -> dict[str, Any]:
     """Train one specialist per song into ``out/<song_dirname>``, recording each outcome in ``manifest.json``.
 
-    Songs whose directory already has ``metrics.json`` (a finished run) are skipped; unfinished ones resume from
-    their checkpoint. A failing song is retried ``retries`` times, then marked ``failed`` with its error; the
+    Songs whose run is finished (:func:`is_finished`) are skipped; unfinished ones -- including runs stopped by
+    ``max_wall_time_s`` -- resume from their checkpoint, unless ``accept_stopped``: then a stopped run counts as
+    done too (status "stopped" in the manifest). A failing song is retried ``retries`` times, then marked ``failed`` with its error; the
     others go on. Returns the manifest.
     """
     from pianoverse.runners import run_tasks
@@ -600,13 +624,14 @@ def train_many(
     todo = []
     for song in dict.fromkeys(songs):  # de-duplicate, keep order
         d = out / song_dirname(song)
-        if (d / "metrics.json").is_file():
+        status = run_status(d)
+        if status == FINISHED or (status == STOPPED and accept_stopped):
             prev = entries.get(song, {})
             entries[song] = {
                 **prev,
                 "dir": d.name,
-                "status": "done",
-                "metrics": prev.get("metrics") or json.loads((d / "metrics.json").read_text()),
+                "status": "done" if status == FINISHED else STOPPED,
+                "metrics": json.loads((d / METRICS_FILE).read_text()),
             }
             continue
         song_cfg = dataclasses.replace(cfg, song=song)
@@ -632,7 +657,8 @@ def train_many(
             e = entries[res.item["song"]]
             e["attempts"] = e.get("attempts", 0) + 1
             if res.ok:
-                e.update(status="done", metrics=res.value)
+                finished = (res.value or {}).get("status", FINISHED) == FINISHED
+                e.update(status="done" if finished else STOPPED, metrics=res.value)
                 e.pop("error", None)
             else:
                 e.update(status="failed", error=res.error)

@@ -19,6 +19,7 @@ from pianoverse.policies.common import (
     obs_window,
     reduce_loss,
 )
+from pianoverse.policies.ema import WeightsEMA, uses_ema_weights
 from pianoverse.policies.fm_unet.configuration_fm_unet import FMUNetConfig, UNetPolicyConfigBase
 from pianoverse.policies.unet1d import ConditionalUnet1D
 
@@ -44,6 +45,7 @@ class UNetPolicyBase(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
             getattr(config, "time_scale", 1.0),  # 1000 for flow time in [0, 1]; 1 for integer DDIM steps
         )
         self.queues = ActionQueues(config.n_obs_steps, config.n_action_steps)
+        self.ema = WeightsEMA.for_policy(self, config)
 
     def global_cond(self, batch: dict[str, Tensor]) -> Tensor:
         state, env = obs_window(batch, self.config.n_obs_steps)
@@ -76,6 +78,7 @@ class UNetPolicyBase(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         }
 
     @torch.no_grad()
+    @uses_ema_weights
     def predict_action_chunk(
         self, batch: dict[str, Tensor], noise: Tensor | None = None, num_inference_steps: int | None = None
     ) -> Tensor:

@@ -28,6 +28,7 @@ from pianoverse.policies.common import (
     obs_window,
     reduce_loss,
 )
+from pianoverse.policies.ema import WeightsEMA, uses_ema_weights
 from pianoverse.policies.fmt.configuration_fmt import FMTConfig
 
 
@@ -131,6 +132,7 @@ class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         self.config = config
         self.model = FMTModel(config)
         self.queues = ActionQueues(config.n_obs_steps, config.n_action_steps)
+        self.ema = WeightsEMA.for_policy(self, config)
 
     def _autocast(self):
         dev = next(self.parameters()).device
@@ -161,6 +163,7 @@ class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         return loss, {"fm_loss": float(reduce_loss(per_sample.detach(), pad, "mean"))}
 
     @torch.no_grad()
+    @uses_ema_weights
     def predict_action_chunk(
         self, batch: dict[str, Tensor], noise: Tensor | None = None, num_inference_steps: int | None = None
     ) -> Tensor:
