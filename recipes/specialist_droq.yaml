@@ -35,12 +35,12 @@ droq:
   batch_size: 256
   replay_size: 1000000      # 1M x 1144 float32 = 4.6 GB (next_obs implicit, see rl/replay.py)
   warmup_steps: 5000
-  tau: 0.005
+  tau: 0.005                # RoboPianist Table 3 / robopianist-rl; RP1M Table 4 prints "EMA 0.05" (not adopted, unmeasured)
   init_temperature: 1.0
   target_entropy_scale: 0.5 # target entropy = -0.5 |A|
   backup_entropy: true
-  discount: 0.88
-  update_interval: 2        # one gradient update every 2 env steps (UTD 0.5)
+  discount: 0.88            # RP1M Table 4
+  update_interval: 2        # our reading of RP1M Table 4 "update interval 2": 1 update / 2 env steps (UTD 0.5)
   updates_per_interval: 1
   log_std_min: -20.0
   log_std_max: 2.0

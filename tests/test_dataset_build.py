@@ -116,6 +116,29 @@ def test_build_end_to_end(built: Path) -> None:
     assert done.sum() == info["total_episodes"]
     act = np.stack(table[F.ACTION].to_numpy(zero_copy_only=False))
     assert np.abs(act).max() <= 1.0
+    _check_actions(built, table)
+
+
+def _check_actions(built: Path, table) -> None:
+    """``action`` is the specialist's mean action at the stored state in every episode (expert and relabelled);
+    ``executed_action`` is what ran: noisy samples for expert rollouts, the student's actions for relabelled ones."""
+    from pianoverse.data.build import song_dirname
+    from pianoverse.rl.specialist import load_specialist
+
+    expert = load_specialist(built.parent / "out.work" / "specialists" / song_dirname(SONGS[0]))
+    cols = {k: np.stack(table[k].to_numpy(zero_copy_only=False)) for k in (F.STATE, F.ENV_STATE, F.ACTION,
+            F.EXECUTED_ACTION, "episode_index")}  # fmt: skip
+    mean = np.stack([expert.act({"agent_pos": s, "environment_state": e}, deterministic=True)
+                     for s, e in zip(cols[F.STATE], cols[F.ENV_STATE], strict=True)])  # fmt: skip
+    np.testing.assert_allclose(cols[F.ACTION], mean, atol=1e-5)  # the expert's mean on the visited states
+    sources = {
+        r["episode_index"]: r["label_source"] for r in pq.read_table(built / F.EPISODES_TABLE).to_pylist()
+    }
+    for ep in np.unique(cols["episode_index"]):
+        rows = cols["episode_index"] == ep
+        gap = np.abs(cols[F.EXECUTED_ACTION][rows] - cols[F.ACTION][rows]).mean()
+        # expert: sampled action + 0.05 noise vs its mean; relabel: an untrained/partly trained student vs expert
+        assert gap > 0.02, (ep, sources[int(ep)], gap)
 
 
 def test_lerobot_reads_the_build(built: Path) -> None:
@@ -180,6 +203,29 @@ def test_killed_build_resumes_to_identical_data(built: Path, tmp_path: Path, mon
     (skipped,) = rep["songs"]["skipped"]
     assert skipped["song"] == "robopianist/DMajorScaleOneHand" and "no specialist" in skipped["reason"]
     assert build_mod._new_shards == 4 - 3  # the rerun wrote only the missing episode
+
+
+def test_a_failed_song_is_retried_by_a_rerun(built: Path, tmp_path: Path) -> None:
+    """A song that fails (here: its specialist is missing) is published as failed, not final: a rerun of the
+    build retries it instead of answering "already built", and once it succeeds the dataset is rebuilt in place."""
+    from pianoverse.data.build import song_dirname
+
+    specialists = tmp_path / "specialists"
+    trained = built.parent / "out.work" / "specialists" / song_dirname(SONGS[0])
+    shutil.copytree(trained, specialists / song_dirname(SONGS[0]))
+    extra = "robopianist/CMajorScaleOneHand"
+    card = _card(tmp_path / "card", _spec({"dir": str(specialists)}, SONGS + [extra]))
+    out = tmp_path / "out"
+    first = build(card, out, progress=False)
+    (failed,) = first.report["songs"]["skipped"]
+    assert failed["song"] == extra and failed["failed"] and "no specialist" in failed["reason"]
+    again = build(card, out, progress=False)
+    assert not again.already_built and again.report["songs"]["n_built"] == 1  # retried (and failed again)
+    shutil.copytree(trained, specialists / song_dirname(extra))  # the missing specialist is supplied
+    fixed = build(card, out, progress=False)
+    assert fixed.report["songs"]["n_built"] == 2 and fixed.report["songs"]["skipped"] == []
+    assert verify(out) == [] and not list(tmp_path.glob(".out.old-*"))
+    assert build(card, out, progress=False).already_built  # nothing failed any more: a rerun is a no-op
 
 
 def test_specialists_from_the_hub(built: Path, tmp_path: Path) -> None:

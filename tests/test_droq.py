@@ -169,3 +169,22 @@ def test_replay_state_dict_round_trip_and_float16():
     assert a["obs"].dtype == torch.float32
     with pytest.raises(ValueError, match="capacity"):
         ReplayBuffer(capacity=40, obs_dim=3, act_dim=2).load_state_dict(buf.state_dict())
+
+
+def test_readme_names_the_source_of_each_droq_default() -> None:
+    """Item 14 of issue 12: every DroQ default the README's table lists is the code's, with its source named."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = readme.split("## DroQ specialists: where each default comes from", 1)[1].split("\n## ", 1)[0]
+    rows = {r.split("|")[1].strip(): r for r in table.splitlines() if r.startswith("| ") and "---" not in r}
+    c = DroQConfig()
+    assert f"| {c.tau} |" in rows["τ (target update)"] and "EMA 0.05" in rows["τ (target update)"]
+    assert c.update_interval == 2 and c.updates_per_interval == 1
+    assert "update interval 2" in rows["update-to-data ratio"] and "UTD 0.5" in rows["update-to-data ratio"]
+    assert f"| {c.discount} |" in rows["discount"] and "RP1M Table 4" in rows["discount"]
+    assert (c.batch_size, c.replay_size, c.warmup_steps) == (256, 1_000_000, 5_000)
+    assert c.hidden_dims == (256, 256, 256) and c.activation == "gelu" and c.critic_dropout == 0.01
+    for row in rows.values():
+        if row.split("|")[1].strip() != "setting":
+            assert any(src in row for src in ("RP1M", "RoboPianist", "robopianist-rl")), row

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("music21")
+# music21 is a hard dependency: a broken install must fail here, not skip (no importorskip)
+from music21 import converter, meter, stream, tempo
+from music21 import note as m21note
 
-from music21 import converter, meter, stream, tempo  # noqa: E402
-from music21 import note as m21note  # noqa: E402
-
-from pianoverse.music import SegmentConfig, cut_song  # noqa: E402
-from pianoverse.music import corpus as m21  # noqa: E402
-from pianoverse.music.catalog import build_music21  # noqa: E402
+from pianoverse.music import SegmentConfig, cut_song
+from pianoverse.music import corpus as m21
+from pianoverse.music.catalog import build_music21
 
 
 def parse(rel: str):
@@ -141,7 +140,8 @@ def test_full_default_catalogue():
     for s in segs:
         by_song.setdefault(s.song_id, set()).add(s.split)
         assert s.licence and s.split in ("in", "ood")
-        assert 0 < s.duration_s <= 27.5 + 1e-9 and s.n_notes >= 8
+        # every segment fits one env episode after the 1.25 stretch: the rollout scores all its notes
+        assert 0 < s.duration_s <= SegmentConfig().length_s + 1e-9 and s.n_steps <= 550 and s.n_notes >= 8
         assert not s.path.startswith("palestrina/")
         if s.source == "music21":
             assert s.licence.startswith(m21.MUSIC21_LICENCE) and s.duration_s >= 10.0
@@ -155,4 +155,4 @@ def test_full_default_catalogue():
     assert report["n_two_hand"] == sum(s.hands_used == 2 for s in segs if s.source == "music21")
     # Spot-check a music21 segment end to end.
     seg = next(s for s in segs if s.source == "music21")
-    assert seg.goal_roll().shape == (seg.n_steps, 89)
+    assert seg.goal_roll().shape == (int(seg.duration_s * 20 + 1), 89)  # the unstretched score

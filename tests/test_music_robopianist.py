@@ -11,14 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from note_seq import sequences_lib
+from robopianist.music import library, midi_file  # hard dependencies: a broken install fails, never skips
 
 from pianoverse.music import DEMO_PIECES, DEMO_SEGMENTS, SegmentConfig, load_midi, load_segment, segment_id
 from pianoverse.music.builtin import note_sequence_to_song
 from pianoverse.music.catalog import cache_path, load_source
-
-library = pytest.importorskip("robopianist.music.library")
-from note_seq import sequences_lib  # noqa: E402
-from robopianist.music import midi_file  # noqa: E402
 
 ROUSSEAU_DIR = Path(library.__file__).parent / "data" / "rousseau"
 

@@ -65,9 +65,11 @@ def build_cmd(
         typer.echo(f"{res.out} is already built from this spec; nothing to do")
         return
     e = rep["episodes"]
+    n_failed = sum(bool(s.get("failed")) for s in rep["songs"]["skipped"])
+    failed = f", {n_failed} failed: rerun this command to retry them" if n_failed else ""
     typer.echo(
         f"built {rep['name']} {rep['version']} -> {res.out}: {rep['songs']['n_built']} songs "
-        f"({rep['songs']['n_skipped']} skipped), {e['total']} episodes ({e['relabel']} relabelled), "
+        f"({rep['songs']['n_skipped']} skipped{failed}), {e['total']} episodes ({e['relabel']} relabelled), "
         f"{rep['frames']} frames, {rep['bytes']['per_frame']:.0f} B/frame; report: {res.out / 'build_report.md'}"
     )
 

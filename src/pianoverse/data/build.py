@@ -124,7 +124,8 @@ def run_episode(
     """Roll out ``act`` from ``env.reset(seed)``; returns the frame arrays (features.py layout) and metrics.
 
     ``act(obs, rng)`` chooses the executed action; Gaussian ``action_noise`` is added to it (clipped to
-    [-1, 1]). The stored ``action`` is the executed one, or ``label(obs)`` when a labeller is given (DAgger).
+    [-1, 1]) and stored as ``executed_action``. The stored ``action`` is ``label(obs)`` (the expert's mean
+    action: the build passes it for expert rollouts and DAgger alike), or the executed one without a labeller.
     """
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
@@ -138,6 +139,7 @@ def run_episode(
         cols[F.STATE].append(np.asarray(obs["agent_pos"], np.float32))
         cols[F.ENV_STATE].append(np.asarray(obs["environment_state"], np.float32))
         cols[F.ACTION].append(stored)
+        cols[F.EXECUTED_ACTION].append(a)
         obs, r, term, trunc, info = env.step(a)
         done = bool(term or trunc)
         ret += float(r)
@@ -263,7 +265,7 @@ def build_song(task: dict[str, Any]) -> dict[str, Any]:
                 metrics.append(load_shard(path)[1]["metrics"])
                 continue
             seed = expert_seed(spec, song, k)
-            arrays, m = run_episode(env, expert.act, seed, spec.rollouts.action_noise)
+            arrays, m = run_episode(env, expert.act, seed, spec.rollouts.action_noise, label=expert.label)
             meta = {
                 "song_id": song,
                 "specialist_id": expert.specialist_id,
@@ -452,12 +454,17 @@ def build(
     card = load_card(card_dir)
     spec = card.spec
     out = Path(out).resolve()
+    replace_out = False  # a published build whose failed songs this run retries
     if (out / F.BUILD_FILE).is_file():
         built = json.loads((out / F.BUILD_FILE).read_text())
         if built.get("fingerprint") == spec.fingerprint():
-            rep = out / "build_report.json"
-            return BuildResult(out, json.loads(rep.read_text()) if rep.is_file() else {}, already_built=True)
-    if out.exists():
+            if not failed_songs(built):
+                rep = out / "build_report.json"
+                return BuildResult(
+                    out, json.loads(rep.read_text()) if rep.is_file() else {}, already_built=True
+                )
+            replace_out = True
+    if out.exists() and not replace_out:
         raise BuildError(
             f"{out} already exists and is not this spec's build; remove it or choose another --out"
         )
@@ -475,10 +482,10 @@ def build(
     built, skipped = [], []
     for song in songs:
         value, err = results.get(song, (None, "not run"))
-        if err is not None:
-            skipped.append({"song": song, "reason": err})
-        elif value and value.get("skipped"):
-            skipped.append({"song": song, "reason": value["skipped"]})
+        if err is not None:  # failed after its retries: no song.json, so a rerun of the build tries it again
+            skipped.append({"song": song, "reason": err, "failed": True})
+        elif value and value.get("skipped"):  # left out on purpose (specialists.min_f1): final
+            skipped.append({"song": song, "reason": value["skipped"], "failed": False})
         else:
             built.append(value)
     if not built:
@@ -494,13 +501,30 @@ def build(
             raise BuildError(f"the merged dataset failed verification: {problems}")
         rep = report_mod.build_report(card, tmp, work, built, skipped, wall_s=time.monotonic() - t0)
         report_mod.write_report(tmp, rep)
-        os.rename(tmp, out)
+        if replace_out:  # the old build stays in place until the new one is complete
+            old = out.parent / f".{out.name}.old-{os.getpid()}"
+            os.rename(out, old)
+            os.rename(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if clean_work:
         shutil.rmtree(work, ignore_errors=True)
     return BuildResult(out, rep)
+
+
+def failed_songs(build_info: dict[str, Any]) -> list[str]:
+    """Songs of a published build that failed (an error after the retries), as opposed to songs left out on
+    purpose; a rerun of the build retries them. Builds from before the ``failed`` flag: every skip whose
+    reason is not the min_f1 filter's was a failure."""
+    return [
+        s["song"]
+        for s in build_info.get("skipped") or []
+        if s.get("failed", not str(s.get("reason", "")).startswith("expert F1"))
+    ]
 
 
 @dataclass
@@ -601,6 +625,9 @@ def synthetic_work(
                 ep = synthetic_episode(rng, frames)
                 arrays = {
                     **ep,
+                    F.EXECUTED_ACTION: np.clip(
+                        ep[F.ACTION] + rng.normal(0, 0.05, ep[F.ACTION].shape), -1, 1
+                    ).astype(np.float32),
                     F.REWARD: rng.random((frames, 1), dtype=np.float32),
                     F.DONE: (np.arange(frames) == frames - 1)[:, None],
                     F.REWARD_TERMS_KEY: rng.random((frames, len(F.REWARD_TERMS)), dtype=np.float32),

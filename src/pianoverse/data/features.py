@@ -4,8 +4,12 @@ Frames (one row per control step ``t``, LeRobot ``features`` dict, see shared no
 
 * ``observation.state`` (76) and ``observation.environment_state`` (1068): the env's Dict observation at ``t``,
   named per dimension by :mod:`pianoverse.env.layout`.
-* ``action`` (39): the action in [-1, 1] -- for ``label_source == "relabel"`` episodes the *expert's label*
-  for the student-visited state, not the action the student executed (DAgger).
+* ``action`` (39): the action in [-1, 1] a policy is trained to output -- in *every* episode the specialist's
+  clean **mean action** at that state: for expert rollouts the mean of the action it sampled, for
+  ``label_source == "relabel"`` episodes its label of the student-visited state (DAgger).
+* ``executed_action`` (39): the action that was actually sent to the env at ``t`` (and so produced
+  ``next.reward`` and the next frame): for expert rollouts the specialist's sampled action plus the rollout's
+  Gaussian ``action_noise``, for relabelled episodes the student's action.
 * ``next.reward`` / ``next.done``: the reward after the executed action and the end-of-episode flag.
 * ``next.reward_terms`` (5): the unweighted RP1M reward terms of Eq. 3 (OT, press, sustain, collision, energy).
 * ``next.ot_assignment`` (10): the OT fingering after the step, key index per fingertip, -1 when free.
@@ -33,6 +37,9 @@ FREE_FINGER = -1
 STATE = layout.AGENT_POS.lerobot_key
 ENV_STATE = layout.ENVIRONMENT_STATE.lerobot_key
 ACTION = "action"
+EXECUTED_ACTION = (
+    "executed_action"  # not "action.*": LeRobot would take any key starting "action" as an output
+)
 REWARD = "next.reward"
 DONE = "next.done"
 REWARD_TERMS_KEY = "next.reward_terms"
@@ -60,6 +67,7 @@ def dataset_features() -> dict[str, dict[str, Any]]:
             "names": layout.ENVIRONMENT_STATE.names(),
         },
         ACTION: {"dtype": "float32", "shape": (layout.ACTION_DIM,), "names": action_names()},
+        EXECUTED_ACTION: {"dtype": "float32", "shape": (layout.ACTION_DIM,), "names": action_names()},
         REWARD: {"dtype": "float32", "shape": (1,), "names": None},
         DONE: {"dtype": "bool", "shape": (1,), "names": None},
         REWARD_TERMS_KEY: {"dtype": "float32", "shape": (len(REWARD_TERMS),), "names": list(REWARD_TERMS)},

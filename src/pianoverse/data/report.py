@@ -206,7 +206,11 @@ def render_report_md(rep: dict[str, Any]) -> str:
     if rep["songs"]["skipped"]:
         lines += (
             ["## Skipped songs", ""]
-            + [f"- `{s['song']}`: {s['reason']}" for s in rep["songs"]["skipped"]]
+            + [
+                f"- `{s['song']}`{' (failed; a rerun of the build retries it)' if s.get('failed') else ''}: "
+                f"{s['reason']}"
+                for s in rep["songs"]["skipped"]
+            ]  # fmt: skip
             + [""]
         )
     if rep["relabel"]:

@@ -10,8 +10,10 @@ It follows kevinzakka/robopianist-rl ``sac.py`` (the code RoboPianist and RP1M t
   target run with dropout on (DroQ's training mode); the actor maximises the *mean* over Qs;
 * temperature: learnable ``log alpha``, loss ``alpha * (entropy - target_entropy)``.
 
-Constants come from shared/notes/anchors.md §1.9 ([RP-paper App. D Table 3], [RL-code sac.py], [RP1M-paper
-Table 4]).
+Every default names its source below ([RP-paper App. D Table 3], [RL-code] = kevinzakka/robopianist-rl,
+[RP1M-paper App. B.2 Table 4]; docs/references.md). Two are *not* RP1M's table as printed: ``tau`` is
+RoboPianist's 0.005 where RP1M's table prints "EMA 0.05", and the 1-update-every-2-steps UTD is our reading of
+RP1M's "update interval 2"; both are kept until a measurement says otherwise.
 """
 
 from __future__ import annotations
@@ -28,18 +30,24 @@ from torch.distributions.transforms import TanhTransform
 
 # --- hyper-parameters ---------------------------------------------------------------------------------------
 
-HIDDEN_DIMS = (256, 256, 256)  # [RL-code sac.py hidden_dims]
-LEARNING_RATE = 3e-4  # actor = critic = temperature [RP-paper Table 3; RL-code]
-BATCH_SIZE = 256  # [RP-paper Table 3]
-REPLAY_SIZE = 1_000_000  # [RP-paper Table 3]
+HIDDEN_DIMS = (256, 256, 256)  # [RP1M-paper Table 4 MLP [256,256,256]; RL-code sac.py hidden_dims]
+LEARNING_RATE = 3e-4  # actor = critic = temperature [RP1M-paper Table 4 Adam 3e-4; RP-paper Table 3; RL-code]
+BATCH_SIZE = 256  # [RP1M-paper Table 4; RP-paper Table 3]
+REPLAY_SIZE = 1_000_000  # [RP1M-paper Table 4; RP-paper Table 3]
 WARMUP_STEPS = 5_000  # random-action seed steps [RP-paper Table 3; RP1M Table 4]
-TAU = 0.005  # target polyak rate [RP-paper Table 3; RL-code]. RP1M Table 4 prints "EMA 0.05" (unverified)
-CRITIC_DROPOUT = 0.01  # DroQ [RP-paper Table 3; RL-code run.sh --critic-dropout-rate 0.01]
-INIT_TEMPERATURE = 1.0  # [RL-code sac.py init_temperature]
+# Target polyak rate: RoboPianist's [RP-paper Table 3; RL-code sac.py tau]. NOT RP1M's table, which prints
+# "EMA 0.05" [RP1M-paper Table 4]; no run here measured 0.05, so the code default stays RoboPianist's.
+TAU = 0.005
+CRITIC_DROPOUT = (
+    0.01  # DroQ [RP1M-paper Table 4; RP-paper Table 3; RL-code run.sh --critic-dropout-rate 0.01]
+)
+INIT_TEMPERATURE = 1.0  # [RL-code sac.py init_temperature]; learnable [RP1M-paper Table 4]
 TARGET_ENTROPY_SCALE = 0.5  # target entropy = -0.5 * |A| [RL-code sac.py]
 DISCOUNT_RP1M = 0.88  # [RP1M-paper Table 4]; RoboPianist's run.sh uses 0.8, its Table 3 says 0.99
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # [RP-paper Table 3; RL-code]
-UPDATE_INTERVAL_RP1M = 2  # env steps between update rounds [RP1M-paper Table 4]
+# Env steps between update rounds: our reading of RP1M's "update interval 2" [RP1M-paper Table 4] as one
+# gradient update every 2 env steps (UTD 0.5); RoboPianist and robopianist-rl update every step (UTD 1).
+UPDATE_INTERVAL_RP1M = 2
 
 
 @dataclass
@@ -47,8 +55,8 @@ class DroQConfig:
     """Every DroQ hyper-parameter. Defaults = RP1M's specialist (anchors.md §1.9)."""
 
     hidden_dims: tuple[int, ...] = HIDDEN_DIMS
-    activation: str = "gelu"  # robopianist-rl's code default (the RoboPianist paper says ReLU)
-    num_qs: int = 2
+    activation: str = "gelu"  # [RP1M-paper Table 4 GeLU; RL-code default] (the RoboPianist paper says ReLU)
+    num_qs: int = 2  # [RP1M-paper Table 4 "2 Qs"; RL-code num_qs]
     critic_dropout: float = CRITIC_DROPOUT
     critic_layer_norm: bool = True
     actor_lr: float = LEARNING_RATE
@@ -57,11 +65,11 @@ class DroQConfig:
     batch_size: int = BATCH_SIZE
     replay_size: int = REPLAY_SIZE
     warmup_steps: int = WARMUP_STEPS
-    tau: float = TAU
+    tau: float = TAU  # RoboPianist's 0.005, not RP1M's printed 0.05 (see TAU)
     init_temperature: float = INIT_TEMPERATURE
     target_entropy_scale: float = TARGET_ENTROPY_SCALE
     backup_entropy: bool = True
-    discount: float = DISCOUNT_RP1M
+    discount: float = DISCOUNT_RP1M  # [RP1M-paper Table 4]
     # One "update round" every `update_interval` env steps, each doing `updates_per_interval` gradient steps,
     # so the update-to-data ratio is updates_per_interval / update_interval. RP1M: 1 / 2; RoboPianist: 1 / 1.
     update_interval: int = UPDATE_INTERVAL_RP1M
