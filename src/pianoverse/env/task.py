@@ -152,9 +152,12 @@ class PianoverseTask(PianoWithShadowHands):
 
     def _key_downs_reset(self, physics: mjcf.Physics) -> None:
         joints = physics.bind(self.piano.joints)
-        self._key_qpos_adr = np.asarray(joints.qposadr, dtype=np.int64)
+        adr = np.asarray(joints.qposadr, dtype=np.int64)
+        contiguous = bool(np.all(np.diff(adr) == 1))
+        self._key_qpos_adr = slice(int(adr[0]), int(adr[-1]) + 1) if contiguous else adr  # a view when it can
+        self._qpos = physics.data.qpos  # MjData's own buffer (the physics is not recompiled between episodes)
         self._key_down_level = np.asarray(joints.range)[:, 1] - KEY_DOWN_MARGIN
-        self._key_q = np.array(physics.data.qpos[self._key_qpos_adr])
+        self._key_q = np.array(self._qpos[self._key_qpos_adr])
         self._key_down = self._key_q >= self._key_down_level
         self._n_substeps = 0
         self._step_downs: list[np.ndarray] = []
@@ -165,16 +168,17 @@ class PianoverseTask(PianoWithShadowHands):
 
     def after_substep(self, physics: mjcf.Physics, random_state) -> None:
         super().after_substep(physics, random_state)
-        q = physics.data.qpos[self._key_qpos_adr]
+        q = self._qpos[self._key_qpos_adr]
         down = q >= self._key_down_level
-        if (down & ~self._key_down).any():
+        if (down > self._key_down).any():  # a key went down during this substep
             dt = self._options.physics_timestep
             rows = np.stack([self._key_q, q])
             ev = metrics.key_down_events(
                 rows, self._key_down_level, dt, self._n_substeps * dt, self._key_down
             )
             self._step_downs.append(ev)
-        self._key_q, self._key_down = np.array(q), down
+        self._key_q[:] = q
+        self._key_down = down
         self._n_substeps += 1
 
     @property
