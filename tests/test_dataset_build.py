@@ -18,7 +18,7 @@ import typer
 import yaml
 from typer.testing import CliRunner
 
-from pianoverse.data import build as build_mod
+from pianoverse.data import episodes
 from pianoverse.data import features as F
 from pianoverse.data.build import FAIL_AFTER_ENV, BuildError, InjectedFailure, build
 from pianoverse.data.verify import verify
@@ -122,7 +122,7 @@ def test_build_end_to_end(built: Path) -> None:
 def _check_actions(built: Path, table) -> None:
     """``action`` is the specialist's mean action at the stored state in every episode (expert and relabelled);
     ``executed_action`` is what ran: noisy samples for expert rollouts, the student's actions for relabelled ones."""
-    from pianoverse.data.build import song_dirname
+    from pianoverse.data.episodes import song_dirname
     from pianoverse.rl.specialist import load_specialist
 
     expert = load_specialist(built.parent / "out.work" / "specialists" / song_dirname(SONGS[0]))
@@ -201,14 +201,14 @@ def test_killed_build_resumes_to_identical_data(built: Path, tmp_path: Path, mon
     assert a == b
     rep = json.loads((out / "build_report.json").read_text())
     (skipped,) = rep["songs"]["skipped"]
-    assert skipped["song"] == "robopianist/DMajorScaleOneHand" and "no specialist" in skipped["reason"]
-    assert build_mod._new_shards == 4 - 3  # the rerun wrote only the missing episode
+    assert skipped["song_id"] == "robopianist/DMajorScaleOneHand" and "no specialist" in skipped["reason"]
+    assert episodes.new_shard_count() == 4 - 3  # the rerun wrote only the missing episode
 
 
 def test_a_failed_song_is_retried_by_a_rerun(built: Path, tmp_path: Path) -> None:
     """A song that fails (here: its specialist is missing) is published as failed, not final: a rerun of the
     build retries it instead of answering "already built", and once it succeeds the dataset is rebuilt in place."""
-    from pianoverse.data.build import song_dirname
+    from pianoverse.data.episodes import song_dirname
 
     specialists = tmp_path / "specialists"
     trained = built.parent / "out.work" / "specialists" / song_dirname(SONGS[0])
@@ -218,7 +218,7 @@ def test_a_failed_song_is_retried_by_a_rerun(built: Path, tmp_path: Path) -> Non
     out = tmp_path / "out"
     first = build(card, out, progress=False)
     (failed,) = first.report["songs"]["skipped"]
-    assert failed["song"] == extra and failed["failed"] and "no specialist" in failed["reason"]
+    assert failed["song_id"] == extra and failed["failed"] and "no specialist" in failed["reason"]
     again = build(card, out, progress=False)
     assert not again.already_built and again.report["songs"]["n_built"] == 1  # retried (and failed again)
     shutil.copytree(trained, specialists / song_dirname(extra))  # the missing specialist is supplied
@@ -230,11 +230,12 @@ def test_a_failed_song_is_retried_by_a_rerun(built: Path, tmp_path: Path) -> Non
 
 def test_specialists_from_the_hub(built: Path, tmp_path: Path) -> None:
     """specialists.hub: one folder per song in a model repo, fetched into the work dir and loaded."""
+    from fixtures.hub import local_hub, use_endpoint
     from huggingface_hub import HfApi
 
-    from pianoverse.data.build import get_expert, song_dirname
+    from pianoverse.data.episodes import song_dirname
+    from pianoverse.data.experts import get_expert
     from pianoverse.data.spec import load_card
-    from pianoverse.hub import local_hub, use_endpoint
 
     trained = built.parent / "out.work" / "specialists"
     card = _card(tmp_path / "card", _spec({"hub": "org/specialists", "revision": "v1"}))

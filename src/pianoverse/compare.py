@@ -3,7 +3,7 @@
 For every model (a training recipe: DDIM U-Net, FM U-Net, FMT) and every training-set size (a set of songs),
 train on the episodes of those songs in the RP1M++ dataset, then evaluate in-distribution and out-of-
 distribution. The result is one table (markdown + CSV + JSON) and a plot of F1 against the number of training
-songs, the shape of OmniPianist Fig. 8/9 (anchors.md §3: sizes 12..900, in = ETUDE-12, OOD = 100 new songs).
+songs, the shape of OmniPianist Fig. 8/9 (docs/references.md §3: sizes 12..900, in = ETUDE-12, OOD = 100 new songs).
 
 Layout under ``out``::
 
@@ -38,8 +38,8 @@ from typing import Any
 
 import yaml
 
+from pianoverse.config import from_dict, read_mapping
 from pianoverse.eval.aggregate import load_eval_info, write_json_atomic
-from pianoverse.yamlfile import read_mapping
 
 RECIPE_KEYS = {
     "description",
@@ -53,7 +53,6 @@ RECIPE_KEYS = {
     "baselines",
     "budget",
 }
-EVAL_KEYS = {"splits", "episodes", "max_steps", "workers", "seed", "env", "backend"}
 CELL_FILE = "cell.json"
 CHECKPOINT = Path("checkpoints") / "last" / "pretrained_model"  # lerobot-train's layout
 
@@ -207,11 +206,7 @@ def load_compare_recipe(path: str | Path) -> CompareConfig:
         if not p.is_file():
             raise CompareError(f"{path}: models.{name}: training recipe {recipe!r} not found (looked at {p})")
         models[str(name)] = p
-    ev = raw.get("eval") or {}
-    unknown = set(ev) - EVAL_KEYS
-    if unknown:
-        raise CompareError(f"{path}: eval has unknown keys {sorted(unknown)}; allowed: {sorted(EVAL_KEYS)}")
-    settings = EvalSettings(**ev)
+    settings = from_dict(EvalSettings, raw.get("eval"), str(path), error=CompareError, prefix="eval.")
     if not settings.splits:
         raise CompareError(f"{path}: eval.splits must name at least one split (e.g. in: in, ood: ood-100)")
     sizes = [_size(e, str(path)) for e in raw["train_sizes"]]
@@ -275,6 +270,8 @@ def dataset_index(dataset: dict[str, Any]) -> tuple[dict[str, list[int]], dict[i
     """(song id -> episode indices, episode index -> frames) from the dataset's LeRobot metadata."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
+    from pianoverse.music.selector import song_id_of_task
+
     try:
         meta = LeRobotDatasetMetadata(dataset["repo_id"], root=dataset.get("root"))
     except Exception as e:  # missing local dataset, offline Hub miss
@@ -286,7 +283,7 @@ def dataset_index(dataset: dict[str, Any]) -> tuple[dict[str, list[int]], dict[i
     for ep in meta.episodes:
         frames[int(ep["episode_index"])] = int(ep["length"])
         for task in ep["tasks"]:
-            out.setdefault(str(task), []).append(int(ep["episode_index"]))
+            out.setdefault(song_id_of_task(str(task)), []).append(int(ep["episode_index"]))
     return out, frames
 
 
@@ -328,7 +325,7 @@ def cell_batch_size(cfg: CompareConfig, model: str) -> int:
     """The batch size a cell of ``model`` trains with: train_overrides, else its recipe, else lerobot-train's."""
     if "batch_size" in cfg.train_overrides:
         return int(cfg.train_overrides["batch_size"])
-    train = (yaml.safe_load(cfg.models[model].read_text()) or {}).get("train") or {}
+    train = read_mapping(cfg.models[model], "training recipe", CompareError).get("train") or {}
     if "batch_size" in train:
         return int(train["batch_size"])
     from lerobot.configs.train import TrainPipelineConfig
@@ -341,7 +338,7 @@ def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Pa
     if cell.budget is None:
         raise CompareError(f"cell {cell.key}: no resolved budget (run_compare sets it)")
     src = cfg.models[cell.model]
-    recipe = yaml.safe_load(src.read_text())
+    recipe = read_mapping(src, "training recipe", CompareError)
     recipe.pop("epochs", None)  # epochs of the whole dataset: replaced by the cell's explicit steps
     if recipe.get("preset"):
         recipe["preset"] = str((src.parent / recipe["preset"]).resolve())

@@ -6,12 +6,14 @@ from pathlib import Path
 
 import typer
 
+from pianoverse.cli.common import fail
+
 
 def register(app: typer.Typer) -> None:
     @app.command("demo")
     def demo(
-        recipe: Path = typer.Option(
-            Path("recipes/demo.yaml"), "--recipe", help="Demo recipe (stages and sizes)."
+        recipe: Path | None = typer.Option(
+            None, "--recipe", help="Demo recipe (stages and sizes; default: the packaged recipes/demo.yaml)."
         ),
         out: Path | None = typer.Option(None, "--out", help="Output folder (default: the recipe's `out`)."),
     ) -> None:
@@ -21,5 +23,4 @@ def register(app: typer.Typer) -> None:
         try:
             run_demo(recipe, out)
         except DemoError as e:
-            typer.secho(f"error: {e}", fg=typer.colors.RED, err=True)
-            raise typer.Exit(1) from None
+            fail(str(e))

@@ -11,9 +11,9 @@ It follows kevinzakka/robopianist-rl ``sac.py`` (the code RoboPianist and RP1M t
 * temperature: learnable ``log alpha``, loss ``alpha * (entropy - target_entropy)``.
 
 Every default names its source below ([RP-paper App. D Table 3], [RL-code] = kevinzakka/robopianist-rl,
-[RP1M-paper App. B.2 Table 4]; docs/references.md). Two are *not* RP1M's table as printed: ``tau`` is
-RoboPianist's 0.005 where RP1M's table prints "EMA 0.05", and the 1-update-every-2-steps UTD is our reading of
-RP1M's "update interval 2"; both are kept until a measurement says otherwise.
+[RP1M-paper App. B.2 Table 4]; docs/references.md §1.9 and §7). Two are *not* RP1M's table as printed:
+``tau`` is RoboPianist's 0.005 where RP1M's table prints "EMA 0.05", and the 1-update-every-2-steps UTD is our
+reading of RP1M's "update interval 2"; both are kept until a measurement says otherwise.
 """
 
 from __future__ import annotations
@@ -52,7 +52,8 @@ UPDATE_INTERVAL_RP1M = 2
 
 @dataclass
 class DroQConfig:
-    """Every DroQ hyper-parameter. Defaults = RP1M's specialist (anchors.md §1.9)."""
+    """Every DroQ hyper-parameter. Defaults: RP1M's specialist where its Table 4 is unambiguous, each field's
+    source named (docs/references.md §1.9, §7; README "DroQ specialists")."""
 
     hidden_dims: tuple[int, ...] = HIDDEN_DIMS
     activation: str = "gelu"  # [RP1M-paper Table 4 GeLU; RL-code default] (the RoboPianist paper says ReLU)
