@@ -150,7 +150,9 @@ def test_full_default_catalogue():
     assert sizes["train-900"] == 900 and sizes["ood-100"] == 100 and sizes["train-12"] == 12
     assert [s.source for s in cat.select("train-12")[:8]] == ["robopianist"] * 8
     counts = cat.counts()
-    assert counts["split"]["ood"] >= 100 and counts["source"]["robopianist"] == 8
+    assert (
+        counts["split"]["ood"] >= 100 and counts["source"]["robopianist"] == 9
+    )  # 8 pieces; NocturneRousseau (26 s) is two
     report = cat.reports["music21"]
     assert report["n_two_hand"] == sum(s.hands_used == 2 for s in segs if s.source == "music21")
     # Spot-check a music21 segment end to end.
