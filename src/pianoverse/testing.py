@@ -77,6 +77,9 @@ def synthetic_work(
                 ep = synthetic_episode(rng, frames)
                 arrays = {
                     **ep,
+                    F.EXECUTED_ACTION: np.clip(
+                        ep[F.ACTION] + rng.normal(0, 0.05, ep[F.ACTION].shape), -1, 1
+                    ).astype(np.float32),
                     F.REWARD: rng.random((frames, 1), dtype=np.float32),
                     F.DONE: (np.arange(frames) == frames - 1)[:, None],
                     F.REWARD_TERMS_KEY: rng.random((frames, len(F.REWARD_TERMS)), dtype=np.float32),

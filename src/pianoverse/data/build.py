@@ -98,7 +98,7 @@ def build_song(task: dict[str, Any]) -> dict[str, Any]:
                 metrics.append(load_shard(path)[1].metrics)
                 continue
             seed = expert_seed(spec, song, k)
-            arrays, m = run_episode(env, expert.act, seed, spec.rollouts.action_noise)
+            arrays, m = run_episode(env, expert.act, seed, spec.rollouts.action_noise, label=expert.label)
             meta = ShardMeta(
                 song_id=song,
                 specialist_id=expert.specialist_id,
@@ -276,12 +276,17 @@ def build(
     card = load_card(card_dir)
     spec = card.spec
     out = Path(out).resolve()
+    replace_out = False  # a published build whose failed songs this run retries
     if (out / F.BUILD_FILE).is_file():
         built = json.loads((out / F.BUILD_FILE).read_text())
         if built.get("fingerprint") == spec.fingerprint():
-            rep = out / "build_report.json"
-            return BuildResult(out, json.loads(rep.read_text()) if rep.is_file() else {}, already_built=True)
-    if out.exists():
+            if not failed_songs(built):
+                rep = out / "build_report.json"
+                return BuildResult(
+                    out, json.loads(rep.read_text()) if rep.is_file() else {}, already_built=True
+                )
+            replace_out = True
+    if out.exists() and not replace_out:
         raise BuildError(
             f"{out} already exists and is not this spec's build; remove it or choose another --out"
         )
@@ -299,10 +304,10 @@ def build(
     built, skipped = [], []
     for song in songs:
         value, err = results.get(song, (None, "not run"))
-        if err is not None:
-            skipped.append({"song_id": song, "reason": err})
-        elif value and value.get("skipped"):
-            skipped.append({"song_id": song, "reason": value["skipped"]})
+        if err is not None:  # failed after its retries: no song.json, so a rerun of the build tries it again
+            skipped.append({"song_id": song, "reason": err, "failed": True})
+        elif value and value.get("skipped"):  # left out on purpose (specialists.min_f1): final
+            skipped.append({"song_id": song, "reason": value["skipped"], "failed": False})
         else:
             built.append(value)
     if not built:
@@ -318,13 +323,30 @@ def build(
             raise BuildError(f"the merged dataset failed verification: {problems}")
         rep = build_report(card, tmp, work, built, skipped, wall_s=time.monotonic() - t0)
         write_report(tmp, rep)
-        os.rename(tmp, out)
+        if replace_out:  # the old build stays in place until the new one is complete
+            old = out.parent / f".{out.name}.old-{os.getpid()}"
+            os.rename(out, old)
+            os.rename(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if clean_work:
         shutil.rmtree(work, ignore_errors=True)
     return BuildResult(out, rep)
+
+
+def failed_songs(build_info: dict[str, Any]) -> list[str]:
+    """Songs of a published build that failed (an error after the retries), as opposed to songs left out on
+    purpose; a rerun of the build retries them. Builds from before the ``failed`` flag: every skip whose
+    reason is not the min_f1 filter's was a failure."""
+    return [
+        s.get("song_id", s.get("song"))
+        for s in build_info.get("skipped") or []
+        if s.get("failed", not str(s.get("reason", "")).startswith("expert F1"))
+    ]
 
 
 @dataclass

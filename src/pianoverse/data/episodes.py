@@ -164,7 +164,8 @@ def run_episode(
     """Roll out ``act`` from ``env.reset(seed)``; returns the frame arrays (features.py layout) and metrics.
 
     ``act(obs, rng)`` chooses the executed action; Gaussian ``action_noise`` is added to it (clipped to
-    [-1, 1]). The stored ``action`` is the executed one, or ``label(obs)`` when a labeller is given (DAgger).
+    [-1, 1]) and stored as ``executed_action``. The stored ``action`` is ``label(obs)`` (the expert's mean
+    action: the build passes it for expert rollouts and DAgger alike), or the executed one without a labeller.
     """
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
@@ -178,6 +179,7 @@ def run_episode(
         cols[F.STATE].append(np.asarray(obs["agent_pos"], np.float32))
         cols[F.ENV_STATE].append(np.asarray(obs["environment_state"], np.float32))
         cols[F.ACTION].append(stored)
+        cols[F.EXECUTED_ACTION].append(a)
         obs, r, term, trunc, info = env.step(a)
         done = bool(term or trunc)
         ret += float(r)

@@ -27,6 +27,7 @@ from pianoverse.policies.common import (
     obs_window,
     reduce_loss,
 )
+from pianoverse.policies.ema import WeightsEMA, uses_ema_weights
 from pianoverse.policies.flow_solvers import integrate, solver_times
 from pianoverse.policies.fmt.configuration_fmt import FMTConfig
 from pianoverse.policies.fmt.inference import CachedVelocity
@@ -138,6 +139,7 @@ class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         self.model = FMTModel(config)
         self.queues = ActionQueues(config.n_obs_steps, config.n_action_steps)
         self._inference: tuple[tuple, CachedVelocity] | None = None
+        self.ema = WeightsEMA.for_policy(self, config)
 
     def _autocast(self):
         dev = next(self.parameters()).device
@@ -185,6 +187,7 @@ class FMTPolicy(CheckedLoadingMixin, ChunkedPolicyMixin, PreTrainedPolicy):
         return self._inference[1]
 
     @torch.no_grad()
+    @uses_ema_weights
     def predict_action_chunk(
         self,
         batch: dict[str, Tensor],
