@@ -150,7 +150,7 @@ def test_low_precision_weights_stay_close(dtype, max_rel, byte_ratio):
 
 
 def test_cache_follows_weight_updates():
-    p, b = policy(dropout=0.0, clip_sample=False), batch()
+    p, b = policy(dropout=0.0, clip_sample=False, use_ema=False), batch()
     noise = torch.randn(B, H, A)
     before = p.predict_action_chunk(b, noise=noise)
     assert p.inference_net() is p.inference_net()  # kept while the weights are unchanged
@@ -170,6 +170,25 @@ def test_cache_follows_weight_updates():
     assert p.inference_net() is net
     p.ema.n_updates = 1
     assert p.inference_net() is not net
+
+
+def test_cache_follows_the_shared_ema_option():
+    """With EMA on (the default), eval predicts with the averaged weights, cached, and follows each update."""
+    p, b = policy(dropout=0.0, clip_sample=False), batch()
+    assert p.ema is not None
+    noise = torch.randn(B, H, A)
+    before = p.predict_action_chunk(b, noise=noise)
+    with torch.no_grad():
+        p.model.velocity.action_out.bias.add_(0.5)
+    torch.testing.assert_close(p.predict_action_chunk(b, noise=noise), before)  # the average has not moved
+    p.ema.update()
+    p.ema.update()
+    p.ema.update()  # the first updates copy the weights (decay 0), so the average now has the new bias
+    after = p.predict_action_chunk(b, noise=noise)
+    assert not torch.allclose(before, after)
+    with p.ema.swapped_in():
+        uncached = p.train().predict_action_chunk(b, noise=noise)
+    torch.testing.assert_close(after, uncached, rtol=1e-5, atol=1e-5)
 
 
 def test_config_rejects_unknown_dtype_and_solver():
