@@ -80,6 +80,7 @@ class IKConfig:
     # The forearm slides are overdamped servos (kp 300, damping 67.5: tau = 0.225 s, 20% of a step's gap per
     # 50 ms step); 1 / (1 - exp(-0.05 / 0.225)) = 5 would close the gap in one step.
     slide_gain: float = 4.0
+    thumb_black_cost: float = 0.05  # m-equivalent: a thumb reaches a black key's short top badly
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -229,7 +230,11 @@ class IKController:
         self._thumb_press, self._thumb_hover = self._key_points(self.config.thumb_ahead)
         self._set_ready_poses(task)
         self._rows = env_options.n_steps_lookahead + 1
-        self.schedule = Schedule(gap=self.config.min_lift_steps)
+        self.schedule = Schedule(
+            gap=self.config.min_lift_steps,
+            thumb_black_cost=self.config.thumb_black_cost,
+            black=self.keys.is_black,
+        )
         self._t = 0
         self._last_goal: np.ndarray | None = None
         self._pressing = [None] * layout.N_FINGERTIPS
@@ -336,7 +341,8 @@ class IKController:
             pressing = t >= press_from and (release_at is None or t < release_at)
             was_pressing = self._pressing[f] == note.ident
             tol = self.keys.half_size[note.key, 1] if was_pressing else tolerance[note.key]
-            pressing &= abs(tips[f, 1] - self._press_points[note.key, 1]) < tol
+            front = self.keys.centre[note.key, 0] + self.keys.half_size[note.key, 0]
+            pressing &= abs(tips[f, 1] - self._press_points[note.key, 1]) < tol and tips[f, 0] < front
             self._pressing[f] = note.ident if pressing else None
             thumb = f % FINGERS_PER_HAND == 0
             if thumb:

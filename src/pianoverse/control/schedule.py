@@ -69,6 +69,8 @@ class Schedule:
     gap: int = 1  # steps a finger is up between two of its notes
     crossing_cost: float = 0.5  # m-equivalent penalty for a finger crossing a sounding neighbour
     side_cost: float = 1.0  # m-equivalent penalty for a key beyond the other hand's nearest fingertip
+    thumb_black_cost: float = 0.0  # m-equivalent penalty for a thumb on a black key
+    black: np.ndarray = field(default_factory=lambda: np.zeros(88, dtype=bool))  # (88,) which keys are black
     plans: list[list[Note]] = field(default_factory=lambda: [[] for _ in range(N_FINGERS)])
     known: dict[tuple[int, int], Note] = field(default_factory=dict)
 
@@ -113,6 +115,7 @@ class Schedule:
             + self._crossing_penalty(group, start, key_points)
             + self._side_penalty(keys, tips, key_points)
         )
+        cost[[0, FINGERS_PER_HAND]] += self.thumb_black_cost * self.black[keys]
         cost[busy] = FAR
         result = ot.assign_cost(cost, np.arange(len(group)), dist)
         for f, i in zip(result.fingers, result.keys, strict=True):
