@@ -137,17 +137,18 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=None, help="cap each episode (default: the whole song)")
     ap.add_argument("--cost-steps", type=int, default=150, help="steps of the per-step cost measurement")
     ap.add_argument("--column", action="append", default=[], help="NAME=EVAL_DIR: a learned specialist")
-    ap.add_argument("--recipe", type=Path, default=None, help="recipes/specialists_ik.yaml: defaults for all")
+    ap.add_argument("--recipe", type=Path, default=None, help="recipes/specialists_ik.yaml: the defaults")
     args = ap.parse_args()
-    if args.recipe is not None:
+    if args.recipe is not None:  # the recipe sets the defaults; flags given on the command line still win
         from pianoverse.yamlfile import read_mapping
 
         recipe = read_mapping(args.recipe, "specialists recipe", ValueError)
         columns = recipe.pop("columns", None) or {}
-        for key, value in recipe.items():
-            if not hasattr(args, key):
-                raise SystemExit(f"{args.recipe}: unknown key {key!r}")
-            setattr(args, key, Path(value) if key == "out" else value)
+        unknown = sorted(k for k in recipe if not hasattr(args, k))
+        if unknown:
+            raise SystemExit(f"{args.recipe}: unknown key(s) {unknown}")
+        ap.set_defaults(**{k: Path(v) if k == "out" else v for k, v in recipe.items()})
+        args = ap.parse_args()
         args.column += [f"{k}={v}" for k, v in columns.items()]
 
     songs = song_list(args.ood)
