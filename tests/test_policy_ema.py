@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
+from fixtures.policies import FEATURES
 from safetensors import safe_open
 
 from pianoverse.env import layout
@@ -16,15 +16,6 @@ from pianoverse.policies.fm_unet import FMUNetConfig, FMUNetPolicy
 from pianoverse.policies.fmt import FMTConfig, FMTPolicy
 
 B, T, H, A = 2, 2, 4, layout.ACTION_DIM
-FEATURES = {
-    "input_features": {
-        layout.AGENT_POS.lerobot_key: PolicyFeature(FeatureType.STATE, (layout.AGENT_POS.size,)),
-        layout.ENVIRONMENT_STATE.lerobot_key: PolicyFeature(
-            FeatureType.ENV, (layout.ENVIRONMENT_STATE.size,)
-        ),
-    },
-    "output_features": {"action": PolicyFeature(FeatureType.ACTION, (A,))},
-}
 SMALL = {
     "fmt": (FMTConfig, FMTPolicy, {"dim": 32, "n_layers": 1, "n_heads": 4}),
     "fm_unet": (FMUNetConfig, FMUNetPolicy, {"down_dims": (16, 32), "time_embed_dim": 16}),
@@ -33,12 +24,7 @@ SMALL = {
 EMA_FIELDS = ("use_ema", "ema_power", "ema_max_decay", "ema_min_decay", "ema_inv_gamma")
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def make(kind: str, **kw):

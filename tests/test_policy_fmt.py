@@ -6,6 +6,7 @@ import json
 
 import pytest
 import torch
+from fixtures.policies import FEATURES
 from lerobot.configs.types import FeatureType, PolicyFeature
 from safetensors.torch import load_file, save_file
 
@@ -18,30 +19,12 @@ from pianoverse.policies.fmt.modeling_fmt import VelocityTransformer
 B, T, H, A = 3, 2, 4, layout.ACTION_DIM
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """One intra-op thread: on a shared 2-core machine more threads only thrash (restored afterwards)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-def features() -> dict:
-    return {
-        "input_features": {
-            layout.AGENT_POS.lerobot_key: PolicyFeature(FeatureType.STATE, (layout.AGENT_POS.size,)),
-            layout.ENVIRONMENT_STATE.lerobot_key: PolicyFeature(
-                FeatureType.ENV, (layout.ENVIRONMENT_STATE.size,)
-            ),
-        },
-        "output_features": {"action": PolicyFeature(FeatureType.ACTION, (A,))},
-    }
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def small_policy(**kw) -> FMTPolicy:
     torch.manual_seed(0)
-    cfg = FMTConfig(device="cpu", dim=32, n_layers=2, n_heads=4, **{**features(), **kw})
+    cfg = FMTConfig(device="cpu", dim=32, n_layers=2, n_heads=4, **{**FEATURES, **kw})
     return FMTPolicy(cfg).eval()
 
 
@@ -193,7 +176,7 @@ def test_config_checks():
         FMTConfig(
             device="cpu",
             input_features={"observation.state": PolicyFeature(FeatureType.STATE, (76,))},
-            output_features=features()["output_features"],
+            output_features=FEATURES["output_features"],
         ).validate_features()
     with pytest.raises(ValueError, match="divisible"):
         FMTConfig(device="cpu", dim=30, n_heads=4)

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import pytest
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
+from fixtures.policies import FEATURES
 
 from pianoverse.env import layout
 from pianoverse.policies.common import euler_integrate, flow_matching_pair, masked_mse, obs_window
@@ -17,25 +17,7 @@ from pianoverse.policies.fmt.inference import CachedVelocity
 B, T, H, A = 3, 2, 4, layout.ACTION_DIM
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """One intra-op thread: on a shared 2-core machine more threads only thrash (restored afterwards)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-def features() -> dict:
-    return {
-        "input_features": {
-            layout.AGENT_POS.lerobot_key: PolicyFeature(FeatureType.STATE, (layout.AGENT_POS.size,)),
-            layout.ENVIRONMENT_STATE.lerobot_key: PolicyFeature(
-                FeatureType.ENV, (layout.ENVIRONMENT_STATE.size,)
-            ),
-        },
-        "output_features": {"action": PolicyFeature(FeatureType.ACTION, (A,))},
-    }
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def batch(seed: int = 0) -> dict[str, torch.Tensor]:
@@ -57,7 +39,7 @@ def batch(seed: int = 0) -> dict[str, torch.Tensor]:
 
 def policy(**kw) -> FMTPolicy:
     torch.manual_seed(0)
-    cfg = FMTConfig(device="cpu", dim=32, n_layers=2, n_heads=4, **{**features(), **kw})
+    cfg = FMTConfig(device="cpu", dim=32, n_layers=2, n_heads=4, **{**FEATURES, **kw})
     return FMTPolicy(cfg).eval()
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
+from fixtures.policies import FEATURES
 
 from pianoverse.env import layout
 from pianoverse.policies.common import DDIMSchedule
@@ -13,23 +13,9 @@ from pianoverse.policies.fm_unet import FMUNetConfig, FMUNetPolicy
 from pianoverse.policies.unet1d import ConditionalUnet1D
 
 B, T, H, A = 2, 2, 4, layout.ACTION_DIM
-FEATURES = {
-    "input_features": {
-        layout.AGENT_POS.lerobot_key: PolicyFeature(FeatureType.STATE, (layout.AGENT_POS.size,)),
-        layout.ENVIRONMENT_STATE.lerobot_key: PolicyFeature(
-            FeatureType.ENV, (layout.ENVIRONMENT_STATE.size,)
-        ),
-    },
-    "output_features": {"action": PolicyFeature(FeatureType.ACTION, (A,))},
-}
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def batch() -> dict[str, torch.Tensor]:
