@@ -18,8 +18,10 @@ def test_segment_id_task_matches_the_segment_goal_roll() -> None:
     assert pv_music.load_segment(seg.id).id == seg.id
     env = PianoEnv(task=seg.id, render_mode=None, stretch=1.0, trim_silence=False)
     assert env.task == seg.id and seg.title in env.task_description
-    roll = seg.goal_roll(fps=20)  # (T, 89): 88 keys + sustain
-    assert env.max_episode_steps == seg.n_steps == len(roll)
+    roll = seg.goal_roll(fps=20)  # (T, 89): 88 keys + sustain, in the score's own (unstretched) time
+    # seg.n_steps counts the steps at the segment's stretch (1.25); this env plays it unstretched
+    assert env.max_episode_steps == int(seg.duration_s * 20 + 1) == len(roll)
+    assert seg.n_steps == int(seg.duration_s * seg.stretch * 20 + 1) and seg.stretch == 1.25
     env.reset(seed=0)
     for t in range(len(roll)):
         _, _, term, trunc, info = env.step(np.zeros(39, dtype=np.float32))

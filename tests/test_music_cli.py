@@ -40,7 +40,7 @@ def test_list_json_contract(runner):
     res = runner.invoke(app, ["songs", "list", "--source", "robopianist", "--json"])
     assert res.exit_code == 0, res.output
     rows = json.loads(res.stdout)
-    assert isinstance(rows, list) and len(rows) == 8
+    assert isinstance(rows, list) and len(rows) == 9  # 8 pieces; NocturneRousseau is two 550-step windows
     for r in rows:
         assert REQUIRED <= set(r)
         assert r["source"] == "robopianist" and r["split"] == "in" and r["licence"]
@@ -48,7 +48,7 @@ def test_list_json_contract(runner):
     res = runner.invoke(app, ["songs", "list", "--source", "robopianist", "--split", "ood", "--json"])
     assert res.exit_code == 0 and json.loads(res.stdout) == []
     res = runner.invoke(app, ["songs", "list", "--source", "robopianist"])  # the table form
-    assert res.exit_code == 0 and "8 segment(s)" in res.stdout
+    assert res.exit_code == 0 and "9 segment(s)" in res.stdout
     assert runner.invoke(app, ["songs", "list", "--split", "sideways"]).exit_code == 2
 
 

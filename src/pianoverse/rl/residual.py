@@ -28,6 +28,8 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from pianoverse.rl.observation import flatten_obs
+
 PRIOR_KEY = "prior_action"  # observation key of the prior's action (sorts after the piano env's two keys)
 BOX_KEY = "observation"  # key of a Box observation once the prior's action is added beside it
 DEFAULT_SCALE = 0.1  # residual bound in the env's normalised action units (see docs/references.md)
@@ -208,8 +210,6 @@ class ResidualSpecialist:
         self._cache = None
 
     def prior_action(self, obs: Any) -> np.ndarray:
-        from pianoverse.rl.specialist import flatten_obs
-
         key = flatten_obs(obs).tobytes()
         if self._cache is None or self._cache[0] != key:
             self._cache = (key, np.asarray(self.prior.act(obs), np.float32).reshape(self.action_dim))
@@ -217,8 +217,6 @@ class ResidualSpecialist:
 
     def act(self, obs: Any, deterministic: bool = True, rng: np.random.Generator | None = None) -> np.ndarray:
         """One observation -> one action (the prior has per-episode state, so batches are refused)."""
-        from pianoverse.rl.specialist import flatten_obs
-
         if flatten_obs(obs).ndim != 1:
             raise ValueError(
                 "a residual specialist acts on one observation at a time (its prior keeps state)"

@@ -40,6 +40,7 @@ from pianoverse.atomic import atomic_write_json, atomic_write_text
 from pianoverse.config import from_dict, read_mapping
 from pianoverse.env.factory import ENV_ID
 from pianoverse.rl.droq import DroQ, DroQConfig
+from pianoverse.rl.observation import OBS_KEYS, flatten_obs, obs_dim_of  # noqa: F401 (re-exported)
 from pianoverse.rl.replay import ReplayBuffer
 from pianoverse.rl.residual import (
     ResidualConfig,
@@ -49,7 +50,6 @@ from pianoverse.rl.residual import (
     zero_residual_start,
 )
 
-OBS_KEYS = ("agent_pos", "environment_state")  # flat obs = concat in this order (env/layout.py)
 RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
 EVAL_INTERVAL = 10_000  # [RP-paper Table 3: eval every 10k steps, 1 episode, mean action]
 EVAL_SEED_OFFSET = 1_000_003  # eval episodes use seeds disjoint from training episodes
@@ -144,22 +144,6 @@ def make_env(cfg: SpecialistConfig):
         prior = make_prior(cfg.residual, int(np.prod(env.action_space.shape)), env, cfg.env)
         env = ResidualEnv(env, prior, cfg.residual.scale)
     return env
-
-
-def flatten_obs(obs: Any) -> np.ndarray:
-    """The flat float32 observation: concat(agent_pos, environment_state) for the piano env's Dict obs."""
-    if isinstance(obs, dict):
-        keys = [k for k in OBS_KEYS if k in obs] + sorted(k for k in obs if k not in OBS_KEYS)
-        return np.concatenate([np.asarray(obs[k], dtype=np.float32) for k in keys], axis=-1)
-    return np.asarray(obs, dtype=np.float32)
-
-
-def obs_dim_of(space) -> int:
-    from gymnasium import spaces
-
-    if isinstance(space, spaces.Dict):
-        return sum(int(np.prod(s.shape)) for s in space.spaces.values())
-    return int(np.prod(space.shape))
 
 
 def episode_seed(seed: int, episode: int) -> int:
