@@ -83,7 +83,8 @@ def test_import_pianoverse_registers_the_env_without_heavy_imports() -> None:
         "print('ok')\n"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+    # pyfluidsynth may print where it found libfluidsynth on import: the script's own answer is the last line
+    assert res.returncode == 0 and res.stdout.strip().splitlines()[-1:] == ["ok"], res.stderr[-2000:]
 
 
 def test_policy_folders_import_only_shared_policy_code() -> None:

@@ -168,6 +168,8 @@ def plan(card_dir: str | Path, out: str | Path, work_dir: str | Path | None = No
         source = f"dir {card.resolve_path(sp.dir, 'specialists.dir')}"
     elif sp.hub is not None:
         source = f"hub {sp.hub}@{sp.revision or 'main'}"
+    elif sp.ik is not None:
+        source = f"ik (pianoverse.control, no training; overrides {sp.ik or 'none'})"
     else:
         assert sp.train is not None
         recipe = card.resolve_path(sp.train.recipe, "specialists.train.recipe")
