@@ -32,6 +32,19 @@ def _open_port(name: str):
         _fail(f"MIDI input port {name!r}: {err}; available: {names or 'none'}")
 
 
+def _check_common(method: str, tempo_model: str, performance: Path | None, live: str | None) -> None:
+    """The flags ``follow`` and ``accompany`` share: a known method and tempo model, one event source."""
+    from pianoverse.follow.followers import METHODS
+    from pianoverse.follow.tempo import TEMPO_MODELS
+
+    if method not in METHODS:
+        _fail(f"--method {method!r}: choose one of {', '.join(METHODS)}")
+    if tempo_model not in TEMPO_MODELS:
+        _fail(f"--tempo-model {tempo_model!r}: choose one of {', '.join(TEMPO_MODELS)}")
+    if (performance is None) == (live is None):
+        _fail("give exactly one of --performance PERF.mid and --live PORT")
+
+
 def follow_command(
     score: Annotated[str, Opt("--score", help=SCORE_HELP)],
     out: Annotated[Path, Opt("--out", help="Output dir: alignment.json.")],
@@ -46,16 +59,9 @@ def follow_command(
 ) -> None:
     """Follow a performance through a score: one causal estimate (score position, tempo) per performed note."""
     from pianoverse.accompany.run import run_follow
-    from pianoverse.follow.followers import METHODS
     from pianoverse.follow.io import FollowInputError, load_performance, load_score, port_events
-    from pianoverse.follow.tempo import TEMPO_MODELS
 
-    if method not in METHODS:
-        _fail(f"--method {method!r}: choose one of {', '.join(METHODS)}")
-    if tempo_model not in TEMPO_MODELS:
-        _fail(f"--tempo-model {tempo_model!r}: choose one of {', '.join(TEMPO_MODELS)}")
-    if (performance is None) == (live is None):
-        _fail("give exactly one of --performance PERF.mid and --live PORT")
+    _check_common(method, tempo_model, performance, live)
     try:
         sc = load_score(score)
         if part != "all":
@@ -106,18 +112,11 @@ def accompany_command(
     """The robot hands play the other part in the MuJoCo env, in time with a performance of the solo."""
     from pianoverse.accompany.run import run_accompany
     from pianoverse.accompany.session import DT, EventSource, PortSource
-    from pianoverse.follow.followers import METHODS
     from pianoverse.follow.io import FollowInputError, load_performance, load_score
-    from pianoverse.follow.tempo import TEMPO_MODELS
 
     if solo not in ("rh", "lh"):
         _fail(f"--solo {solo!r}: choose rh or lh")
-    if method not in METHODS:
-        _fail(f"--method {method!r}: choose one of {', '.join(METHODS)}")
-    if tempo_model not in TEMPO_MODELS:
-        _fail(f"--tempo-model {tempo_model!r}: choose one of {', '.join(TEMPO_MODELS)}")
-    if (performance is None) == (live is None):
-        _fail("give exactly one of --performance PERF.mid and --live PORT")
+    _check_common(method, tempo_model, performance, live)
     try:
         sc = load_score(score)
         kw = {"policy": policy, "method": method, "tempo_model": tempo_model, "lead_steps": lead_steps}
