@@ -42,6 +42,33 @@ def test_a_chord_wider_than_a_hand_is_split_at_its_widest_gap() -> None:
     assert owner[60] < 5 and owner[20] >= 5 and owner[24] >= 5
 
 
+def test_a_note_beyond_a_hands_reach_is_skipped_and_stays_skipped() -> None:
+    """Left hand holds key 20; a new group asks it for keys 22 (0.025 m away) and 40 (0.25 m away) while the right
+    hand is busy: with ``reach`` the far key is skipped (not planned, not retried next step), without it both
+    are planned."""
+    keys = np.zeros((ROWS, N_KEYS), dtype=bool)
+    keys[:, 20] = True
+    keys[3:, [22, 40]] = True
+    busy_right = [Note(k, 0, None) for k in (60, 62, 64, 65, 67)]
+
+    def plan(reach: float) -> Schedule:
+        sched = Schedule(reach=reach, side_cost=0.0)
+        for f, n in enumerate(busy_right):
+            sched.plans[f] = [n]
+        sched.plans[9] = [Note(20, 0, None)]
+        sched.known = {n.ident: n for f in range(10) for n in sched.plans[f]}
+        right_keys = np.zeros((ROWS, N_KEYS), dtype=bool)
+        right_keys[:, [n.key for n in busy_right]] = True
+        tips = _tips([60, 62, 64, 65, 67], [24, 23, 22, 21, 20])
+        sched.update(keys | right_keys, 0, tips, KEY_POINTS)
+        sched.update((keys | right_keys)[[*range(1, ROWS), ROWS - 1]], 1, tips, KEY_POINTS)
+        return sched
+
+    planned = {n.key for f in range(5, 10) for n in plan(0.14).plans[f]}
+    assert planned == {20, 22}
+    assert {n.key for f in range(5, 10) for n in plan(0.0).plans[f]} == {20, 22, 40}
+
+
 def _legato(t: int) -> np.ndarray:
     """Key 50 sounds until step 13, key 52 from step 12 (one step of overlap); keys 60..68 are held throughout."""
     keys = np.zeros((ROWS, N_KEYS), dtype=bool)

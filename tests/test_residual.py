@@ -170,6 +170,25 @@ def test_configs_and_recipes(tmp_path):
             load_recipe(bad)
 
 
+def test_a_pinned_prior_keeps_acting_as_its_version_across_new_ik_options() -> None:
+    """A residual pinned at IK version 2 lacks the options added later: they are filled with the values that
+    act as before (``reach`` = 0, no note skipped), and a resumed run keeps its saved block unless the recipe
+    asks for another option value."""
+    from pianoverse.control.ik import ADDED_OPTIONS, IK_VERSION, IKConfig, pinned_options
+
+    v2 = {k: v for k, v in IKConfig().to_dict().items() if k not in ADDED_OPTIONS}
+    saved = ResidualConfig(prior="ik", scale=0.1, prior_options=v2, prior_version="2")
+    pinned = residual.pin_prior(saved)
+    assert pinned.prior_version == "2" and pinned.prior_options["reach"] == 0.0
+    assert pinned_options(v2, IK_VERSION) == v2 and pinned_options({}, None) == {}
+    recipe = ResidualConfig(prior="ik", scale=0.1)
+    assert residual.resumed_prior(recipe, dataclasses.asdict(saved)) == saved
+    other = ResidualConfig(prior="ik", scale=0.1, prior_options={"reach": 0.2})
+    anew = residual.resumed_prior(other, dataclasses.asdict(saved))
+    assert anew.prior_version == IK_VERSION and anew.prior_options["reach"] == 0.2
+    assert residual.resumed_prior(recipe, None).prior_options == IKConfig().to_dict()
+
+
 def _piano_cfg(**kw) -> SpecialistConfig:
     droq = DroQConfig(hidden_dims=(16, 16), batch_size=8, warmup_steps=100, replay_size=200)
     base = dict(song=SONGS[0], steps=24, eval_interval=24, checkpoint_interval=24, droq=droq,

@@ -51,8 +51,21 @@ from pianoverse.env import layout
 IK_SOLVER = "daqp"  # what mink's dependency list brings (qpsolvers + daqp)
 # The controller's behaviour version: bump it whenever a change makes the same config act differently. A residual
 # specialist records it (pianoverse.rl.residual.pin_prior), and loading one trained on another version warns.
-# 1: the first controller; 2: hand span and low white-key hover (issue 11, stop 17).
-IK_VERSION = "2"
+# 1: the first controller; 2: hand span and low white-key hover (issue 11, stop 17); 3: notes beyond a hand's
+# reach are skipped, wider press tolerances (stop 18).
+IK_VERSION = "3"
+# Options added after version 1, each with (the version that added it, the value that acts as before it). A
+# config pinned by an older version lacks them; :func:`pinned_options` fills them so it still acts as it did.
+ADDED_OPTIONS: dict[str, tuple[str, Any]] = {"reach": ("3", 0.0)}
+
+
+def pinned_options(options: dict[str, Any], version: str | None) -> dict[str, Any]:
+    """``options`` of a config pinned at IK ``version`` (None: not pinned), with the options added later set to
+    the values that reproduce that version."""
+    if version is None or not str(version).isdigit():
+        return dict(options)
+    later = {k: old for k, (added, old) in ADDED_OPTIONS.items() if int(added) > int(version)}
+    return {**later, **options}
 
 
 @dataclass(frozen=True)
@@ -68,8 +81,8 @@ class IKConfig:
     # (a finger moving between white keys there clears no black key); None = ``hover_height`` over the black tops
     white_hover_height: float | None = 0.012
     idle_height: float = 0.02  # m above the black key tops, for fingers without a note
-    white_tolerance: float = 0.005  # m: press a white key only once the fingertip is this close across it
-    black_tolerance: float = 0.003  # m: the same for a black key (10 mm wide)
+    white_tolerance: float = 0.007  # m: press a white key only once the fingertip is this close across it
+    black_tolerance: float = 0.004  # m: the same for a black key (10 mm wide)
     # m from the white key's centre towards its front (+x): in front of the black keys (their fronts are 15 mm
     # ahead of the white keys' centres), where a finger moves between white keys without clearing black ones
     white_press_x: float = 0.035
@@ -96,6 +109,9 @@ class IKConfig:
     steal_cost: float = 0.02  # m-equivalent per step cut from that finger's note
     crossing_cost: float = 2.0  # m-equivalent: a finger crossing a sounding neighbour of its hand
     span: float = 0.18  # m: a hand's widest stretch across the keys (0 = unlimited): 7.7 white keys
+    # m: a hand skips a new note outside the window of this width that holds its sounding notes and most of its new
+    # ones (0 = try every note). Tuned on held-out segments: 0.14 m = 6 white keys, less than `span`.
+    reach: float = 0.14
     spacing_cost: float = 0.0  # per m of a stretch beyond the ready pose's finger spacing + slack (0 = off)
     spacing_slack: float = 0.02  # m
 
@@ -254,6 +270,7 @@ class IKController:
             steal_cost=self.config.steal_cost,
             crossing_cost=self.config.crossing_cost,
             span=self.config.span,
+            reach=self.config.reach,
             nominal_y=self._nominal_y,
             spacing_cost=self.config.spacing_cost,
             spacing_slack=self.config.spacing_slack,

@@ -76,6 +76,10 @@ class Schedule:
     steal_cost: float = 0.02  # m-equivalent penalty per step cut from the finger's previous note
     span: float = 0.0  # m: widest stretch of one hand across the keys (0 = no limit)
     span_cost: float = 1.0  # m-equivalent penalty for a key beyond ``span`` from a note the hand holds
+    # m: a hand never takes a new note outside the widest window of this width that holds its sounding notes and
+    # most of its new ones; such a note is skipped (0 = never skip). Reaching for it pulls every finger of the
+    # hand off its own key, so playing the reachable part of a too-wide chord scores more than trying all of it.
+    reach: float = 0.0
     # (10,) each fingertip's y in the ready pose: the spacing the fingers of a hand keep without stretching. A key
     # whose distance to a note another finger of the hand holds differs from that spacing by more than
     # ``spacing_slack`` costs ``spacing_cost`` per metre of the excess (None = no spacing term).
@@ -85,10 +89,12 @@ class Schedule:
     black: np.ndarray = field(default_factory=lambda: np.zeros(88, dtype=bool))  # (88,) which keys are black
     plans: list[list[Note]] = field(default_factory=lambda: [[] for _ in range(N_FINGERS)])
     known: dict[tuple[int, int], Note] = field(default_factory=dict)
+    skipped: set[tuple[int, int]] = field(default_factory=set)  # notes left unplayed (beyond ``reach``)
 
     def reset(self) -> None:
         self.plans = [[] for _ in range(N_FINGERS)]
         self.known = {}
+        self.skipped = set()
 
     def update(self, keys: np.ndarray, t: int, tips: np.ndarray, key_points: np.ndarray) -> None:
         """Re-plan at step ``t`` from the look-ahead ``keys`` (rows, 88), fingertips (10, 3), key points (88, 3)."""
@@ -100,7 +106,8 @@ class Schedule:
             kept = [by_id[n.ident] for n in self.plans[f] if n.ident in by_id]
             self.plans[f] = kept
             assigned.update(n.ident for n in kept)
-        pending = [n for n in notes if n.ident not in assigned]
+        self.skipped &= set(by_id)
+        pending = [n for n in notes if n.ident not in assigned and n.ident not in self.skipped]
         for start in sorted({n.start for n in pending}):
             group = [n for n in pending if n.start == start]
             self._assign_group(group, tips, key_points)
@@ -136,9 +143,58 @@ class Schedule:
         cost += self.steal_cost * cut[:, None]
         cost[busy] = FAR
         result = ot.assign_cost(cost, np.arange(len(group)), dist)
-        for f, i in zip(result.fingers, result.keys, strict=True):
-            if not busy[f]:
-                self.plans[f].append(group[int(i)])
+        chosen = [
+            (int(f), group[int(i)]) for f, i in zip(result.fingers, result.keys, strict=True) if not busy[f]
+        ]
+        if self.reach > 0:
+            chosen = self._within_reach(chosen, start, key_points)
+        for f, note in chosen:
+            self.plans[f].append(note)
+
+    def _sounding(self, hand: int, start: int) -> list[Note]:
+        """The notes the fingers of ``hand`` hold at step ``start`` (or let go of within ``gap`` steps)."""
+        return [
+            n
+            for g in range(hand * FINGERS_PER_HAND, (hand + 1) * FINGERS_PER_HAND)
+            for n in self.plans[g]
+            if n.start <= start + 1 and (n.end is None or n.end + self.gap > start)
+        ]
+
+    def _within_reach(
+        self, chosen: list[tuple[int, Note]], start: int, key_points: np.ndarray
+    ) -> list[tuple[int, Note]]:
+        """The assignments of ``chosen`` that fit each hand's reach; the others are skipped (see ``reach``).
+
+        Per hand, the window of width ``reach`` (starting at one of the keys) that holds all its sounding notes
+        and the most new ones wins; a hand whose sounding notes already span more than ``reach`` keeps them all
+        and only its new notes are fitted.
+        """
+        kept = []
+        for hand in range(2):
+            mine = [(f, n) for f, n in chosen if f // FINGERS_PER_HAND == hand]
+            if not mine:
+                continue
+            held = np.array([key_points[n.key, 1] for n in self._sounding(hand, start)])
+            new = np.array([key_points[n.key, 1] for _, n in mine])
+            if held.size and np.ptp(held) > self.reach:
+                held = held[:0]
+            lows = np.concatenate([held, new]) if held.size else new
+            best, best_count = None, -1
+            for low in np.sort(lows):
+                high = low + self.reach
+                if held.size and (held.min() < low - 1e-9 or held.max() > high + 1e-9):
+                    continue
+                inside = (new >= low - 1e-9) & (new <= high + 1e-9)
+                if inside.sum() > best_count:
+                    best, best_count = inside, int(inside.sum())
+            if best is None:  # no window holds the sounding notes and a new one: skip the new notes
+                best = np.zeros(len(mine), dtype=bool)
+            for (f, n), ok in zip(mine, best, strict=True):
+                if ok:
+                    kept.append((f, n))
+                else:
+                    self.skipped.add(n.ident)
+        return kept
 
     def _side_penalty(self, keys: np.ndarray, tips: np.ndarray, key_points: np.ndarray) -> np.ndarray:
         """(10, k) ``side_cost`` for a key beyond the other hand: the two hands must not cross over."""

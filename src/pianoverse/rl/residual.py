@@ -77,10 +77,23 @@ def pin_prior(cfg: ResidualConfig) -> ResidualConfig:
     """
     if cfg.prior != "ik":
         return cfg
-    from pianoverse.control.ik import IK_VERSION, IKConfig
+    from pianoverse.control.ik import IK_VERSION, IKConfig, pinned_options
 
-    options = IKConfig.from_dict(cfg.prior_options).to_dict()
-    return dataclasses.replace(cfg, prior_options=options, prior_version=IK_VERSION)
+    options = IKConfig.from_dict(pinned_options(cfg.prior_options, cfg.prior_version)).to_dict()
+    return dataclasses.replace(cfg, prior_options=options, prior_version=cfg.prior_version or IK_VERSION)
+
+
+def resumed_prior(cfg: ResidualConfig, saved: dict[str, Any] | None) -> ResidualConfig:
+    """The residual block a resumed run keeps: the ``saved`` (pinned) one of its config.json when the recipe asks
+    for nothing else (same prior and scale, every option the recipe sets has the saved value), so a run keeps
+    its prior across a change of the IK defaults; otherwise the recipe's block pinned anew (which resume then
+    refuses as a changed config)."""
+    if saved and saved.get("prior_version") is not None:
+        old = ResidualConfig(**saved)
+        same = old.prior == cfg.prior and old.scale == cfg.scale
+        if same and all(old.prior_options.get(k) == v for k, v in cfg.prior_options.items()):
+            return old
+    return pin_prior(cfg)
 
 
 def check_prior_version(cfg: ResidualConfig, source: str) -> None:
@@ -151,7 +164,12 @@ def make_prior(
         raise ValueError(
             f"residual.prior {cfg.prior!r}: unknown; use one of {sorted(PRIORS)} or 'module:factory'"
         )
-    return factory(action_dim, env, dict(env_options or {}), **cfg.prior_options)
+    options = cfg.prior_options
+    if cfg.prior == "ik":
+        from pianoverse.control.ik import pinned_options
+
+        options = pinned_options(options, cfg.prior_version)
+    return factory(action_dim, env, dict(env_options or {}), **options)
 
 
 # --- the env the residual learner sees ----------------------------------------------------------------------

@@ -48,7 +48,7 @@ from pianoverse.rl.residual import (
     ResidualSpecialist,
     check_prior_version,
     make_prior,
-    pin_prior,
+    resumed_prior,
     zero_residual_start,
 )
 
@@ -314,9 +314,10 @@ def train(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(max(cfg.torch_threads, 1))
-    if cfg.residual is not None:  # config.json names the exact prior (full options, behaviour version)
-        cfg = dataclasses.replace(cfg, residual=pin_prior(cfg.residual))
     ckpt = latest_checkpoint(out) if resume else None
+    if cfg.residual is not None:  # config.json names the exact prior (full options, behaviour version)
+        saved = _saved_residual(out) if ckpt is not None else None
+        cfg = dataclasses.replace(cfg, residual=resumed_prior(cfg.residual, saved))
     if resume and (out / "metrics.json").exists():
         # A finished run: resume means "make sure it is done", unless more steps were asked for.
         done = json.loads((out / "metrics.json").read_text())
@@ -558,6 +559,14 @@ def load_specialist(path: str | Path) -> Specialist | ResidualSpecialist:
             sp, make_prior(cfg.residual, sp.action_dim, env_options=cfg.env), cfg.residual.scale
         )
     return sp
+
+
+def _saved_residual(out: Path) -> dict[str, Any] | None:
+    """The residual block of the config.json a run in ``out`` wrote (None if there is none)."""
+    path = out / "config.json"
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text()).get("residual")
 
 
 def song_dirname(song: str) -> str:
