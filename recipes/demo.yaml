@@ -9,7 +9,8 @@ workers: 2
 dataset_card: dataset_cards/rp1m-plus-plus-tiny   # trains its short specialists, RP1M rollouts, DAgger relabelling
 train:
   recipe: recipes/train_fmt_cpu.yaml               # fmt-cpu-small
-  steps: 1500                                      # measured: 1500 steps ~5 min, FMT F1 0.057; 4000 steps ~13 min, 0.080
+  steps: 1500                                      # measured (lr 1e-4): 1500 steps ~5 min, FMT F1 0.057; 4000 ~13 min, 0.080;
+                                                   # lr 1e-3 (the recipe now): 1500 steps 0.117 / 0.090 (2 seeds), 3000 steps 0.074
   batch_size: 64
 eval:
   ood_split: ood                                   # held-out catalogue songs (never in any training subset)

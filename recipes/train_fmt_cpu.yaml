@@ -9,6 +9,11 @@ train:
   policy:
     device: cpu
     push_to_hub: false
+    # A CPU budget of ~1500 steps: lr 1e-3 and no dropout instead of the paper's 1e-4 / 0.1. Measured on the tiny
+    # card v1.2.0 (3 songs, 200 steps each, in-distribution F1 mean): lr 1e-4 + dropout 0.1 0.057 (1500 steps),
+    # 0.080 (4000); lr 1e-3 + no dropout 0.117 and 0.090 (1500 steps, two seeds), 0.074 (3000 steps).
+    optimizer_lr: 1.0e-3
+    dropout: 0.0
   batch_size: 64
   steps: 2000
   num_workers: 0                 # spawned workers re-import torch + lerobot: slower than in-process on 2 cores
