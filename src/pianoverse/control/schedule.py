@@ -151,13 +151,17 @@ class Schedule:
         for f, note in chosen:
             self.plans[f].append(note)
 
+    def _sounds_at(self, n: Note, start: int) -> bool:
+        """Whether a planned note is held at the onset ``start`` (or let go of within ``gap`` steps of it)."""
+        return n.start <= start + 1 and (n.end is None or n.end + self.gap > start)
+
     def _sounding(self, hand: int, start: int) -> list[Note]:
-        """The notes the fingers of ``hand`` hold at step ``start`` (or let go of within ``gap`` steps)."""
+        """The notes the fingers of ``hand`` hold at the onset ``start`` (see :meth:`_sounds_at`)."""
         return [
             n
             for g in range(hand * FINGERS_PER_HAND, (hand + 1) * FINGERS_PER_HAND)
             for n in self.plans[g]
-            if n.start <= start + 1 and (n.end is None or n.end + self.gap > start)
+            if self._sounds_at(n, start)
         ]
 
     def _within_reach(
@@ -178,17 +182,16 @@ class Schedule:
             new = np.array([key_points[n.key, 1] for _, n in mine])
             if held.size and np.ptp(held) > self.reach:
                 held = held[:0]
-            lows = np.concatenate([held, new]) if held.size else new
-            best, best_count = None, -1
-            for low in np.sort(lows):
+            # A window at the lowest sounding note always holds them all (their spread is within reach), and with
+            # none sounding any new note starts one: some window below is always valid.
+            best, best_count = np.zeros(len(mine), dtype=bool), -1
+            for low in np.sort(np.concatenate([held, new])):
                 high = low + self.reach
                 if held.size and (held.min() < low - 1e-9 or held.max() > high + 1e-9):
                     continue
                 inside = (new >= low - 1e-9) & (new <= high + 1e-9)
                 if inside.sum() > best_count:
                     best, best_count = inside, int(inside.sum())
-            if best is None:  # no window holds the sounding notes and a new one: skip the new notes
-                best = np.zeros(len(mine), dtype=bool)
             for (f, n), ok in zip(mine, best, strict=True):
                 if ok:
                     kept.append((f, n))
@@ -218,7 +221,7 @@ class Schedule:
                 if g == f:
                     continue
                 for n in self.plans[g]:
-                    if n.start <= start + 1 and (n.end is None or n.end + self.gap > start):
+                    if self._sounds_at(n, start):
                         wanted = self.nominal_y[f] - self.nominal_y[g]
                         excess = np.abs((ys - key_points[n.key, 1]) - wanted) - self.spacing_slack
                         penalty[f] += self.spacing_cost * np.maximum(excess, 0.0)
@@ -234,14 +237,8 @@ class Schedule:
         ys = np.array([key_points[n.key, 1] for n in group])
         for hand in range(2):
             fingers = slice(hand * FINGERS_PER_HAND, (hand + 1) * FINGERS_PER_HAND)
-            held = [
-                key_points[n.key, 1]
-                for g in range(hand * FINGERS_PER_HAND, (hand + 1) * FINGERS_PER_HAND)
-                for n in self.plans[g]
-                if n.start <= start + 1 and (n.end is None or n.end + self.gap > start)
-            ]
-            for y in held:
-                penalty[fingers] += self.span_cost * (np.abs(ys - y) > self.span)
+            for n in self._sounding(hand, start):
+                penalty[fingers] += self.span_cost * (np.abs(ys - key_points[n.key, 1]) > self.span)
         if len(ys) > 1 and np.ptp(ys) > self.span:
             order = np.sort(ys)
             cut = order[np.argmax(np.diff(order))]  # the highest key below the widest gap
@@ -263,8 +260,7 @@ class Schedule:
                 if g == f:
                     continue
                 for n in self.plans[g]:
-                    overlaps = n.start <= start + 1 and (n.end is None or n.end + self.gap > start)
-                    if not overlaps:
+                    if not self._sounds_at(n, start):
                         continue
                     y = key_points[n.key, 1]
                     # right hand: finger g above f (g > f) must play a higher key (larger y) than f
