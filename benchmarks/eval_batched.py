@@ -39,12 +39,13 @@ SIZE_FIELDS = (
 )
 
 
-def untrained_fmt(path: Path, preset: str) -> Path:
+def untrained_fmt(path: Path, preset: str, inference_dtype: str = "float32") -> Path:
     """An FMT of the preset's size with random weights and unit normalisation, saved like a checkpoint."""
     from pianoverse import testing
 
     fields = json.loads((PRESETS / f"{preset}.json").read_text())
-    return testing.untrained_fmt(path, **{k: fields[k] for k in SIZE_FIELDS if k in fields})
+    sizes = {k: fields[k] for k in SIZE_FIELDS if k in fields}
+    return testing.untrained_fmt(path, inference_dtype=inference_dtype, **sizes)
 
 
 def eval_wall(policy: str, songs: list[tuple[str, str]], steps: int, batch_envs: int, out: Path) -> dict:
@@ -94,6 +95,11 @@ def main() -> None:
     ap.add_argument("--songs", type=int, default=16)
     ap.add_argument("--split", default="ood-100", help="catalogue split the songs are taken from")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--inference-dtype",
+        default="float32",
+        help="FMT inference_dtype: float32 | bfloat16 | float16 | int8",
+    )
     ap.add_argument("--sequential", action="store_true", help="also run the N songs one at a time")
     ap.add_argument("--sizes", default="1,16,32,64,100", help="batch sizes for the step breakdown")
     ap.add_argument("--calls", type=int, default=3, help="policy calls per batch size in the breakdown")
@@ -108,14 +114,14 @@ def main() -> None:
     load = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        ckpt = untrained_fmt(tmp / "fmt", args.preset)
+        ckpt = untrained_fmt(tmp / "fmt", args.preset, args.inference_dtype)
         eval_wall("zero", songs[:1], 2, 1, tmp / "warm")  # imports and MJCF caches out of the timings
         one = eval_wall(str(ckpt), songs[:1], args.steps, 1, tmp / "one")
         many = eval_wall(str(ckpt), songs, args.steps, len(songs), tmp / "many")
         seq = eval_wall(str(ckpt), songs, args.steps, 1, tmp / "seq") if args.sequential else None
         parts = step_parts(ckpt, songs[0][1], [int(x) for x in args.sizes.split(",")], args.calls)
     n = len(songs)
-    print(f"\n{args.preset} (untrained), {args.steps} steps per episode, {args.threads} torch threads, "
+    print(f"\n{args.preset} (untrained, {args.inference_dtype} weights), {args.steps} steps per episode, {args.threads} torch threads, "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} before the run")  # fmt: skip
     print(f"{'run':<28} {'mode':>8} {'steps':>6} {'wall s':>8} {'x 1 song':>9}")
     rows = [("1 song", one), (f"{n} songs, batched", many)] + (

@@ -41,6 +41,7 @@ DEFAULT_GRID = (
     "heun:1",
     "midpoint:2",
     "euler:10:bfloat16",
+    "euler:10:float16",
     "euler:10:int8",
 )
 

@@ -198,7 +198,9 @@ def preset_limits(
             return 1e3 * wall, 1e3 * cpu / n_threads
 
         base = ms(lambda: uncached_chunk(policy, obs, steps))
-        for dtype, graph in [(d, g) for d in dtypes for g in graphs if not (d == "int8" and g == "trace")]:
+        for dtype, graph in [
+            (d, g) for d in dtypes for g in graphs if not (d in ("float16", "int8") and g == "trace")
+        ]:
             policy.config.inference_dtype, policy.config.inference_graph = dtype, graph
             one = ms(lambda: policy.predict_action_chunk(obs, num_inference_steps=1))
             full = ms(lambda: policy.predict_action_chunk(obs, num_inference_steps=steps))
@@ -275,7 +277,7 @@ def main() -> None:
     ap.add_argument("--skip-latency", action="store_true")
     ap.add_argument("--limits-only", action="store_true", help="only the FMT-against-its-limits table")
     ap.add_argument(
-        "--dtypes", nargs="+", default=["float32", "bfloat16", "int8"], help="FMT inference_dtype"
+        "--dtypes", nargs="+", default=["float32", "bfloat16", "float16", "int8"], help="FMT inference_dtype"
     )
     ap.add_argument("--limit-steps", type=int, default=10, help="Euler steps of the limits table")
     ap.add_argument(

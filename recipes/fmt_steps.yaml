@@ -1,7 +1,7 @@
 description: >-
   FMT F1 against sampler cost (issue 14 §2): one fmt-cpu-small checkpoint, every variant on the same songs and
   episode seeds; Euler at 1/2/4/10 steps, midpoint and Heun at 1-2 steps (2 velocity calls each), and the
-  10-step Euler sampler with bfloat16 / int8 weights (the F1 cost of each against float32). The checkpoint
+  10-step Euler sampler with bfloat16 / float16 / int8 weights (the F1 cost of each against float32). The checkpoint
   comes from `pianoverse train recipes/train_fmt_cpu.yaml` on the dataset below (see the README's status:
   CPU-scale experts barely play, so F1 is small; the offline columns compare the samplers without an expert).
   Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --recipe recipes/fmt_steps.yaml
@@ -21,4 +21,5 @@ variants:
   - midpoint:1
   - heun:1
   - euler:10:bfloat16
+  - euler:10:float16
   - euler:10:int8

@@ -111,7 +111,9 @@ def test_solvers_order():
         integrate(lambda x, t: x, one, 2, "rk45")
 
 
-@pytest.mark.parametrize("dtype, max_rel, byte_ratio", [("bfloat16", 0.03, 0.5), ("int8", 0.1, 0.4)])
+@pytest.mark.parametrize(
+    "dtype, max_rel, byte_ratio", [("bfloat16", 0.03, 0.5), ("float16", 0.005, 0.55), ("int8", 0.1, 0.4)]
+)
 def test_low_precision_weights_stay_close(dtype, max_rel, byte_ratio):
     p, b = policy(), batch()
     noise = torch.randn(B, H, A, generator=torch.Generator().manual_seed(6))
@@ -202,8 +204,9 @@ def test_traced_graph_equals_eager(dtype):
         assert len(traced._inference[1]._graphs) == 3  # the net predict used (EMA weights)
 
 
-def test_trace_rejects_int8():
+@pytest.mark.parametrize("dtype", ["float16", "int8"])
+def test_trace_rejects_packed_weights(dtype):
     with pytest.raises(ValueError, match="trace"):
-        FMTConfig(device="cpu", inference_dtype="int8", inference_graph="trace")
+        FMTConfig(device="cpu", inference_dtype=dtype, inference_graph="trace")
     with pytest.raises(ValueError, match="inference_graph"):
         FMTConfig(device="cpu", inference_graph="compile")

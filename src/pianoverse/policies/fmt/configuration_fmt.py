@@ -16,7 +16,7 @@ from lerobot.optim import CosineDecayWithWarmupSchedulerConfig
 from pianoverse.policies.common import check_layout_features
 from pianoverse.policies.config_common import ChunkPolicyConfigMixin, default_normalization
 from pianoverse.policies.flow_solvers import check_solver
-from pianoverse.policies.fmt.inference import INFERENCE_DTYPES, INFERENCE_GRAPHS
+from pianoverse.policies.fmt.inference import INFERENCE_DTYPES, INFERENCE_GRAPHS, PACKED_DTYPES
 from pianoverse.policies.shortcut import check_max_steps
 
 # [OmniPianist §FMT] — docs/references.md §3
@@ -66,8 +66,8 @@ class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
     num_inference_steps: int = PAPER_EULER_STEPS  # ODE solver steps (a 2nd-order step costs 2 velocity calls)
     ode_solver: str = "euler"  # euler (the paper's) | midpoint | heun: pianoverse.policies.flow_solvers
     clip_sample: bool = True  # clamp sampled actions to [-1, 1] (the MIN_MAX-normalised action bounds)
-    # Weights of the velocity net at inference (eval mode): float32 | bfloat16 | int8 (CPU, dynamic
-    # per-row quantisation); attention runs in float32. Training is unaffected. pianoverse.policies.fmt.inference
+    # Weights of the velocity net at inference (eval mode): float32 | bfloat16 | float16 (CPU, fbgemm packed
+    # half weights, float32 arithmetic) | int8 (CPU, dynamic per-row quantisation); attention runs in float32. Training is unaffected. pianoverse.policies.fmt.inference
     inference_dtype: str = "float32"
     # eager | trace: the ODE solve of a chunk as one TorchScript graph (no per-op Python overhead; float32 and
     # bfloat16 weights). pianoverse.policies.fmt.inference
@@ -113,8 +113,10 @@ class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
             raise ValueError(
                 f"fmt: inference_graph must be one of {INFERENCE_GRAPHS}, got {self.inference_graph!r}"
             )
-        if self.inference_graph == "trace" and self.inference_dtype == "int8":
-            raise ValueError("fmt: inference_graph 'trace' runs float32 / bfloat16 weights, not int8")
+        if self.inference_graph == "trace" and self.inference_dtype in PACKED_DTYPES:
+            raise ValueError(
+                f"fmt: inference_graph 'trace' runs float32 / bfloat16 weights, not {self.inference_dtype}"
+            )
         check_solver(self.ode_solver, self.num_inference_steps)
         if self.few_step not in FEW_STEP:
             raise ValueError(f"fmt: few_step must be one of {FEW_STEP}, got {self.few_step!r}")

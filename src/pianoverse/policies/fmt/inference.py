@@ -7,8 +7,10 @@ through the decoder with ``scaled_dot_product_attention`` on plain tensors -- th
 ``nn.TransformerDecoder`` (pre-norm, GELU, eval mode) without its per-call checks and the recomputed memory
 projections. ``tests/test_policy_fmt.py`` checks it against :class:`VelocityTransformer` to float tolerance.
 
-Weights can be held in ``float32``, ``bfloat16`` (half the bytes every step streams at batch 1) or ``int8``
-(dynamic per-row quantisation of the linear layers through PyTorch's fbgemm/qnnpack kernels, CPU only).
+Weights can be held in ``float32``, ``bfloat16`` (half the bytes every step streams at batch 1), ``float16``
+(fbgemm's packed half-precision weights with float32 activations and accumulation, CPU only: at the few rows of
+a batch-1 chunk MKL's float32 GEMM runs far below the memory bandwidth, fbgemm's packed kernel near it) or
+``int8`` (dynamic per-row quantisation of the linear layers through PyTorch's fbgemm/qnnpack kernels, CPU only).
 Attention itself always runs in float32, as in training ("FP32 attention", OmniPianist §FMT).
 
 ``graph="trace"`` (config ``inference_graph``) runs the whole ODE solve of a chunk as one TorchScript graph
@@ -29,7 +31,8 @@ from torch import Tensor, nn
 
 from pianoverse.policies.flow_solvers import integrate, solver_times
 
-INFERENCE_DTYPES = ("float32", "bfloat16", "int8")
+INFERENCE_DTYPES = ("float32", "bfloat16", "float16", "int8")
+PACKED_DTYPES = ("float16", "int8")  # fbgemm packed weights: CPU only, eager graph only
 INFERENCE_GRAPHS = ("eager", "trace")
 
 
@@ -48,6 +51,10 @@ class Linear:
                 w.float(), scale, torch.zeros_like(scale, dtype=torch.long), 0, torch.qint8
             )
             self.packed = torch.ops.quantized.linear_prepack(q, b)
+        elif dtype == "float16":
+            if w.device.type != "cpu":
+                raise ValueError("fmt: inference_dtype 'float16' runs on CPU only (fbgemm kernels)")
+            self.packed = torch.ops.quantized.linear_prepack_fp16(w.float().contiguous(), b)
         else:
             self.w = w.to(torch.bfloat16 if dtype == "bfloat16" else torch.float32).contiguous()
             self.b = None if b is None else b.to(self.w.dtype)
@@ -57,6 +64,8 @@ class Linear:
             # reduce_range: 7-bit activations, as PyTorch's x86/fbgemm dynamic qconfig; without VNNI the int16
             # accumulation of full-range uint8 x int8 products saturates (measured: 2-5x the error)
             return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, True)
+        if self.dtype == "float16":
+            return torch.ops.quantized.linear_dynamic_fp16(x.contiguous(), self.packed)
         if self.dtype == "float32":
             return F.linear(x, self.w, self.b)
         return F.linear(x.to(self.w.dtype), self.w, self.b).float()
@@ -66,6 +75,9 @@ class Linear:
         if self.dtype == "int8":
             w, b = torch.ops.quantized.linear_unpack(self.packed)
             return w.numel() + (0 if b is None else 4 * b.numel()) + 8 * w.shape[0]
+        if self.dtype == "float16":
+            w, b = torch.ops.quantized.linear_unpack_fp16(self.packed)
+            return 2 * w.numel() + (0 if b is None else 4 * b.numel())
         return self.w.numel() * self.w.element_size() + (
             0 if self.b is None else self.b.numel() * self.b.element_size()
         )
@@ -229,8 +241,10 @@ class CachedVelocity:
         """The traced solver for this batch shape x solver x steps x step size (traced on first use)."""
         key = (tuple(noise.shape), tuple(cond.shape), num_steps, solver, step_size, str(noise.device))
         if key not in self._graphs:
-            if self.dtype == "int8":
-                raise ValueError("fmt: inference_graph 'trace' runs float32 / bfloat16 weights, not int8")
+            if self.dtype in PACKED_DTYPES:
+                raise ValueError(
+                    f"fmt: inference_graph 'trace' runs float32 / bfloat16 weights, not {self.dtype}"
+                )
             step = None if self.step_size_emb is None else float(step_size or 0.0)
             tkv = self._time_kv(tuple(solver_times(solver, num_steps)), step, noise.shape[0], noise.device)
 
