@@ -67,7 +67,8 @@ class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
     ode_solver: str = "euler"  # euler (the paper's) | midpoint | heun: pianoverse.policies.flow_solvers
     clip_sample: bool = True  # clamp sampled actions to [-1, 1] (the MIN_MAX-normalised action bounds)
     # Weights of the velocity net at inference (eval mode): float32 | bfloat16 | float16 (CPU, fbgemm packed
-    # half weights, float32 arithmetic) | int8 (CPU, dynamic per-row quantisation); attention runs in float32. Training is unaffected. pianoverse.policies.fmt.inference
+    # half weights, float32 arithmetic) | int8 (CPU, dynamic per-row quantisation); attention runs in float32.
+    # Training is unaffected. pianoverse.policies.fmt.inference
     inference_dtype: str = "float32"
     # eager | trace: the ODE solve of a chunk as one TorchScript graph (no per-op Python overhead; float32 and
     # bfloat16 weights). pianoverse.policies.fmt.inference
