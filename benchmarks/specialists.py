@@ -129,6 +129,22 @@ def _fmt(x: float | None) -> str:
     return "   -  " if x is None else f"{x:6.3f}"
 
 
+def print_cost(cost: dict[str, float]) -> None:
+    """The per-step cost table: env alone beside env + IK (the IK's cost is their difference)."""
+    print(f"\n## Per-step cost, one process, one thread ({EXTRA_SONGS[1]}); load {os.getloadavg()}")
+    print("| run | CPU ms/step | wall ms/step | steps/s (CPU) |")
+    print("|---|---|---|---|")
+    print(
+        f"| env alone (zero action) | {cost['env_cpu_ms']:.2f} | {cost['env_wall_ms']:.2f} | "
+        f"{1e3 / cost['env_cpu_ms']:.0f} |"
+    )
+    print(
+        f"| env + IK | {cost['env_ik_cpu_ms']:.2f} | {cost['env_ik_wall_ms']:.2f} | "
+        f"{1e3 / cost['env_ik_cpu_ms']:.0f} |"
+    )
+    print(f"| IK alone (act) | {cost['ik_cpu_ms']:.2f} | - | {1e3 / cost['ik_cpu_ms']:.0f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("runs/bench_specialists"))
@@ -138,6 +154,9 @@ def main() -> None:
     ap.add_argument("--cost-steps", type=int, default=150, help="steps of the per-step cost measurement")
     ap.add_argument("--column", action="append", default=[], help="NAME=EVAL_DIR: a learned specialist")
     ap.add_argument("--recipe", type=Path, default=None, help="recipes/specialists_ik.yaml: the defaults")
+    ap.add_argument(
+        "--cost-only", action="store_true", help="only the per-step cost table (seconds, not minutes)"
+    )
     args = ap.parse_args()
     if args.recipe is not None:  # the recipe sets the defaults; flags given on the command line still win
         from pianoverse.config import read_mapping
@@ -151,6 +170,9 @@ def main() -> None:
         args = ap.parse_args()
         args.column += [f"{k}={v}" for k, v in columns.items()]
 
+    if args.cost_only:
+        print_cost(step_cost(EXTRA_SONGS[1], args.cost_steps))
+        return
     songs = song_list(args.ood)
     cache = args.out / "episodes"
     jobs = [(p, g, s, args.max_steps, str(cache)) for p in POLICIES for g, s in songs]
@@ -191,18 +213,7 @@ def main() -> None:
     print(f"\nall episodes: {wall:.0f} s wall with {args.workers} workers")
 
     cost = step_cost(EXTRA_SONGS[1], args.cost_steps)
-    print(f"\n## Per-step cost, one process, one thread ({EXTRA_SONGS[1]}); load {os.getloadavg()}")
-    print("| run | CPU ms/step | wall ms/step | steps/s (CPU) |")
-    print("|---|---|---|---|")
-    print(
-        f"| env alone (zero action) | {cost['env_cpu_ms']:.2f} | {cost['env_wall_ms']:.2f} | "
-        f"{1e3 / cost['env_cpu_ms']:.0f} |"
-    )
-    print(
-        f"| env + IK | {cost['env_ik_cpu_ms']:.2f} | {cost['env_ik_wall_ms']:.2f} | "
-        f"{1e3 / cost['env_ik_cpu_ms']:.0f} |"
-    )
-    print(f"| IK alone (act) | {cost['ik_cpu_ms']:.2f} | - | {1e3 / cost['ik_cpu_ms']:.0f} |")
+    print_cost(cost)
     (args.out / "summary.json").write_text(json.dumps({"rows": rows, "cost": cost}, indent=2))
 
 

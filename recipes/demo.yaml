@@ -11,6 +11,8 @@ train:
   recipe: recipes/train_fmt_cpu.yaml               # fmt-cpu-small
   steps: 1500                                      # measured (lr 1e-4): 1500 steps ~5 min, FMT F1 0.057; 4000 ~13 min, 0.080;
                                                    # lr 1e-3 (the recipe now): 1500 steps 0.117 / 0.090 (2 seeds), 3000 steps 0.074
+                                                   # card v1.3.0, 2 episodes per song: seeds 1001 / 1002 0.108 / 0.049;
+                                                   # seed 1000 at 1500 / 3000 / 4500 steps 0.070 / 0.120 / 0.093
   batch_size: 64
 eval:
   ood_split: ood                                   # held-out catalogue songs (never in any training subset)

@@ -12,6 +12,8 @@ train:
     # A CPU budget of ~1500 steps: lr 1e-3 and no dropout instead of the paper's 1e-4 / 0.1. Measured on the tiny
     # card v1.2.0 (3 songs, 200 steps each, in-distribution F1 mean): lr 1e-4 + dropout 0.1 0.057 (1500 steps),
     # 0.080 (4000); lr 1e-3 + no dropout 0.117 and 0.090 (1500 steps, two seeds), 0.074 (3000 steps).
+    # Card v1.3.0 (IK experts), 2 episodes per song: seeds 1000 / 1001 / 1002 0.070 / 0.108 / 0.049 at 1500 steps;
+    # seed 1000 0.120 at 3000 and 0.093 at 4500 steps (first-action RMS to the labels 0.169 / 0.153 / 0.145).
     optimizer_lr: 1.0e-3
     dropout: 0.0
   batch_size: 64
