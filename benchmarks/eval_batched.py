@@ -27,6 +27,8 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from pianoverse.policies.fmt.inference import INFERENCE_DTYPES  # noqa: E402
+
 PRESETS = Path(__file__).resolve().parents[1] / "policies" / "presets"
 SIZE_FIELDS = (
     "n_obs_steps",
@@ -96,9 +98,7 @@ def main() -> None:
     ap.add_argument("--split", default="ood-100", help="catalogue split the songs are taken from")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument(
-        "--inference-dtype",
-        default="float32",
-        help="FMT inference_dtype: float32 | bfloat16 | float16 | int8",
+        "--inference-dtype", default="float32", choices=INFERENCE_DTYPES, help="FMT inference_dtype"
     )
     ap.add_argument("--sequential", action="store_true", help="also run the N songs one at a time")
     ap.add_argument("--sizes", default="1,16,32,64,100", help="batch sizes for the step breakdown")

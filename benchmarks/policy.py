@@ -31,6 +31,8 @@ from pathlib import Path
 
 import torch
 
+from pianoverse.policies.fmt.inference import INFERENCE_DTYPES, PACKED_DTYPES
+
 REPO = Path(__file__).resolve().parents[1]
 PRESETS = REPO / "policies" / "presets"
 BUDGET_MS = 50.0  # 20 Hz control (control timestep 0.05 s) [RP1M-paper App. B; docs/references.md §5]
@@ -199,7 +201,7 @@ def preset_limits(
 
         base = ms(lambda: uncached_chunk(policy, obs, steps))
         for dtype, graph in [
-            (d, g) for d in dtypes for g in graphs if not (d in ("float16", "int8") and g == "trace")
+            (d, g) for d in dtypes for g in graphs if not (d in PACKED_DTYPES and g == "trace")
         ]:
             policy.config.inference_dtype, policy.config.inference_graph = dtype, graph
             one = ms(lambda: policy.predict_action_chunk(obs, num_inference_steps=1))
@@ -276,9 +278,7 @@ def main() -> None:
     ap.add_argument("--train-threads", type=int, default=1, help="CPU threads for the training rows")
     ap.add_argument("--skip-latency", action="store_true")
     ap.add_argument("--limits-only", action="store_true", help="only the FMT-against-its-limits table")
-    ap.add_argument(
-        "--dtypes", nargs="+", default=["float32", "bfloat16", "float16", "int8"], help="FMT inference_dtype"
-    )
+    ap.add_argument("--dtypes", nargs="+", default=list(INFERENCE_DTYPES), help="FMT inference_dtype")
     ap.add_argument("--limit-steps", type=int, default=10, help="Euler steps of the limits table")
     ap.add_argument(
         "--graphs", nargs="+", default=["eager", "trace"], help="FMT inference_graph rows of the limits table"

@@ -43,17 +43,15 @@ class Linear:
         self.dtype = dtype
         w = weight.detach()
         b = None if bias is None else bias.detach().float()
+        if dtype in PACKED_DTYPES and w.device.type != "cpu":
+            raise ValueError(f"fmt: inference_dtype {dtype!r} runs on CPU only (fbgemm / qnnpack kernels)")
         if dtype == "int8":
-            if w.device.type != "cpu":
-                raise ValueError("fmt: inference_dtype 'int8' runs on CPU only (fbgemm / qnnpack kernels)")
             scale = w.abs().amax(dim=1).clamp_min(1e-8).float() / 127.0
             q = torch.quantize_per_channel(
                 w.float(), scale, torch.zeros_like(scale, dtype=torch.long), 0, torch.qint8
             )
             self.packed = torch.ops.quantized.linear_prepack(q, b)
         elif dtype == "float16":
-            if w.device.type != "cpu":
-                raise ValueError("fmt: inference_dtype 'float16' runs on CPU only (fbgemm kernels)")
             self.packed = torch.ops.quantized.linear_prepack_fp16(w.float().contiguous(), b)
         else:
             self.w = w.to(torch.bfloat16 if dtype == "bfloat16" else torch.float32).contiguous()
