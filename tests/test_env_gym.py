@@ -110,8 +110,9 @@ def test_deterministic_given_seed() -> None:
         PianoEnv(task=SONG, options=opts, render_mode=None),
         PianoEnv(task=SONG, options=opts, render_mode=None),
     )
+    b._dm_env._physics_recompiled_once = False  # b recompiles on its first reset, as mujoco_utils would
     obs_a, rew_a = rollout(a, 3)
-    obs_b, rew_b = rollout(b, 3)
+    obs_b, rew_b = rollout(b, 3)  # so the compile-once env plays as a freshly compiled one
     np.testing.assert_array_equal(obs_a, obs_b)
     np.testing.assert_array_equal(rew_a, rew_b)
     obs_again, rew_again = rollout(a, 3)  # same env, reset with the same seed
@@ -121,6 +122,24 @@ def test_deterministic_given_seed() -> None:
     assert not np.array_equal(obs_a[0], obs_other[0])  # another seed, other hand positions
     a.close()
     b.close()
+
+
+def test_the_mjcf_is_compiled_at_construction_only(monkeypatch) -> None:
+    from dm_control import mjcf
+
+    compiles = []
+    compile_model = mjcf.Physics.from_mjcf_model
+    monkeypatch.setattr(
+        mjcf.Physics, "from_mjcf_model", lambda model: compiles.append(model) or compile_model(model)
+    )
+    e = PianoEnv(task=SONG, render_mode=None)
+    assert compiles, "the env compiles its MJCF when it is built"
+    built, physics = len(compiles), e._dm_env._physics
+    for seed in (0, 1):
+        e.reset(seed=seed)
+        e.step(np.zeros(39, dtype=np.float32))
+    assert len(compiles) == built and e._dm_env._physics is physics
+    e.close()
 
 
 def test_gym_make_check_env_and_render() -> None:

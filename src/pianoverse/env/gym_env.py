@@ -37,6 +37,27 @@ _AGENT_KEYS = (
 _ENV_KEYS = ("goal", "piano/state", "piano/sustain_state")
 
 
+def _compiled_once_environment(task: Any, seed: int | None) -> Any:
+    """The dm_control environment of ``task``, with its MJCF compiled once, in the constructor.
+
+    ``mujoco_utils.composer_utils.Environment(recompile_physics=False)`` compiles the MJCF in ``__init__`` and
+    again on the first reset, then never. Nothing in this task changes the MJCF at episode start (no
+    ``initialize_episode_mjcf`` hook in robopianist, dm_control's entities or ``PianoverseTask``), so the second
+    compile rebuilds the same model: about 0.5 s, a fifth of an env build, paid by every env we make.
+    """
+    from mujoco_utils import composer_utils
+
+    env = composer_utils.Environment(
+        task=task,
+        random_state=seed,
+        strip_singleton_obs_buffer_dim=True,
+        recompile_physics=False,
+        legacy_step=True,
+    )
+    env._physics_recompiled_once = True  # the flag mujoco_utils sets after its first-reset compile
+    return env
+
+
 class PianoEnv(gym.Env):
     """Two Shadow hands, one song segment; see the module docstring for spaces, episode and info."""
 
@@ -50,8 +71,6 @@ class PianoEnv(gym.Env):
         seed: int | None = None,
         **option_overrides: Any,
     ) -> None:
-        from mujoco_utils import composer_utils
-
         from pianoverse.env import songs
         from pianoverse.env.task import PianoverseTask
 
@@ -66,13 +85,7 @@ class PianoEnv(gym.Env):
         self.task_description = song.description
         midi = song.midi.stretch(self.options.stretch).transpose(self.options.shift)
         self.piano_task = PianoverseTask(midi, self.options)
-        self._dm_env = composer_utils.Environment(
-            task=self.piano_task,
-            random_state=seed,
-            strip_singleton_obs_buffer_dim=True,
-            recompile_physics=False,
-            legacy_step=True,
-        )
+        self._dm_env = _compiled_once_environment(self.piano_task, seed)
         if self.piano_task.n_song_steps == 0:
             raise ValueError(f"task {task!r} has no notes left after trim / stretch")
 
