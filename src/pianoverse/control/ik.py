@@ -256,12 +256,12 @@ class IKController:
             task = _scene_task(env_options)
         from dm_control import mjcf
 
-        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)  # the scene at rest, compiled once
         self.keys: KeyGeometry = key_geometry(physics, task.piano)
         self.hands = [_HandIK(hand_model(h), self.config) for h in (task.right_hand, task.left_hand)]
         self._press_points, self._hover_points = self._key_points()
         self._thumb_press, self._thumb_hover = self._key_points(self.config.thumb_ahead)
-        self._set_ready_poses(task)
+        self._set_ready_poses(task, physics)
         self._rows = env_options.n_steps_lookahead + 1
         self.schedule = Schedule(
             gap=self.config.min_lift_steps,
@@ -307,11 +307,8 @@ class IKController:
         hover = np.stack([x, k.centre[:, 1], hover_z], axis=1)
         return press, hover
 
-    def _set_ready_poses(self, task) -> None:
+    def _set_ready_poses(self, task, physics) -> None:
         """Each hand's posture target: its fingertips, as at rest in y, ``ready_height`` above the white keys."""
-        from dm_control import mjcf
-
-        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
         sites = list(task.right_hand.fingertip_sites) + list(task.left_hand.fingertip_sites)
         rest = np.array(physics.bind(sites).xpos).reshape(2, FINGERS_PER_HAND, 3)
         self._nominal_y = rest[:, :, 1].reshape(-1)
