@@ -3,7 +3,7 @@
 The rounds are :func:`pianoverse.policy_dagger.run_rounds` (what ``pianoverse demo``'s ``dagger`` stage runs):
 the FMT plays ``--episodes`` episodes per song, the IK labels what it visited, and it is fine-tuned ``--steps``
 steps on half dataset, half relabelled windows. After each round this script evaluates the checkpoint with
-``pianoverse eval`` on the same songs and episode seeds (``--eval-episodes`` per song).
+``pianoverse eval``'s function on the same songs and episode seeds (``--eval-episodes`` per song).
 
 ``--episodes 0`` is the control: the same fine-tuning steps on the dataset alone. Prints one line per round and
 writes ``OUT/results.json``; each round's checkpoint is ``OUT/round<k>`` (a LeRobot ``pretrained_model`` dir),
@@ -17,26 +17,27 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
+from pianoverse.eval.evaluate import evaluate
 from pianoverse.policy_dagger import run_rounds
 
 CARD_SONGS = "seg-2958ea084375,seg-027d184bd438,seg-b1af9512e2ff"  # the tiny card's 3 songs (in-distribution)
 
 
 def evaluate_f1(policy_dir: Path, out: Path, songs: str, episodes: int, max_steps: int) -> list[float]:
-    """Per-song F1 from ``pianoverse eval`` into ``out`` (its own process, as a user would run it)."""
-    cmd = [sys.executable, "-c", "from pianoverse.cli import app; app()", "eval", "--policy", str(policy_dir)]
-    cmd += ["--songs", songs, "--episodes", str(episodes), "--max-steps", str(max_steps)]
-    cmd += ["--out", str(out), "--no-report", "--no-video", "--no-audio"]
-    subprocess.run(cmd, check=True, capture_output=True)
-    info = json.loads((out / "eval_info.json").read_text())
+    """Per-song F1 of ``pianoverse eval``'s function, written to ``out``. torch's random state is forked around it,
+    so the rounds draw the same fine-tuning batches with or without these evaluations (as the demo runs them)."""
+    with torch.random.fork_rng():
+        info = evaluate(
+            str(policy_dir), [("in", s) for s in songs.split(",")], out, episodes=episodes,
+            max_steps=max_steps, report=False,
+        )  # fmt: skip
     return [float(t["metrics"]["f1_mean"]) for t in info["per_task"]]
 
 

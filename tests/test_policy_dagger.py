@@ -67,3 +67,25 @@ def test_rounds_relabel_fine_tune_save_and_are_reused(tmp_path):
         start, ds, ["robopianist/CMajorScaleTwoHands"], tmp_path / "ctl", 1, **{**kw, "episodes": 0}
     )
     assert (control / "model.safetensors").is_file()
+
+
+def test_a_reused_env_and_labeller_relabel_as_fresh_ones(tmp_path):
+    """run_rounds builds one env and IK labeller per song and reuses them across episodes and rounds: an episode
+    played after another equals the same episode in a fresh env."""
+    from pianoverse.eval.policy import load_lerobot
+    from pianoverse.policy_dagger import labelled_env, relabelled_episode
+    from pianoverse.testing import untrained_fmt
+
+    adapter = load_lerobot(
+        untrained_fmt(tmp_path / "p", dim=32, n_layers=1, n_heads=4, num_inference_steps=2)
+    )
+    song = "robopianist/CMajorScaleTwoHands"
+    env, labeller = labelled_env(song, 8)
+    first = relabelled_episode(adapter, env, labeller, 1000)
+    relabelled_episode(adapter, env, labeller, 1001)
+    again = relabelled_episode(adapter, env, labeller, 1000)
+    fresh = relabelled_episode(adapter, *labelled_env(song, 8), 1000)
+    assert len(first[0]) == 8
+    for a, b, c in zip(first, again, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)

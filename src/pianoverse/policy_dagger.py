@@ -56,13 +56,19 @@ def training_windows(root: Path, horizon: int, n_obs: int, cache_dir: Path, n: i
     return {k: v for k, v in batch.items() if k in (*OBS_KEYS, ACTION_KEY, f"{ACTION_KEY}_is_pad")}
 
 
-def relabelled_episode(adapter: Any, song: str, seed: int, max_steps: int) -> tuple[np.ndarray, ...]:
-    """The policy plays one episode; returns its states (T, 76), (T, 1068) and the IK's labels (T, 39)."""
+def labelled_env(song: str, max_steps: int) -> tuple[Any, Any]:
+    """The env of ``song`` and its IK labeller, built once per song and reused for every episode of every round
+    (an env and its IK controller take about 1.5 s to build; an episode of 200 steps about 3 s to play)."""
     from pianoverse.control import IKController
     from pianoverse.eval.rollout import make_env
 
     env = make_env(song, {}, max_steps)
-    labeller = IKController.from_env(env.unwrapped)
+    return env, IKController.from_env(env.unwrapped)
+
+
+def relabelled_episode(adapter: Any, env: Any, labeller: Any, seed: int) -> tuple[np.ndarray, ...]:
+    """The policy plays one episode of ``env``; returns its states (T, 76), (T, 1068) and the labeller's labels
+    (T, 39)."""
     obs, _ = env.reset(seed=seed)
     adapter.reset(seed)
     labeller.reset(seed)
@@ -73,7 +79,6 @@ def relabelled_episode(adapter: Any, song: str, seed: int, max_steps: int) -> tu
         labels.append(labeller.act(obs))
         obs, _, terminated, truncated, _ = env.step(adapter.act(obs))
         done = terminated or truncated
-    env.close()
     return tuple(np.asarray(x, dtype=np.float32) for x in (states, envs, labels))
 
 
@@ -210,17 +215,22 @@ def run_rounds(
     base = training_windows(dataset, cfg.horizon, cfg.n_obs_steps, out / "frame_cache")
     opt = optimizer_for(adapter.policy)
     relabelled: list[Batch] = []
-    for r in range(rounds):
-        adapter.policy.eval()
-        for song in songs:
-            for k in range(episodes):
-                episode = relabelled_episode(adapter, song, ROLLOUT_SEED + 100 * r + k, max_steps)
-                relabelled.append(episode_windows(episode, cfg.n_obs_steps, cfg.horizon))
-        new = concat(relabelled) if relabelled else None
-        loss = fine_tune(adapter, base, new, steps, batch_size, opt)
-        save_policy(adapter, policy_dir, round_dir(out, r))
-        if on_round is not None:
-            stats = {"relabelled_frames": 0 if new is None else len(new["action"]), "loss": loss}
-            on_round(r, stats, round_dir(out, r))
+    envs = {song: labelled_env(song, max_steps) for song in songs} if episodes > 0 else {}
+    try:
+        for r in range(rounds):
+            adapter.policy.eval()
+            for env, labeller in envs.values():
+                for k in range(episodes):
+                    episode = relabelled_episode(adapter, env, labeller, ROLLOUT_SEED + 100 * r + k)
+                    relabelled.append(episode_windows(episode, cfg.n_obs_steps, cfg.horizon))
+            new = concat(relabelled) if relabelled else None
+            loss = fine_tune(adapter, base, new, steps, batch_size, opt)
+            save_policy(adapter, policy_dir, round_dir(out, r))
+            if on_round is not None:
+                stats = {"relabelled_frames": 0 if new is None else len(new["action"]), "loss": loss}
+                on_round(r, stats, round_dir(out, r))
+    finally:
+        for env, _ in envs.values():
+            env.close()
     (out / RUN_KEY).write_text(json.dumps(key, indent=2))
     return last

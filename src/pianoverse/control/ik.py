@@ -256,7 +256,8 @@ class IKController:
             task = _scene_task(env_options)
         from dm_control import mjcf
 
-        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)  # the scene at rest, compiled once
+        # the scene at rest, compiled once for the key geometry and the ready poses
+        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
         self.keys: KeyGeometry = key_geometry(physics, task.piano)
         self.hands = [_HandIK(hand_model(h), self.config) for h in (task.right_hand, task.left_hand)]
         self._press_points, self._hover_points = self._key_points()
