@@ -11,13 +11,15 @@ batch 1 (bytes of the weights one step reads / bandwidth), and the pre-cache pat
 once per Euler step) is the baseline. "select_action" is the full control step: LeRobot preprocessor ->
 select_action -> postprocessor at batch 1, a fresh chunk every step (n_action_steps = 1). Wall times on a
 loaded machine are inflated by waiting for a core, so the thread CPU time is printed beside them (1 thread).
-Each weight dtype is measured with both inference graphs (``--graphs``): ``eager`` (the cached path, one Python
-call per op) and ``trace`` (the chunk's whole ODE solve as one TorchScript graph), so the two are compared
-in the same run.
+Each weight dtype is measured with the inference graphs of ``--graphs``: ``eager`` (the cached path, one Python
+call per op), ``trace`` (the chunk's whole ODE solve as one TorchScript graph) and, when asked for, ``compile``
+(the same solve compiled by inductor with its C++ wrapper), so they are compared in the same run.
 
     .venv/bin/python benchmarks/policy.py            # the full grid (a few minutes on 2 cores)
     .venv/bin/python benchmarks/policy.py --quick    # fewer cells
     .venv/bin/python benchmarks/policy.py --limits-only --threads 1 --fmt-presets fmt-cpu-small
+    .venv/bin/python benchmarks/policy.py --limits-only --threads 1 --fmt-presets fmt-cpu-small \
+        --dtypes float32 --graphs eager trace compile        # issue 14's fmt-cpu-small goal
 """
 
 from __future__ import annotations
@@ -204,6 +206,9 @@ def preset_limits(
             (d, g) for d in dtypes for g in graphs if not (d in PACKED_DTYPES and g == "trace")
         ]:
             policy.config.inference_dtype, policy.config.inference_graph = dtype, graph
+            start = time.perf_counter()  # the first chunk traces / compiles the solve (once per process)
+            policy.predict_action_chunk(obs, num_inference_steps=steps)
+            first_s = time.perf_counter() - start
             one = ms(lambda: policy.predict_action_chunk(obs, num_inference_steps=1))
             full = ms(lambda: policy.predict_action_chunk(obs, num_inference_steps=steps))
 
@@ -222,13 +227,14 @@ def preset_limits(
                 "mb_per_step": round(mb, 2), "bound_ms": round(bound, 3),
                 "cpu_ms_per_euler_step": round(per_step, 3), "x_bound": round(per_step / bound, 2),
                 "chunk_ms": [round(x, 2) for x in full], "precache_ms": [round(x, 2) for x in base],
-                "select_action_ms": [round(x, 2) for x in sel], "load_avg": round(os.getloadavg()[0], 2),
+                "select_action_ms": [round(x, 2) for x in sel], "first_chunk_s": round(first_s, 2),
+                "load_avg": round(os.getloadavg()[0], 2),
             }  # fmt: skip
             out.append(row)
             print(
                 f"| {name} | {dtype} | {graph} | {n_threads} | {bw_wall:.1f} ({bw:.1f}) | {mb:.1f} | {bound:.2f} | "
                 f"{per_step:.2f} | {per_step / bound:.2f}x | {_pair(full)} | {_pair(base)} | {_pair(sel)} | "
-                f"{sel[1] / BUDGET_MS:.2f}x |",
+                f"{sel[1] / BUDGET_MS:.2f}x | {first_s:.1f} |",
                 flush=True,
             )
         policy.config.inference_dtype, policy.config.inference_graph = "float32", "eager"
@@ -247,11 +253,12 @@ def limits_table(
     graphs: tuple[str, ...] = ("eager",),
 ) -> list[dict]:
     """FMT latency at batch 1 beside the budget, the pre-cache baseline and the weight-streaming bound; one row
-    per weight dtype x inference graph (eager Python steps, or the traced solve: ``inference_graph``)."""
+    per weight dtype x inference graph (eager Python steps, the traced or the compiled solve: ``inference_graph``).
+    "first chunk s" is the first call, which traces or compiles the solve."""
     out = []
     head = (
         "| preset | weights | graph | thr | GB/s wall (CPU) | MB/step | bound ms/step | ms/Euler step | x bound | "
-        f"chunk {steps} steps ms | pre-cache ms | select_action {steps} steps ms | vs 50 ms |"
+        f"chunk {steps} steps ms | pre-cache ms | select_action {steps} steps ms | vs 50 ms | first chunk s |"
     )
     print(f"\n## FMT at batch 1 against its limits (load average {os.getloadavg()[0]:.1f})\n")
     print("Times: median wall (CPU time / threads). The bound and the per-step figure use CPU time.\n")
@@ -282,7 +289,11 @@ def main() -> None:
     ap.add_argument("--dtypes", nargs="+", default=list(INFERENCE_DTYPES), help="FMT inference_dtype")
     ap.add_argument("--limit-steps", type=int, default=10, help="Euler steps of the limits table")
     ap.add_argument(
-        "--graphs", nargs="+", default=["eager", "trace"], help="FMT inference_graph rows of the limits table"
+        "--graphs",
+        nargs="+",
+        default=["eager", "trace"],
+        choices=["eager", "trace", "compile"],
+        help="FMT inference_graph rows of the limits table (compile: minutes the first time on a machine)",
     )
     args = ap.parse_args()
     dev = args.device

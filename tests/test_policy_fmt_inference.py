@@ -204,12 +204,31 @@ def test_traced_graph_equals_eager(dtype):
         assert len(traced._inference[1]._graphs) == 3  # the net predict used (EMA weights)
 
 
+def test_compiled_graph_equals_eager():
+    """inference_graph='compile' (the solve compiled by inductor with its C++ wrapper) gives the eager chunk, with
+    the sample prediction's velocity too; compiled once per batch shape x solver x steps x threads, then reused."""
+    b = batch()
+    noise = torch.randn(B, H, A, generator=torch.Generator().manual_seed(8))
+    eager = policy(clip_sample=False, prediction="sample")
+    compiled = policy(clip_sample=False, prediction="sample", inference_graph="compile")
+    want = eager.predict_action_chunk(b, noise=noise, num_inference_steps=2)
+    torch.testing.assert_close(compiled.predict_action_chunk(b, noise=noise, num_inference_steps=2), want)
+    other = compiled.predict_action_chunk(batch(seed=1), noise=noise, num_inference_steps=2)
+    torch.testing.assert_close(
+        other, eager.predict_action_chunk(batch(seed=1), noise=noise, num_inference_steps=2)
+    )
+    assert not torch.allclose(other, want)
+    graphs = compiled._inference[1]._graphs
+    assert len(graphs) == 1 and next(iter(graphs))[-1] == torch.get_num_threads()
+
+
+@pytest.mark.parametrize("graph", ["trace", "compile"])
 @pytest.mark.parametrize("dtype", ["float16", "int8"])
-def test_trace_rejects_packed_weights(dtype):
-    with pytest.raises(ValueError, match="trace"):
-        FMTConfig(device="cpu", inference_dtype=dtype, inference_graph="trace")
-    with pytest.raises(ValueError, match="inference_graph"):
-        FMTConfig(device="cpu", inference_graph="compile")
+def test_graphs_reject_packed_weights(graph, dtype):
+    with pytest.raises(ValueError, match=f"inference_graph '{graph}' runs float32"):
+        FMTConfig(device="cpu", inference_dtype=dtype, inference_graph=graph)
+    with pytest.raises(ValueError, match="inference_graph must be one of"):
+        FMTConfig(device="cpu", inference_graph="onnx")
 
 
 def test_sample_prediction_trains_the_chunk_and_samples_through_its_velocity():

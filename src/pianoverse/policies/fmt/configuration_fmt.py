@@ -16,7 +16,7 @@ from lerobot.optim import CosineDecayWithWarmupSchedulerConfig
 from pianoverse.policies.common import check_layout_features
 from pianoverse.policies.config_common import ChunkPolicyConfigMixin, default_normalization
 from pianoverse.policies.flow_solvers import check_solver
-from pianoverse.policies.fmt.inference import INFERENCE_DTYPES, INFERENCE_GRAPHS, PACKED_DTYPES
+from pianoverse.policies.fmt.inference import INFERENCE_DTYPES, INFERENCE_GRAPHS, check_graph_dtype
 from pianoverse.policies.shortcut import check_max_steps
 
 # [OmniPianist §FMT] — docs/references.md §3
@@ -71,8 +71,9 @@ class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
     # half weights, float32 arithmetic) | int8 (CPU, dynamic per-row quantisation); attention runs in float32.
     # Training is unaffected. pianoverse.policies.fmt.inference
     inference_dtype: str = "float32"
-    # eager | trace: the ODE solve of a chunk as one TorchScript graph (no per-op Python overhead; float32 and
-    # bfloat16 weights). pianoverse.policies.fmt.inference
+    # eager | trace: the ODE solve of a chunk as one TorchScript graph (no per-op Python overhead) | compile: the
+    # same solve compiled by torch.compile (inductor, C++ wrapper; minutes the first time on a machine, then
+    # cached). trace and compile run float32 / bfloat16 weights. pianoverse.policies.fmt.inference
     inference_graph: str = "eager"
 
     # What the net outputs: "velocity" (u = a1 - a0, the paper's) | "sample" (the clean chunk a1 itself, trained
@@ -121,10 +122,7 @@ class FMTConfig(ChunkPolicyConfigMixin, PreTrainedConfig):
             raise ValueError(
                 f"fmt: inference_graph must be one of {INFERENCE_GRAPHS}, got {self.inference_graph!r}"
             )
-        if self.inference_graph == "trace" and self.inference_dtype in PACKED_DTYPES:
-            raise ValueError(
-                f"fmt: inference_graph 'trace' runs float32 / bfloat16 weights, not {self.inference_dtype}"
-            )
+        check_graph_dtype(self.inference_graph, self.inference_dtype)
         check_solver(self.ode_solver, self.num_inference_steps)
         if self.few_step not in FEW_STEP:
             raise ValueError(f"fmt: few_step must be one of {FEW_STEP}, got {self.few_step!r}")

@@ -16,11 +16,18 @@ Attention itself always runs in float32, as in training ("FP32 attention", OmniP
 ``graph="trace"`` (config ``inference_graph``) runs the whole ODE solve of a chunk as one TorchScript graph
 (``torch.jit.trace`` of the solver loop, unrolled, with the weights and flow-time K/V as constants), traced once
 per batch size x solver x steps: at batch 1 a small net is bound by per-op Python/dispatch overhead, not by
-arithmetic, and the graph removes the Python part. ``benchmarks/policy.py`` measures both graphs in one run.
+arithmetic, and the graph removes the Python part. ``graph="compile"`` compiles the same unrolled solve with
+``torch.compile`` (inductor, with its C++ wrapper): the elementwise ops and layer norms fuse into a few kernels and no
+Python runs between them. The inductor Python wrapper's per-kernel calls are as slow as the trace's ops at batch 1;
+the C++ wrapper removes them. The first compile on a machine takes minutes for ``fmt-cpu-small`` at 10 steps (C++
+compilation); inductor's on-disk cache (``TORCHINDUCTOR_CACHE_DIR``) makes later processes take seconds.
+``benchmarks/policy.py`` measures every graph in one run.
 """
 
 from __future__ import annotations
 
+import logging
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -34,7 +41,15 @@ from pianoverse.policies.flow_solvers import integrate, solver_times
 
 INFERENCE_DTYPES = ("float32", "bfloat16", "float16", "int8")
 PACKED_DTYPES = ("float16", "int8")  # fbgemm packed weights: CPU only, eager graph only
-INFERENCE_GRAPHS = ("eager", "trace")
+INFERENCE_GRAPHS = ("eager", "trace", "compile")
+COMPILE_OPTIONS = {"cpp_wrapper": True}  # inductor's C++ wrapper (see the module docstring)
+log = logging.getLogger(__name__)
+
+
+def check_graph_dtype(graph: str, dtype: str) -> None:
+    """The traced and compiled graphs run float32 / bfloat16 weights; fbgemm's packed weights run eagerly only."""
+    if graph != "eager" and dtype in PACKED_DTYPES:
+        raise ValueError(f"fmt: inference_graph {graph!r} runs float32 / bfloat16 weights, not {dtype}")
 
 
 class Linear:
@@ -230,8 +245,9 @@ class CachedVelocity:
     ) -> Tensor:
         """The chunk: ``num_steps`` of ``solver`` from ``noise`` given the observation tokens ``cond``.
 
-        ``graph="eager"`` runs :meth:`prepare` and the solver step by step in Python; ``"trace"`` runs the same
-        arithmetic as one traced graph (same result to float tolerance; ``tests/test_policy_fmt_inference.py``).
+        ``graph="eager"`` runs :meth:`prepare` and the solver step by step in Python; ``"trace"`` and
+        ``"compile"`` run the same arithmetic as one graph (same result to float tolerance;
+        ``tests/test_policy_fmt_inference.py``).
         """
         if graph not in INFERENCE_GRAPHS:
             raise ValueError(f"fmt: inference_graph must be one of {INFERENCE_GRAPHS}, got {graph!r}")
@@ -240,16 +256,24 @@ class CachedVelocity:
             self.prepare(cond, times, step_size)
             return integrate(self, noise, num_steps, solver)
         kv = [t for layer in self.layers for t in layer.memory_kv(cond.float())]
-        return self._graph(cond, noise, num_steps, solver, step_size, kv)(noise, *kv)
+        return self._graph(cond, noise, num_steps, solver, step_size, kv, graph)(noise, *kv)
 
-    def _graph(self, cond: Tensor, noise: Tensor, num_steps: int, solver: str, step_size, kv: list[Tensor]):
-        """The traced solver for this batch shape x solver x steps x step size (traced on first use)."""
-        key = (tuple(noise.shape), tuple(cond.shape), num_steps, solver, step_size, str(noise.device))
+    def _graph(
+        self,
+        cond: Tensor,
+        noise: Tensor,
+        num_steps: int,
+        solver: str,
+        step_size,
+        kv: list[Tensor],
+        graph: str,
+    ) -> Callable[..., Tensor]:
+        """The traced / compiled solver for this batch shape x solver x steps x step size (built on first use;
+        a compiled one also per thread count, which inductor's CPU kernels are generated for)."""
+        key = (graph, tuple(noise.shape), tuple(cond.shape), num_steps, solver, step_size, str(noise.device))
+        key += (torch.get_num_threads(),) if graph == "compile" else ()
         if key not in self._graphs:
-            if self.dtype in PACKED_DTYPES:
-                raise ValueError(
-                    f"fmt: inference_graph 'trace' runs float32 / bfloat16 weights, not {self.dtype}"
-                )
+            check_graph_dtype(graph, self.dtype)
             step = None if self.step_size_emb is None else float(step_size or 0.0)
             tkv = self._time_kv(tuple(solver_times(solver, num_steps)), step, noise.shape[0], noise.device)
 
@@ -259,12 +283,23 @@ class CachedVelocity:
                     lambda x, t: self._velocity(x, t, pairs, tkv[float(t)]), x0, num_steps, solver
                 )
 
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", torch.jit.TracerWarning)
-                graph = torch.jit.trace(solve, (noise, *kv), check_trace=False)
-            for _ in range(2):  # the profiling executor optimises the graph over its first runs
-                graph(noise, *kv)
-            self._graphs[key] = graph
+            if graph == "compile":
+                log.info(
+                    "fmt: compiling the %d-step %s solve (minutes the first time on a machine)",
+                    num_steps,
+                    solver,
+                )
+                start = time.perf_counter()
+                built = torch.compile(solve, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+                built(noise, *kv)  # compiles now, not inside the first timed control step
+                log.info("fmt: compiled in %.1f s", time.perf_counter() - start)
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                    built = torch.jit.trace(solve, (noise, *kv), check_trace=False)
+                for _ in range(2):  # the profiling executor optimises the graph over its first runs
+                    built(noise, *kv)
+            self._graphs[key] = built
         return self._graphs[key]
 
     def weight_bytes(self, per_step: bool = True) -> int:
