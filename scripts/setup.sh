@@ -9,9 +9,10 @@ STAMP="$VENV/.pianoverse-installed"
 
 log() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
 
-# 1. Debian packages: portaudio (pyaudio), libfluidsynth3 (pyfluidsynth), fluidsynth CLI (audio), EGL (headless render).
+# 1. Debian packages: portaudio (pyaudio), libfluidsynth3 (pyfluidsynth), fluidsynth CLI (audio), EGL (headless render),
+#    g++ (torch inductor's C++ kernels: the FMT's inference_graph=compile).
 need_apt=()
-for pkg in portaudio19-dev libfluidsynth3 fluidsynth libegl1 libgl1 ffmpeg; do
+for pkg in portaudio19-dev libfluidsynth3 fluidsynth libegl1 libgl1 ffmpeg g++; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
 done
 if [ ${#need_apt[@]} -gt 0 ]; then
@@ -49,6 +50,22 @@ if [ ! -x "$VENV/bin/python" ] || ! py_ok "$VENV/bin/python"; then
   log "creating .venv with $PY ($("$PY" --version))"
   rm -rf "$VENV"
   "$PY" -m venv "$VENV"
+fi
+
+# Python headers: inductor's C++ wrapper (inference_graph=compile) builds a Python extension. pyenv builds ship them;
+# a Debian system Python needs its -dev package.
+include="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+if [ ! -f "$include/Python.h" ]; then
+  dev="python$("$VENV/bin/python" -c 'import sys; print(f"{sys.version_info[0]}.{sys.version_info[1]}")')-dev"
+  if [ "$(id -u)" -eq 0 ] || command -v sudo >/dev/null 2>&1; then
+    log "installing $dev (Python headers for torch inductor)"
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "$dev" >/dev/null ||
+      log "warning: could not install $dev; inference_graph=compile needs Python headers"
+  else
+    log "warning: no Python.h in $include; inference_graph=compile needs $dev"
+  fi
 fi
 
 # 3. Python packages, re-installed only when a pyproject changes.

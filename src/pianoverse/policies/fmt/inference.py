@@ -291,7 +291,17 @@ class CachedVelocity:
                 )
                 start = time.perf_counter()
                 built = torch.compile(solve, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
-                built(noise, *kv)  # compiles now, not inside the first timed control step
+                try:
+                    built(noise, *kv)  # compiles now, not inside the first timed control step
+                except (
+                    Exception
+                ) as e:  # a missing C++ compiler or Python headers surface here, deep in inductor
+                    first = (str(e).strip().splitlines() or [""])[0][:300]
+                    raise RuntimeError(
+                        "fmt: inference_graph 'compile' could not compile the ODE solve (torch inductor needs a "
+                        "C++ compiler and the Python headers; scripts/setup.sh installs them, or use "
+                        f"inference_graph 'trace'): {type(e).__name__}: {first}"
+                    ) from e
                 log.info("fmt: compiled in %.1f s", time.perf_counter() - start)
             else:
                 with warnings.catch_warnings():
