@@ -295,6 +295,13 @@ def main() -> None:
         choices=["eager", "trace", "compile"],
         help="FMT inference_graph rows of the limits table (compile: minutes the first time on a machine)",
     )
+    ap.add_argument(
+        "--latency-graphs",
+        nargs="+",
+        default=["eager"],
+        choices=["eager", "trace", "compile"],
+        help="FMT inference_graph rows of the latency table (the U-Net baselines have one graph, '-')",
+    )
     args = ap.parse_args()
     dev = args.device
     steps_grid = [1, 10] if args.quick else [1, 2, 5, 10]
@@ -313,10 +320,12 @@ def main() -> None:
                 args.json.write_text(json.dumps(results, indent=2))
             return
 
-    grid = [(p, s) for p in args.fmt_presets for s in steps_grid] + [(p, 10) for p in args.baselines]
-    grid = [] if args.skip_latency else grid
-    policies = {name: build(name, dev) for name in dict.fromkeys(n for n, _ in grid)}
-    for name, steps in grid:
+    grid = [(p, s, g) for p in args.fmt_presets for g in args.latency_graphs for s in steps_grid]
+    grid = [] if args.skip_latency else grid + [(p, 10, "-") for p in args.baselines]
+    policies = {name: build(name, dev) for name in dict.fromkeys(n for n, _, _ in grid)}
+    for name, steps, graph in grid:
+        if graph != "-":
+            policies[name].config.inference_graph = graph
         for b in (1, 64):
             cells = []
             for n_threads in threads:
@@ -325,15 +334,16 @@ def main() -> None:
                 ms = latency_ms(policies[name], b, steps, min_time, dev)
                 cells.append(ms)
                 results["latency"].append(
-                    {"preset": name, "batch": b, "steps": steps, "threads": n_threads, "ms": round(ms, 2)}
-                )
+                    {"preset": name, "graph": graph, "batch": b, "steps": steps, "threads": n_threads,
+                     "ms": round(ms, 2)}
+                )  # fmt: skip
             ok = "yes" if min(cells) <= BUDGET_MS else "no"
             rows.append(
-                (name, b, steps, *(f"{c:9.1f}" for c in cells), f"{min(cells) / BUDGET_MS:6.2f}x", ok)
+                (name, graph, b, steps, *(f"{c:9.1f}" for c in cells), f"{min(cells) / BUDGET_MS:6.2f}x", ok)
             )
             print("  ", rows[-1], flush=True)
 
-    head = ["preset", "batch", "steps", *(f"ms ({t} thr)" for t in threads), "vs 50 ms", "real time"]
+    head = ["preset", "graph", "batch", "steps", *(f"ms ({t} thr)" for t in threads), "vs 50 ms", "real time"]
     if rows:
         print(f"\n## Inference latency per control step (one chunk), {where}\n")
         print("| " + " | ".join(head) + " |")
