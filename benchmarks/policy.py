@@ -108,8 +108,8 @@ def latency_ms(policy, batch: int, steps: int, min_time_s: float, device: str = 
     obs = {k: v for k, v in random_batch(policy, batch, device).items() if k.startswith("observation")}
     policy.eval()
     run = lambda: policy.predict_action_chunk(obs, num_inference_steps=steps)  # noqa: E731
-    warm = lambda: policy.predict_action_chunk(obs, num_inference_steps=1)  # noqa: E731  (cheap warm-up)
-    return 1000 * timed(run, min_time_s, 20, _sync(device), warm)
+    # the warm-up is the timed call itself: a traced / compiled FMT solve is built on its first call
+    return 1000 * timed(run, min_time_s, 20, _sync(device))
 
 
 def train_samples_per_s(policy, batch: int, min_time_s: float, device: str = "cpu") -> float:
@@ -277,9 +277,9 @@ def main() -> None:
     ap.add_argument("--device", default="cpu", help="cpu or cuda (see benchmarks/policy_gpu.sh)")
     ap.add_argument("--fmt-presets", nargs="+", default=["fmt-cpu-small", "fmt-base"])
     ap.add_argument(
-        "--baselines", nargs="+", default=["fm_unet", "ddim"], help="measured at 10 steps, same run"
+        "--baselines", nargs="*", default=["fm_unet", "ddim"], help="measured at 10 steps, same run"
     )
-    ap.add_argument("--train-presets", nargs="+", default=list(TRAIN_PRESETS))
+    ap.add_argument("--train-presets", nargs="*", default=list(TRAIN_PRESETS))
     ap.add_argument(
         "--train-batch", type=int, help="training batch (default: 64 small presets, 16 paper-size)"
     )
@@ -345,7 +345,8 @@ def main() -> None:
 
     head = ["preset", "graph", "batch", "steps", *(f"ms ({t} thr)" for t in threads), "vs 50 ms", "real time"]
     if rows:
-        print(f"\n## Inference latency per control step (one chunk), {where}\n")
+        on = torch.cuda.get_device_name() if dev.startswith("cuda") else "CPU"
+        print(f"\n## Inference latency per control step (one chunk), {on}\n")
         print("| " + " | ".join(head) + " |")
         print("|" + "---|" * len(head))
         for r in rows:
