@@ -220,6 +220,14 @@ def test_compiled_graph_equals_eager():
     assert not torch.allclose(other, want)
     graphs = compiled._inference[1]._graphs
     assert len(graphs) == 1 and next(iter(graphs))[-1] == torch.get_num_threads()
+    for p in (eager, compiled):  # new weights (the EMA copies them): a new net, compiled for them
+        with torch.no_grad():
+            p.model.velocity.action_out.bias.add_(0.3)
+        for _ in range(3):
+            p.ema.update()
+    moved = compiled.predict_action_chunk(b, noise=noise, num_inference_steps=2)
+    torch.testing.assert_close(moved, eager.predict_action_chunk(b, noise=noise, num_inference_steps=2))
+    assert not torch.allclose(moved, want)
 
 
 @pytest.mark.parametrize("graph", ["trace", "compile"])

@@ -58,7 +58,7 @@ def training_windows(root: Path, horizon: int, n_obs: int, cache_dir: Path, n: i
 
 def labelled_env(song: str, max_steps: int) -> tuple[Any, Any]:
     """The env of ``song`` and its IK labeller, built once per song and reused for every episode of every round
-    (an env and its IK controller take about 1.5 s to build; an episode of 200 steps about 3 s to play)."""
+    (an env and its IK controller take about 1.5 s to build; the FMT plays 200 steps in about 8 s)."""
     from pianoverse.control import IKController
     from pianoverse.eval.rollout import make_env
 

@@ -293,9 +293,8 @@ class CachedVelocity:
                 built = torch.compile(solve, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
                 try:
                     built(noise, *kv)  # compiles now, not inside the first timed control step
-                except (
-                    Exception
-                ) as e:  # a missing C++ compiler or Python headers surface here, deep in inductor
+                # a missing C++ compiler or Python headers surface here, deep in inductor
+                except Exception as e:
                     first = (str(e).strip().splitlines() or [""])[0][:300]
                     raise RuntimeError(
                         "fmt: inference_graph 'compile' could not compile the ODE solve (torch inductor needs a "
