@@ -5,15 +5,18 @@
 # (each call gets a fresh --max-wall-time budget), or raise STEPS.
 #   STEPS=50000 WALL=3500 SONGS="robopianist/CMajorScaleTwoHands seg-a9a46f03a363" recipes/specialist_residual_curves.sh
 #   .venv/bin/python benchmarks/specialist_curves.py runs/curves --png runs/curves/curves.png
+# METHODS=residual runs the residual column alone (stop 21's 50k figures, one core per song):
+#   METHODS=residual STEPS=50000 SONGS="robopianist/TwinkleTwinkleRousseau seg-b1af9512e2ff" recipes/specialist_residual_curves.sh
 set -euo pipefail
 STEPS=${STEPS:-50000}
 WALL=${WALL:-3500}
-SONGS=${SONGS:-"robopianist/CMajorScaleTwoHands seg-a9a46f03a363"}   # seg-a9a46f03a363: bwv190.7 of train-12
+SONGS=${SONGS:-"robopianist/CMajorScaleTwoHands seg-a9a46f03a363"}   # seg-a9a46f03a363: bwv190.7, an in-split segment outside train-12
 OUT=${OUT:-runs/curves}
+METHODS=${METHODS:-"plain residual"}
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1 WANDB_MODE=disabled
 mkdir -p "$OUT"
 for song in $SONGS; do
-  for method in plain residual; do
+  for method in $METHODS; do
     recipe=recipes/specialist_droq_cpu_curve.yaml
     [ "$method" = residual ] && recipe=recipes/specialist_residual_droq_cpu.yaml
     dir="$OUT/${method}__${song//\//_}"
