@@ -1,6 +1,10 @@
 """Learning curves of plain vs residual DroQ specialists, side by side (GitHub issue 11 §3).
 
     .venv/bin/python benchmarks/specialist_curves.py runs/curves [--png runs/curves/curves.png] [--no-step0]
+    .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 200000 --table-only [--markdown]
+
+``--at`` adds the issue's table: one row per song, each method's F1 / onset F1 at the named steps (a step the run has
+not reached is "-"), the wall time to the last of them, and a median row over the songs that reached each step.
 
 Reads every run directory under the root (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh``
 writes them; any specialist run dir works, its method is taken from its config.json) and prints, per song, one
@@ -81,19 +85,79 @@ def _fmt(x: float | None) -> str:
     return "-" if x is None else f"{x:.3f}"
 
 
+def table_at(runs: list[dict], steps: list[int]) -> tuple[list[str], list[list[str]]]:
+    """The side-by-side table: per song, each method's (F1, onset F1) at each step, then the median per column.
+
+    A song with several runs of one method keeps the run that reached furthest; the median of a column counts only
+    the songs that reached its step, and says how many (``n=``).
+    """
+    methods = list(dict.fromkeys(r["method"] for r in runs))
+    chosen: dict[tuple[str, str], dict] = {}
+    for r in runs:
+        key = (r["cfg"].song, r["method"])
+        reached = max((x["step"] for x in r["curve"]), default=-1)
+        if key not in chosen or reached > max((x["step"] for x in chosen[key]["curve"]), default=-1):
+            chosen[key] = r
+    header = ["song"]
+    for m in methods:
+        header += [f"{m} @ {s / 1000:g}k {what}" for s in steps for what in ("F1", "onset")]
+        header.append(f"{m} wall min")
+    rows, columns = [], [[] for _ in header[1:]]
+    for song in dict.fromkeys(r["cfg"].song for r in runs):
+        cells: list[str] = [song]
+        for m in methods:
+            run = chosen.get((song, m))
+            by_step = {x["step"]: x for x in run["curve"]} if run else {}
+            for s in steps:
+                point = by_step.get(s, {})
+                for what in ("f1", "onset_f1"):
+                    value = point.get(what)
+                    columns[len(cells) - 1].append(value)
+                    cells.append(_fmt(value))
+            reached = [s for s in steps if s in by_step]
+            wall = by_step[reached[-1]].get("wall_s") if reached else None
+            columns[len(cells) - 1].append(None)
+            cells.append("-" if wall is None else f"{wall / 60:.1f}")
+        rows.append(cells)
+    median = ["median"]
+    for values, name in zip(columns, header[1:], strict=True):
+        got = [v for v in values if v is not None]
+        median.append(f"{float(np.median(got)):.3f} (n={len(got)})" if got and "wall" not in name else "")
+    return header, [*rows, median]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("root", type=Path, help="directory holding the run directories")
     ap.add_argument("--png", type=Path, default=None, help="also plot the curves (needs matplotlib)")
     ap.add_argument("--no-step0", action="store_true", help="do not evaluate the untrained policies")
+    ap.add_argument("--at", type=int, nargs="+", default=None, metavar="STEP",
+                    help="also print the per-song table of F1 / onset F1 at these env steps (0 = the start)")  # fmt: skip
+    ap.add_argument("--table-only", action="store_true", help="with --at: print only that table")
+    ap.add_argument("--markdown", action="store_true", help="with --at: print that table as Markdown")
     args = ap.parse_args()
+    if (args.table_only or args.markdown) and not args.at:
+        ap.error("--table-only and --markdown need --at")
     runs = [
         load_run(d, not args.no_step0) for d in sorted(args.root.iterdir()) if (d / "config.json").is_file()
     ]
     if not runs:
         raise SystemExit(f"{args.root}: no run directories (with config.json) found")
-    console = Console(width=160)
+    console = Console(width=240)
     songs = list(dict.fromkeys(r["cfg"].song for r in runs))
+    if args.at:
+        header, rows = table_at(runs, sorted(set(args.at)))
+        if args.markdown:
+            print("\n".join("| " + " | ".join(r) + " |" for r in [header, ["---"] * len(header), *rows]))
+        table = Table(title="F1 / onset F1 at fixed env steps (mean action, 1 episode)")
+        for col in header:
+            table.add_column(col, justify="left" if col == "song" else "right")
+        for row in rows:
+            table.add_row(*row)
+        if not args.markdown:
+            console.print(table)
+        if args.table_only:
+            return
     for song in songs:
         mine = [r for r in runs if r["cfg"].song == song]
         table = Table(title=f"{song}: eval F1 / onset F1 (mean action, 1 episode) vs env steps")

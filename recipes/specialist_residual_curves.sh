@@ -5,6 +5,7 @@
 # (each call gets a fresh --max-wall-time budget), or raise STEPS.
 #   STEPS=50000 WALL=3500 SONGS="robopianist/CMajorScaleTwoHands seg-a9a46f03a363" recipes/specialist_residual_curves.sh
 #   .venv/bin/python benchmarks/specialist_curves.py runs/curves --png runs/curves/curves.png
+#   .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 200000 --table-only --markdown   # the issue's table
 # METHODS=residual runs the residual column alone (stop 21's 50k figures, one core per song):
 #   METHODS=residual STEPS=50000 SONGS="robopianist/TwinkleTwinkleRousseau seg-b1af9512e2ff" recipes/specialist_residual_curves.sh
 set -euo pipefail

@@ -1,0 +1,52 @@
+"""benchmarks/specialist_curves.py --at: the issue's side-by-side table is read off the runs' curves."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import SimpleNamespace
+
+import pianoverse
+
+REPO = Path(pianoverse.__file__).resolve().parents[2]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location(
+        "specialist_curves_under_test", REPO / "benchmarks" / "specialist_curves.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(song: str, method: str, points: dict[int, tuple[float, float]]) -> dict:
+    curve = [
+        {"step": s, "f1": f1, "onset_f1": on, "wall_s": s / 25.0} for s, (f1, on) in sorted(points.items())
+    ]
+    return {"cfg": SimpleNamespace(song=song), "method": method, "curve": curve}
+
+
+def test_table_reads_each_step_keeps_the_furthest_run_and_medians_the_songs_that_reached_it() -> None:
+    table_at = _script().table_at
+    runs = [
+        _run("a", "plain", {0: (0.0, 0.0), 50_000: (0.2, 0.1)}),
+        _run("a", "residual", {0: (0.5, 0.1), 50_000: (0.7, 0.3)}),
+        _run("a", "residual", {0: (0.5, 0.1)}),  # a shorter duplicate: the longer run is kept
+        _run("b", "residual", {0: (0.6, 0.2), 50_000: (0.9, 0.4), 200_000: (0.95, 0.5)}),
+    ]
+    header, rows = table_at(runs, [0, 50_000, 200_000])
+    assert header[:3] == ["song", "plain @ 0k F1", "plain @ 0k onset"]
+    assert "residual @ 200k F1" in header and header[-1] == "residual wall min"
+    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
+    assert by_song["a"]["residual @ 50k F1"] == "0.700"
+    assert by_song["a"]["residual @ 200k F1"] == "-"
+    assert by_song["b"]["plain @ 50k F1"] == "-"  # song b has no plain run
+    assert (
+        by_song["b"]["residual wall min"] == f"{200_000 / 25 / 60:.1f}"
+    )  # wall time to the last step asked for
+    median = by_song["median"]
+    assert median["residual @ 50k F1"] == "0.800 (n=2)"
+    assert median["residual @ 200k F1"] == "0.950 (n=1)"
+    assert median["plain @ 50k onset"] == "0.100 (n=1)"
+    assert median["residual wall min"] == ""
