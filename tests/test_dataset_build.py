@@ -205,6 +205,26 @@ def test_killed_build_resumes_to_identical_data(built: Path, tmp_path: Path, mon
     assert episodes.new_shard_count() == 4 - 3  # the rerun wrote only the missing episode
 
 
+def test_an_expert_from_the_best_evaluation(built: Path, tmp_path: Path) -> None:
+    """specialists.checkpoint: best loads the run's best/ (and names it in the id); without best/ it says so."""
+    from pianoverse.data.episodes import song_dirname
+    from pianoverse.data.experts import get_expert
+    from pianoverse.data.spec import load_card
+    from pianoverse.rl.specialist import best_evaluation
+
+    specialists = built.parent / "out.work" / "specialists"
+    assert best_evaluation(specialists / song_dirname(SONGS[0]) / "best")["step"] == RECIPE["steps"]
+    card = load_card(_card(tmp_path / "card", _spec({"dir": str(specialists), "checkpoint": "best"})))
+    expert = get_expert(card, SONGS[0], tmp_path / "work")
+    assert expert.specialist_id == f"dir:specialists/{song_dirname(SONGS[0])}/best"
+    copy = tmp_path / "nobest"
+    shutil.copytree(specialists / song_dirname(SONGS[0]), copy / song_dirname(SONGS[0]))
+    shutil.rmtree(copy / song_dirname(SONGS[0]) / "best")
+    card = load_card(_card(tmp_path / "card2", _spec({"dir": str(copy), "checkpoint": "best"})))
+    with pytest.raises(FileNotFoundError, match="holds no model"):
+        get_expert(card, SONGS[0], tmp_path / "work")
+
+
 def test_a_failed_song_is_retried_by_a_rerun(built: Path, tmp_path: Path) -> None:
     """A song that fails (here: its specialist is missing) is published as failed, not final: a rerun of the
     build retries it instead of answering "already built", and once it succeeds the dataset is rebuilt in place."""

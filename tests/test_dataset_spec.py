@@ -50,6 +50,11 @@ def test_fingerprint_is_stable_and_sensitive(tmp_path: Path) -> None:
     b.write_text(yaml.safe_dump({**GOOD, "rollouts": {"per_song": 3}}))
     assert load_spec(a).fingerprint() == load_spec(a).fingerprint()
     assert load_spec(a).fingerprint() != load_spec(b).fingerprint()
+    # specialists.checkpoint's default leaves the fingerprint of a card written before it existed unchanged
+    c, d = tmp_path / "c.yaml", tmp_path / "d.yaml"
+    c.write_text(yaml.safe_dump({**GOOD, "specialists": {"dir": "specialists", "checkpoint": "final"}}))
+    d.write_text(yaml.safe_dump({**GOOD, "specialists": {"dir": "specialists", "checkpoint": "best"}}))
+    assert load_spec(c).fingerprint() == load_spec(a).fingerprint() != load_spec(d).fingerprint()
 
 
 def _bad(tmp_path: Path, patch: dict) -> str:
@@ -75,6 +80,8 @@ def _bad(tmp_path: Path, patch: dict) -> str:
         ({"songs": {"ids": ["a", "a"]}}, "songs.ids", "duplicates"),
         ({"specialists": {}}, "specialists", "exactly one"),
         ({"specialists": {"dir": "x", "hub": "o/n"}}, "specialists", "exactly one"),
+        ({"specialists": {"dir": "x", "checkpoint": "last"}}, "specialists.checkpoint", "'final' or 'best'"),
+        ({"specialists": {"ik": {}, "checkpoint": "best"}}, "specialists.checkpoint", "trained specialist"),
         ({"specialists": {"train": {"recipe": "r.yaml", "steps": 0}}}, "specialists.train.steps", ">= 1"),
         ({"relabel": {"enabled": True, "student": {"type": "transformer"}}}, "relabel.student.type", "mlp"),
         ({"relabel": {"enabled": True, "rounds": 0}}, "relabel.rounds", ">= 1"),

@@ -18,6 +18,8 @@ from pianoverse.rl.droq import DroQConfig
 from pianoverse.rl.specialist import (
     ConfigError,
     SpecialistConfig,
+    best_evaluation,
+    best_score,
     config_from_dict,
     load_recipe,
     load_specialist,
@@ -81,6 +83,33 @@ def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path):
     assert curve(tmp_path / "straight") == curve(tmp_path / "resumed")
     # Resuming a finished run is a no-op that reports it.
     assert train(cfg, tmp_path / "resumed", resume=True, progress=False).step == 3 * EP
+
+
+def test_best_keeps_the_weights_of_the_best_evaluation_and_survives_a_resume(tmp_path):
+    """best/ holds the weights of the run's highest-scoring evaluation: the same weights as a run stopped at that
+    step; a killed and resumed run ends with the same best/; keep_best: false writes none."""
+    cfg = _tiny(steps=4 * EP)
+    run = tmp_path / "run"
+    train(cfg, run, progress=False)
+    curve = json.loads((run / "curve.json").read_text())
+    top = max(curve, key=best_score)
+    assert best_score(top) == top["eval_return"]  # Pendulum has no keys: the eval return decides
+    best = best_evaluation(run / "best")
+    assert best is not None and best["step"] == top["step"] and best["eval_return"] == top["eval_return"]
+    assert best_evaluation(run) is None  # the final model carries no evaluation
+    train(_tiny(steps=top["step"]), tmp_path / "short", progress=False)
+    assert _same(_weights(run / "best"), _weights(tmp_path / "short"))
+    if top["step"] != curve[-1]["step"]:
+        assert not _same(_weights(run / "best"), _weights(run))
+    assert load_specialist(run / "best").config == cfg  # a specialist directory of its own
+
+    train(cfg, tmp_path / "resumed", progress=False, stop_after_steps=2 * EP)
+    train(cfg, tmp_path / "resumed", resume=True, progress=False)
+    assert best_evaluation(tmp_path / "resumed" / "best")["step"] == top["step"]
+    assert _same(_weights(tmp_path / "resumed" / "best"), _weights(run / "best"))
+
+    train(_tiny(keep_best=False), tmp_path / "nobest", progress=False)
+    assert not (tmp_path / "nobest" / "best").exists()
 
 
 def test_save_load_round_trip_and_outputs(tmp_path):

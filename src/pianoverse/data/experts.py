@@ -15,7 +15,14 @@ from pianoverse.data.spec import BuildSpec, Card
 
 def get_expert(card: Card, song_id: str, work: Path) -> Expert:
     """Load (or train) the song's specialist; env options = the specialist's own, overridden by spec.env."""
-    from pianoverse.rl.specialist import is_finished, latest_checkpoint, load_recipe, load_specialist, train
+    from pianoverse.rl.specialist import (
+        BEST_DIR,
+        is_finished,
+        latest_checkpoint,
+        load_recipe,
+        load_specialist,
+        train,
+    )
 
     spec = card.spec
     sp = spec.specialists
@@ -51,6 +58,12 @@ def get_expert(card: Card, song_id: str, work: Path) -> Expert:
         if not is_finished(path):  # a run stopped by max_wall_time_s is resumed, never used half-trained
             train(cfg, path, resume=latest_checkpoint(path) is not None, progress=False)
         sid = f"train:{recipe.name}@{sp.train.steps}/seed{sp.train.seed}"
+    if sp.checkpoint == "best":
+        path, sid = path / BEST_DIR, f"{sid}/{BEST_DIR}"
+        if not (path / "model.safetensors").is_file():
+            raise FileNotFoundError(
+                f"specialists.checkpoint is 'best' but {path} holds no model (a run with keep_best: false?)"
+            )
     specialist = load_specialist(path)
     env_kwargs = {**specialist.config.env, **spec.env}
     deterministic = spec.rollouts.deterministic

@@ -65,6 +65,8 @@ class SpecialistsSpec:
     train: TrainSpec | None = None
     ik: dict[str, Any] | None = None
     min_f1: float = 0.0  # skip a song whose expert rollouts average below this key F1
+    # "final": a trained specialist's last weights; "best": its best/ (the best evaluation; pianoverse.rl.specialist)
+    checkpoint: str = "final"
 
 
 @dataclass
@@ -122,7 +124,10 @@ class BuildSpec:
         return f"{self.name}-v{self.version}"
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if d["specialists"]["checkpoint"] == "final":  # the default: older cards keep their fingerprint
+            del d["specialists"]["checkpoint"]
+        return d
 
     def fingerprint(self) -> str:
         """sha256 of the canonical spec: what a build's work dir and output are keyed on."""
@@ -230,6 +235,10 @@ def validate(spec: BuildSpec, src: str) -> BuildSpec:
         _check(bool(sp.train.recipe), src, "specialists.train.recipe", "is required")
         _check(sp.train.steps >= 1, src, "specialists.train.steps", f"must be >= 1, got {sp.train.steps}")
     _check(0.0 <= sp.min_f1 <= 1.0, src, "specialists.min_f1", "must be in [0, 1]")
+    _check(sp.checkpoint in ("final", "best"), src, "specialists.checkpoint",
+           f"must be 'final' or 'best', got {sp.checkpoint!r}")  # fmt: skip
+    _check(sp.checkpoint == "final" or sp.ik is None, src, "specialists.checkpoint",
+           "'best' needs a trained specialist (dir / hub / train), not ik")  # fmt: skip
     r = spec.rollouts
     _check(r.per_song >= 1, src, "rollouts.per_song", f"must be >= 1, got {r.per_song}")
     _check(r.action_noise >= 0.0, src, "rollouts.action_noise", "must be >= 0")

@@ -350,14 +350,14 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
     kind = detect_kind(path)
     if kind == "lerobot":
         return load_lerobot(path, spec.device)
-    try:
-        from pianoverse.rl import load_specialist
-    except ImportError:  # the rl package re-export may not be there; the module is the source
-        from pianoverse.rl.specialist import load_specialist
+    from pianoverse.rl.specialist import BEST_DIR, load_specialist
 
     specialist = load_specialist(path)
+    name = (
+        f"{path.parent.name}/{BEST_DIR}" if path.name == BEST_DIR else path.name
+    )  # a run's best/ names its run
     if hasattr(
         specialist, "prior"
     ):  # residual: a stateful prior per episode, so one copy per env (LoopedBatch)
-        return ResidualSpecialistAdapter(specialist, name=f"residual-specialist:{path.name}")
-    return SpecialistAdapter(specialist, name=f"specialist:{path.name}")
+        return ResidualSpecialistAdapter(specialist, name=f"residual-specialist:{name}")
+    return SpecialistAdapter(specialist, name=f"specialist:{name}")

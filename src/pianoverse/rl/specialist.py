@@ -9,6 +9,9 @@ A run directory holds::
                          "stopped" (``max_wall_time_s`` ran out; ``--resume`` continues it). Only a finished
                          run counts as done (:func:`is_finished`) unless the caller accepts stopped ones.
     checkpoints/         step_<n>/{state.pt, replay.npz} + LATEST, written atomically at episode ends
+    best/                config.json + model.safetensors of the evaluation that scored highest so far (key F1;
+                         the eval return on envs without keys), a specialist directory of its own; its model
+                         header's "evaluation" is that curve row (``keep_best``; :func:`best_evaluation`)
 
 Exact resume: checkpoints are taken only at episode boundaries and every episode resets the env with a seed
 derived from (run seed, episode index), so the state of a run at a checkpoint is its networks, optimisers,
@@ -56,6 +59,7 @@ RP1M_STEPS = 8_000_000  # [RP1M-paper Table 4]
 EVAL_INTERVAL = 10_000  # [RP-paper Table 3: eval every 10k steps, 1 episode, mean action]
 EVAL_SEED_OFFSET = 1_000_003  # eval episodes use seeds disjoint from training episodes
 CHECKPOINT_DIR, LATEST = "checkpoints", "LATEST"
+BEST_DIR = "best"
 METRICS_FILE = "metrics.json"
 FINISHED, STOPPED = "finished", "stopped"
 
@@ -90,6 +94,9 @@ class SpecialistConfig:
     bootstrap_terminal: bool = True
     # Residual DroQ (pianoverse.rl.residual): action = clip(prior + scale * residual). None = plain DroQ.
     residual: ResidualConfig | None = None
+    # best/: also keep the weights of the best evaluation. F1 moves by +-0.1 between evaluations of one run, so
+    # the final weights are often not the best a run reached; a dataset's expert can use best/ instead.
+    keep_best: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -224,8 +231,13 @@ def _write_curve(out: Path, curve: list[dict[str, float]]) -> None:
     atomic_write_text(out / "curve.csv", buf.getvalue())
 
 
-def save_model(out: Path, agent: DroQ, low: np.ndarray, high: np.ndarray) -> None:
-    """model.safetensors: actor.* and critic.* tensors; sizes and action bounds in the header."""
+def save_model(
+    out: Path, agent: DroQ, low: np.ndarray, high: np.ndarray, evaluation: dict[str, Any] | None = None
+) -> None:
+    """model.safetensors: actor.* and critic.* tensors; sizes, action bounds (and ``evaluation``) in the header.
+
+    The header carries the evaluation so that best/ names its step in the same atomic write as its weights.
+    """
     from safetensors.torch import save_file
 
     tensors = {f"actor.{k}": v.contiguous() for k, v in agent.actor.state_dict().items()}
@@ -238,11 +250,38 @@ def save_model(out: Path, agent: DroQ, low: np.ndarray, high: np.ndarray) -> Non
         "action_low": json.dumps([float(x) for x in low]),
         "action_high": json.dumps([float(x) for x in high]),
     }
+    if evaluation is not None:
+        meta["evaluation"] = json.dumps(evaluation)
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".model.safetensors.")
     os.close(fd)
     save_file(tensors, tmp, metadata=meta)
     os.chmod(tmp, 0o644)
     os.replace(tmp, out / "model.safetensors")
+
+
+def best_score(evaluation: dict[str, Any]) -> float:
+    """What best/ keeps the highest of: key-press F1 on the piano, the eval return on other envs."""
+    value = evaluation.get("f1", evaluation.get("eval_return"))
+    return float("-inf") if value is None else float(value)
+
+
+def best_evaluation(path: str | Path) -> dict[str, Any] | None:
+    """The curve row a best/ directory (or any run's model) was saved at; None if it has none or no model."""
+    from safetensors import safe_open
+
+    model = Path(path) / "model.safetensors"
+    if not model.is_file():
+        return None
+    with safe_open(str(model), framework="pt") as f:
+        raw = (f.metadata() or {}).get("evaluation")
+    return None if raw is None else json.loads(raw)
+
+
+def _save_best(out: Path, cfg: SpecialistConfig, agent: DroQ, space, evaluation: dict[str, Any]) -> None:
+    best = out / BEST_DIR
+    best.mkdir(exist_ok=True)
+    atomic_write_json(best / "config.json", cfg.to_dict())
+    save_model(best, agent, space.low, space.high, evaluation)
 
 
 def latest_checkpoint(out: Path) -> Path | None:
@@ -358,6 +397,8 @@ def train(
         last_ckpt_step = step
     atomic_write_json(out / "config.json", cfg.to_dict())
 
+    # On resume, best/ may hold an evaluation made after the checkpoint; the replayed run repeats it exactly.
+    best = best_evaluation(out / BEST_DIR) if ckpt is not None else None
     eval_env = None
     t0 = time.monotonic()
     start_step = step
@@ -394,6 +435,9 @@ def train(
                     row = {"step": step, "train_return": _mean(pending_returns), **last_eval}
                     row |= {"temperature": agent.alpha.item(), "wall_s": wall_before + time.monotonic() - t0}
                     curve.append(row)
+                    if cfg.keep_best and (best is None or best_score(row) > best_score(best)):
+                        best = row
+                        _save_best(out, cfg, agent, env.action_space, row)
                     pending_returns = []
                     _write_curve(out, curve)
                     bar.log(row)
