@@ -51,7 +51,9 @@ def test_a_held_key_is_reached_and_pressed_in_a_short_settle(env, ctrl: IKContro
     for _ in range(20):  # 1 s of simulated time
         obs, *_ = env.step(ctrl.act(_hold(obs, key)))
         pressed.append(float(obs["environment_state"][PIANO][key]))
-    finger = next(f for f in range(layout.N_FINGERTIPS) if ctrl.schedule.current(f, ctrl._t) is not None)
+    plan = ctrl.finger_plan()  # one finger plays the key and is sent down on it; the others have no note
+    (finger,) = [f for f, (k, _) in enumerate(plan) if k is not None]
+    assert plan[finger] == (key, True)
     tip = obs["agent_pos"][TIPS].reshape(-1, 3)[finger]
     key_y = ctrl.keys.centre[key, 1]
     half_width = ctrl.keys.half_size[key, 1]

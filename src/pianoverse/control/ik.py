@@ -359,6 +359,20 @@ class IKController:
         action[-1] = 1.0 if goal[0, -1] > 0.5 else -1.0
         return action.astype(np.float32)
 
+    @property
+    def press_points(self) -> np.ndarray:
+        """(88, 3) where a finger presses each key: the key's front part, at full travel + ``press_depth``."""
+        return self._press_points
+
+    def finger_plan(self) -> list[tuple[int | None, bool]]:
+        """Per fingertip, after :meth:`act`: the key it plays at this step (None: no note) and whether it was sent
+        down to press it (it is over the key and the note is due). For diagnostics (``benchmarks/ik_misses.py``)."""
+        plan = []
+        for f, pressing in enumerate(self._pressing):
+            note = self.schedule.current(f, self._t)
+            plan.append((None if note is None else note.key, pressing is not None))
+        return plan
+
     def _targets(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(10, 3) fingertip targets and (10, 3) per-axis task weights for this step, from the fingertips (10, 3).
 

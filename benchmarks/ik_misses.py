@@ -1,0 +1,123 @@
+"""Where the IK specialist loses key F1: every goal step of a song, sorted by what the controller did about it.
+
+    .venv/bin/python benchmarks/ik_misses.py                       # train-12 + the two robopianist songs
+    .venv/bin/python benchmarks/ik_misses.py --songs seg-2958ea084375,ood-100 --workers 2
+
+One deterministic episode per song (the env and seed of ``pianoverse eval --policy ik``). Each (step, key) the goal
+holds down is one of:
+
+* **hit**: the key is down;
+* **no finger**: no finger plans the note at that step (the plan skipped it as out of the hand's reach, or no
+  finger of a fitting hand was free at its onset);
+* **not over key**: a finger plans it, but is not sent down yet: it is still more than the key's tolerance
+  across from it (the median distance across is printed), or the note is not due;
+* **pressed short**: the finger was sent down and the key is not fully down (robopianist counts a key within
+  0.5 deg of its travel); the median fraction of the key's travel reached is printed.
+
+The false presses (keys down that the goal holds up) are counted per goal step. The table says which part of the
+controller to work on: the plan (no finger), the reach (not over key) or the press (pressed short).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+from concurrent.futures import ProcessPoolExecutor
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+DEFAULT_SONGS = "train-12,robopianist/CMajorScaleTwoHands,robopianist/TwinkleTwinkleRousseau"
+KINDS = ("hit", "no finger", "not over key", "pressed short")
+
+
+def classify(song: str) -> dict:
+    """One IK episode on ``song``: the count of each kind, the false presses, and the medians named above."""
+    from pianoverse.control.ik import IKController
+    from pianoverse.env import layout
+    from pianoverse.eval.rollout import make_env
+
+    env = make_env(song, {}, None)
+    base = env.unwrapped
+    ctrl = IKController.from_env(base)
+    key_joints = base.physics.bind(base.piano_task.piano.joints)
+    travel = np.asarray(key_joints.range)[:, 1]
+    counts = dict.fromkeys(KINDS, 0)
+    across, reached, false_presses = [], [], 0
+    obs, _ = env.reset(seed=0)
+    ctrl.reset(0)
+    done = False
+    while not done:
+        agent = np.asarray(obs[layout.AGENT_POS.key])
+        tips = agent[layout.AGENT_POS["fingertip_positions"].slice].reshape(layout.N_FINGERTIPS, 3)
+        action = ctrl.act(obs)
+        plan = {key: (f, down) for f, (key, down) in enumerate(ctrl.finger_plan()) if key is not None}
+        obs, _r, term, trunc, info = env.step(action)
+        goal, on = info["goal_keys"].astype(bool), info["key_activation"].astype(bool)
+        false_presses += int((on & ~goal).sum())
+        angles = np.asarray(key_joints.qpos)
+        for k in np.flatnonzero(goal):
+            if on[k]:
+                counts["hit"] += 1
+            elif k not in plan:
+                counts["no finger"] += 1
+            elif not plan[k][1]:
+                counts["not over key"] += 1
+                across.append(abs(tips[plan[k][0], 1] - ctrl.press_points[k, 1]))
+            else:
+                counts["pressed short"] += 1
+                reached.append(float(angles[k] / travel[k]))
+        done = bool(term or trunc)
+    env.close()
+    return {"song": song, "counts": counts, "false": false_presses, "across": across, "reached": reached}
+
+
+def _median(xs: list[float], scale: float = 1.0) -> str:
+    return f"{statistics.median(xs) * scale:.1f}" if xs else "-"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--songs", default=DEFAULT_SONGS, help="a song SELECTOR (pianoverse.music.select)")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    from pianoverse.music.selector import SelectionError, select
+
+    try:
+        songs = select(args.songs)
+    except SelectionError as e:
+        raise SystemExit(f"--songs {args.songs!r}: {e}") from None
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(classify, songs))
+    head = [
+        "song",
+        "goal steps",
+        *KINDS,
+        "false / goal",
+        "not over: median mm across",
+        "short: median travel %",
+    ]
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    total = dict.fromkeys(KINDS, 0)
+    for r in rows:
+        n = max(sum(r["counts"].values()), 1)
+        for k in KINDS:
+            total[k] += r["counts"][k]
+        cells = [r["song"], str(n), *(f"{r['counts'][k] / n:.2f}" for k in KINDS), f"{r['false'] / n:.2f}"]
+        print("| " + " | ".join([*cells, _median(r["across"], 1000), _median(r["reached"], 100)]) + " |")
+    n = max(sum(total.values()), 1)
+    fractions = [f"{total[k] / n:.2f}" for k in KINDS]
+    false = sum(r["false"] for r in rows) / n
+    across = [x for r in rows for x in r["across"]]
+    reached = [x for r in rows for x in r["reached"]]
+    print(f"| all ({len(rows)} songs) | {n} | " + " | ".join(fractions) + f" | {false:.2f} | "
+          f"{_median(across, 1000)} | {_median(reached, 100)} |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
