@@ -353,11 +353,8 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
     from pianoverse.rl.specialist import BEST_DIR, load_specialist
 
     specialist = load_specialist(path)
-    name = (
-        f"{path.parent.name}/{BEST_DIR}" if path.name == BEST_DIR else path.name
-    )  # a run's best/ names its run
-    if hasattr(
-        specialist, "prior"
-    ):  # residual: a stateful prior per episode, so one copy per env (LoopedBatch)
+    # A run's best/ is named after its run; a residual has a stateful prior per episode (one copy per env).
+    name = f"{path.parent.name}/{BEST_DIR}" if path.name == BEST_DIR else path.name
+    if hasattr(specialist, "prior"):
         return ResidualSpecialistAdapter(specialist, name=f"residual-specialist:{name}")
     return SpecialistAdapter(specialist, name=f"specialist:{name}")
