@@ -9,13 +9,13 @@ holds down is one of:
 * **hit**: the key is down;
 * **no finger**: no finger plans the note at that step (the plan skipped it as out of the hand's reach, or no
   finger of a fitting hand was free at its onset);
-* **not over key**: a finger plans it, but is not sent down yet: it is still more than the key's tolerance
-  across from it (the median distance across is printed), or the note is not due;
+* **not sent down**: a finger plans it, but is not sent down: it is still more than the key's tolerance across
+  from it (the median distance across is printed), in front of the key, or held up a step to re-strike the key;
 * **pressed short**: the finger was sent down and the key is not fully down (robopianist counts a key within
   0.5 deg of its travel); the median fraction of the key's travel reached is printed.
 
 The false presses (keys down that the goal holds up) are counted per goal step. The table says which part of the
-controller to work on: the plan (no finger), the reach (not over key) or the press (pressed short).
+controller to work on: the plan (no finger), the reach (not sent down) or the press (pressed short).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 DEFAULT_SONGS = "train-12,robopianist/CMajorScaleTwoHands,robopianist/TwinkleTwinkleRousseau"
-KINDS = ("hit", "no finger", "not over key", "pressed short")
+KINDS = ("hit", "no finger", "not sent down", "pressed short")
 
 
 def classify(song: str) -> dict:
@@ -66,7 +66,7 @@ def classify(song: str) -> dict:
             elif k not in plan:
                 counts["no finger"] += 1
             elif not plan[k][1]:
-                counts["not over key"] += 1
+                counts["not sent down"] += 1
                 across.append(abs(tips[plan[k][0], 1] - ctrl.press_points[k, 1]))
             else:
                 counts["pressed short"] += 1
@@ -98,7 +98,7 @@ def main() -> None:
         "goal steps",
         *KINDS,
         "false / goal",
-        "not over: median mm across",
+        "not sent: median mm across",
         "short: median travel %",
     ]
     print("| " + " | ".join(head) + " |")
