@@ -114,7 +114,7 @@ def table_at(runs: list[dict], steps: list[int]) -> tuple[list[str], list[list[s
                     value = point.get(what)
                     columns[len(cells) - 1].append(value)
                     cells.append(_fmt(value))
-            reached = [s for s in steps if s in by_step]
+            reached = [s for s in steps if s in by_step and s > 0]  # step 0 is the start: no time spent
             wall = by_step[reached[-1]].get("wall_s") if reached else None
             columns[len(cells) - 1].append(None)
             cells.append("-" if wall is None else f"{wall / 60:.1f}")

@@ -34,6 +34,7 @@ def test_table_reads_each_step_keeps_the_furthest_run_and_medians_the_songs_that
         _run("a", "residual", {0: (0.5, 0.1), 50_000: (0.7, 0.3)}),
         _run("a", "residual", {0: (0.5, 0.1)}),  # a shorter duplicate: the longer run is kept
         _run("b", "residual", {0: (0.6, 0.2), 50_000: (0.9, 0.4), 200_000: (0.95, 0.5)}),
+        _run("c", "plain", {0: (0.0, 0.0)}),  # started, not yet evaluated: no wall time
     ]
     header, rows = table_at(runs, [0, 50_000, 200_000])
     assert header[:3] == ["song", "plain @ 0k F1", "plain @ 0k onset"]
@@ -42,6 +43,7 @@ def test_table_reads_each_step_keeps_the_furthest_run_and_medians_the_songs_that
     assert by_song["a"]["residual @ 50k F1"] == "0.700"
     assert by_song["a"]["residual @ 200k F1"] == "-"
     assert by_song["b"]["plain @ 50k F1"] == "-"  # song b has no plain run
+    assert by_song["b"]["plain wall min"] == "-"
     assert (
         by_song["b"]["residual wall min"] == f"{200_000 / 25 / 60:.1f}"
     )  # wall time to the last step asked for
@@ -49,4 +51,5 @@ def test_table_reads_each_step_keeps_the_furthest_run_and_medians_the_songs_that
     assert median["residual @ 50k F1"] == "0.800 (n=2)"
     assert median["residual @ 200k F1"] == "0.950 (n=1)"
     assert median["plain @ 50k onset"] == "0.100 (n=1)"
+    assert by_song["c"]["plain wall min"] == "-" and median["plain @ 0k F1"] == "0.000 (n=2)"
     assert median["residual wall min"] == ""
