@@ -91,38 +91,40 @@ def table_at(runs: list[dict], steps: list[int]) -> tuple[list[str], list[list[s
     A song with several runs of one method keeps the run that reached furthest; the median of a column counts only
     the songs that reached its step, and says how many (``n=``).
     """
+
+    def furthest(r: dict) -> int:
+        return max((x["step"] for x in r["curve"]), default=-1)
+
     methods = list(dict.fromkeys(r["method"] for r in runs))
     chosen: dict[tuple[str, str], dict] = {}
     for r in runs:
         key = (r["cfg"].song, r["method"])
-        reached = max((x["step"] for x in r["curve"]), default=-1)
-        if key not in chosen or reached > max((x["step"] for x in chosen[key]["curve"]), default=-1):
+        if key not in chosen or furthest(r) > furthest(chosen[key]):
             chosen[key] = r
     header = ["song"]
     for m in methods:
         header += [f"{m} @ {s / 1000:g}k {what}" for s in steps for what in ("F1", "onset")]
         header.append(f"{m} wall min")
-    rows, columns = [], [[] for _ in header[1:]]
+    rows, scores = [], []  # scores: per song, the F1 / onset values behind the cells (None = not reached)
     for song in dict.fromkeys(r["cfg"].song for r in runs):
-        cells: list[str] = [song]
+        cells, values = [song], []
         for m in methods:
             run = chosen.get((song, m))
             by_step = {x["step"]: x for x in run["curve"]} if run else {}
-            for s in steps:
-                point = by_step.get(s, {})
-                for what in ("f1", "onset_f1"):
-                    value = point.get(what)
-                    columns[len(cells) - 1].append(value)
-                    cells.append(_fmt(value))
+            points = [by_step.get(s, {}).get(what) for s in steps for what in ("f1", "onset_f1")]
             reached = [s for s in steps if s in by_step and s > 0]  # step 0 is the start: no time spent
             wall = by_step[reached[-1]].get("wall_s") if reached else None
-            columns[len(cells) - 1].append(None)
-            cells.append("-" if wall is None else f"{wall / 60:.1f}")
+            values += points
+            cells += [*map(_fmt, points), "-" if wall is None else f"{wall / 60:.1f}"]
         rows.append(cells)
+        scores.append(values)
     median = ["median"]
-    for values, name in zip(columns, header[1:], strict=True):
-        got = [v for v in values if v is not None]
-        median.append(f"{float(np.median(got)):.3f} (n={len(got)})" if got and "wall" not in name else "")
+    per_method = 2 * len(steps)
+    for i, column in enumerate(zip(*scores, strict=True)):
+        got = [v for v in column if v is not None]
+        median.append(f"{float(np.median(got)):.3f} (n={len(got)})" if got else "")
+        if (i + 1) % per_method == 0:
+            median.append("")  # the wall-time column has no median
     return header, [*rows, median]
 
 
@@ -149,12 +151,12 @@ def main() -> None:
         header, rows = table_at(runs, sorted(set(args.at)))
         if args.markdown:
             print("\n".join("| " + " | ".join(r) + " |" for r in [header, ["---"] * len(header), *rows]))
-        table = Table(title="F1 / onset F1 at fixed env steps (mean action, 1 episode)")
-        for col in header:
-            table.add_column(col, justify="left" if col == "song" else "right")
-        for row in rows:
-            table.add_row(*row)
-        if not args.markdown:
+        else:
+            table = Table(title="F1 / onset F1 at fixed env steps (mean action, 1 episode)")
+            for col in header:
+                table.add_column(col, justify="left" if col == "song" else "right")
+            for row in rows:
+                table.add_row(*row)
             console.print(table)
         if args.table_only:
             return
