@@ -8,6 +8,7 @@
 #   .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 200000 --table-only --markdown   # the issue's table
 # METHODS=residual runs the residual column alone (stop 21's 50k figures, one core per song):
 #   METHODS=residual STEPS=50000 SONGS="robopianist/TwinkleTwinkleRousseau seg-b1af9512e2ff" recipes/specialist_residual_curves.sh
+# METHODS=residual003: the same residual with PianoMime's scale 0.03 (recipes/specialist_residual_droq_cpu_scale003.yaml).
 set -euo pipefail
 STEPS=${STEPS:-50000}
 WALL=${WALL:-3500}
@@ -20,6 +21,7 @@ for song in $SONGS; do
   for method in $METHODS; do
     recipe=recipes/specialist_droq_cpu_curve.yaml
     [ "$method" = residual ] && recipe=recipes/specialist_residual_droq_cpu.yaml
+    [ "$method" = residual003 ] && recipe=recipes/specialist_residual_droq_cpu_scale003.yaml
     dir="$OUT/${method}__${song//\//_}"
     resume=()
     [ -f "$dir/checkpoints/LATEST" ] && resume=(--resume)

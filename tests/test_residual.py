@@ -162,6 +162,9 @@ def test_configs_and_recipes(tmp_path):
     twin = load_recipe(REPO / "recipes" / "specialist_droq_cpu_curve.yaml")
     assert dataclasses.replace(res, residual=None, steps=twin.steps, droq=twin.droq) == twin
     assert dataclasses.replace(res.droq, replay_size=twin.droq.replay_size) == twin.droq
+    small = load_recipe(REPO / "recipes" / "specialist_residual_droq_cpu_scale003.yaml")  # the scale A/B
+    assert small.residual.scale == 0.03
+    assert dataclasses.replace(small, residual=dataclasses.replace(small.residual, scale=0.1)) == res
     bad = tmp_path / "bad.yaml"
     for text, msg in (("residual: {scale: 0}\n", "scale"), ("residual: {prior: nope}\n", "prior"),
                       ("residual: {scael: 0.1}\n", "unknown field")):  # fmt: skip
