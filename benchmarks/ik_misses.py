@@ -10,7 +10,11 @@ holds down is one of:
 * **no finger**: no finger plans the note at that step (the plan skipped it as out of the hand's reach, or no
   finger of a fitting hand was free at its onset);
 * **not sent down**: a finger plans it, but is not sent down: it is still more than the key's tolerance across
-  from it (the median distance across is printed), in front of the key, or held up a step to re-strike the key;
+  from it (the median distance across is printed), in front of the key, or held up a step to re-strike the key.
+  Also printed: how often the IK's own solution of that step is over the key (then the hand lags its command;
+  else the QP did not put it there), and a second table of the joint that carries the largest share of the
+  fingertip's gap across the keys (``J_y (q_ik - q)`` at the measured pose) and how often its command is at the end
+  of its range;
 * **pressed short**: the finger was sent down and the key is not fully down (robopianist counts a key within
   0.5 deg of its travel); the median fraction of the key's travel reached is printed.
 
@@ -33,10 +37,29 @@ import numpy as np  # noqa: E402
 
 DEFAULT_SONGS = "train-12,robopianist/CMajorScaleTwoHands,robopianist/TwinkleTwinkleRousseau"
 KINDS = ("hit", "no finger", "not sent down", "pressed short")
+FINGERS = 5  # per hand
+
+
+def lagging_joint(hand, q: np.ndarray, q_ik: np.ndarray, tip: int, data) -> tuple[int, float]:
+    """The qpos address of the joint whose motion to the IK solution moves fingertip ``tip`` most across the keys
+    (world y, linearised at the measured pose ``q``), and its share of the summed contributions."""
+    import mujoco
+
+    model = hand.model
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    jac = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jac, None, int(hand.tip_sites[tip]))
+    contrib = np.abs(jac[1] * (q_ik - q))  # the hands' joints are hinges and slides: nv == nq
+    j = int(np.argmax(contrib))
+    return j, float(contrib[j] / max(contrib.sum(), 1e-12))
 
 
 def classify(song: str) -> dict:
     """One IK episode on ``song``: the count of each kind, the false presses, and the medians named above."""
+    import mujoco
+
     from pianoverse.control.ik import IKController
     from pianoverse.env import layout
     from pianoverse.eval.rollout import make_env
@@ -47,7 +70,12 @@ def classify(song: str) -> dict:
     key_joints = base.physics.bind(base.piano_task.piano.joints)
     travel = np.asarray(key_joints.range)[:, 1]
     counts = dict.fromkeys(KINDS, 0)
-    across, reached, false_presses = [], [], 0
+    across, reached, false_presses, solved_over = [], [], 0, []
+    joints: dict[str, list[tuple[float, bool]]] = {}  # lagging joint -> (its share, command at a range end)
+    hands = [h.hand for h in ctrl.hands]
+    datas = [mujoco.MjData(h.model) for h in hands]
+    tolerance = np.where(ctrl.keys.is_black, ctrl.config.black_tolerance, ctrl.config.white_tolerance)
+    blocks = ("rh_joints", "lh_joints")
     obs, _ = env.reset(seed=0)
     ctrl.reset(0)
     done = False
@@ -55,6 +83,7 @@ def classify(song: str) -> dict:
         agent = np.asarray(obs[layout.AGENT_POS.key])
         tips = agent[layout.AGENT_POS["fingertip_positions"].slice].reshape(layout.N_FINGERTIPS, 3)
         action = ctrl.act(obs)
+        solved = ctrl.solved_fingertips()
         plan = {key: (f, down) for f, (key, down) in enumerate(ctrl.finger_plan()) if key is not None}
         obs, _r, term, trunc, info = env.step(action)
         goal, on = info["goal_keys"].astype(bool), info["key_activation"].astype(bool)
@@ -67,17 +96,34 @@ def classify(song: str) -> dict:
                 counts["no finger"] += 1
             elif not plan[k][1]:
                 counts["not sent down"] += 1
-                across.append(abs(tips[plan[k][0], 1] - ctrl.press_points[k, 1]))
+                f = plan[k][0]
+                across.append(abs(tips[f, 1] - ctrl.press_points[k, 1]))
+                solved_over.append(abs(solved[f, 1] - ctrl.press_points[k, 1]) < tolerance[k])
+                h = f // FINGERS
+                hand = hands[h]
+                q = hand.joints_from_obs(agent[layout.AGENT_POS[blocks[h]].slice])
+                j, share = lagging_joint(hand, q, ctrl.solution()[h], f % FINGERS, datas[h])
+                rows = np.flatnonzero(hand.actuation[:, j])
+                cmd = action[h * hand.model.nu : (h + 1) * hand.model.nu][rows]
+                joint = int(np.flatnonzero(hand.model.jnt_qposadr == j)[0])
+                name = mujoco.mj_id2name(hand.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+                name = name if name[:3] in ("rh_", "lh_") else f"{blocks[h][:2]}_{name}"  # the forearm slides
+                joints.setdefault(name, []).append((share, bool(rows.size and np.any(np.abs(cmd) >= 0.999))))
             else:
                 counts["pressed short"] += 1
                 reached.append(float(angles[k] / travel[k]))
         done = bool(term or trunc)
     env.close()
-    return {"song": song, "counts": counts, "false": false_presses, "across": across, "reached": reached}
+    return {"song": song, "counts": counts, "false": false_presses, "across": across, "reached": reached,
+            "solved_over": solved_over, "joints": joints}  # fmt: skip
 
 
 def _median(xs: list[float], scale: float = 1.0) -> str:
     return f"{statistics.median(xs) * scale:.1f}" if xs else "-"
+
+
+def _fraction(flags: list[bool]) -> str:
+    return f"{np.mean(flags):.2f}" if flags else "-"
 
 
 def main() -> None:
@@ -99,6 +145,7 @@ def main() -> None:
         *KINDS,
         "false / goal",
         "not sent: median mm across",
+        "not sent: IK solution over the key",
         "short: median travel %",
     ]
     print("| " + " | ".join(head) + " |")
@@ -109,14 +156,29 @@ def main() -> None:
         for k in KINDS:
             total[k] += r["counts"][k]
         cells = [r["song"], str(n), *(f"{r['counts'][k] / n:.2f}" for k in KINDS), f"{r['false'] / n:.2f}"]
-        print("| " + " | ".join([*cells, _median(r["across"], 1000), _median(r["reached"], 100)]) + " |")
+        over = _fraction(r["solved_over"])
+        print(
+            "| " + " | ".join([*cells, _median(r["across"], 1000), over, _median(r["reached"], 100)]) + " |"
+        )
     n = max(sum(total.values()), 1)
     fractions = [f"{total[k] / n:.2f}" for k in KINDS]
     false = sum(r["false"] for r in rows) / n
     across = [x for r in rows for x in r["across"]]
     reached = [x for r in rows for x in r["reached"]]
+    over = _fraction([x for r in rows for x in r["solved_over"]])
     print(f"| all ({len(rows)} songs) | {n} | " + " | ".join(fractions) + f" | {false:.2f} | "
-          f"{_median(across, 1000)} | {_median(reached, 100)} |")  # fmt: skip
+          f"{_median(across, 1000)} | {over} | {_median(reached, 100)} |")  # fmt: skip
+    joints: dict[str, list[tuple[float, bool]]] = {}
+    for r in rows:
+        for name, xs in r["joints"].items():
+            joints.setdefault(name, []).extend(xs)
+    total_not_sent = max(sum(len(xs) for xs in joints.values()), 1)
+    print("\nNot sent down: the joint carrying the largest share of the fingertip's gap across the keys")
+    print("| joint | of the not-sent-down steps | its median share of the gap | its command at a range end |")
+    print("|---|---|---|---|")
+    for name, xs in sorted(joints.items(), key=lambda kv: -len(kv[1]))[:8]:
+        share = statistics.median(x for x, _ in xs)
+        print(f"| {name} | {len(xs) / total_not_sent:.2f} | {share:.2f} | {_fraction([s for _, s in xs])} |")
 
 
 if __name__ == "__main__":

@@ -60,6 +60,9 @@ def test_a_held_key_is_reached_and_pressed_in_a_short_settle(env, ctrl: IKContro
     assert abs(tip[1] - key_y) < half_width, (
         f"finger {finger} is {1e3 * (tip[1] - key_y):.1f} mm off key {key}"
     )
+    solved = ctrl.solved_fingertips()  # the IK's own pose is over the key too, where the measured tip is
+    assert solved.shape == (layout.N_FINGERTIPS, 3) and abs(solved[finger, 1] - key_y) < half_width
+    assert np.linalg.norm(solved[finger] - tip) < 0.02
     assert max(pressed[-5:]) > 0.9, f"key {key} not pressed to full travel: {np.round(pressed, 2)}"
     others = np.delete(obs["environment_state"][PIANO], key)
     assert others.max() < 0.5, f"other keys down: {np.flatnonzero(others > 0.5)}"

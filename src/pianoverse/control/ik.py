@@ -280,6 +280,7 @@ class IKController:
         self._t = 0
         self._last_goal: np.ndarray | None = None
         self._pressing = [None] * layout.N_FINGERTIPS
+        self._solution: list[tuple[np.ndarray, np.ndarray]] = []
 
     @classmethod
     def from_env(cls, env: Any, config: IKConfig | dict[str, Any] | None = None) -> IKController:
@@ -347,12 +348,14 @@ class IKController:
         self.schedule.update(keys, self._t, tips, self._press_points)
         targets, costs = self._targets(tips)
         action = np.zeros(layout.ACTION_DIM)
+        self._solution = []
         for h, (hand, block) in enumerate(zip(self.hands, ("rh_joints", "lh_joints"), strict=True)):
             q = hand.hand.joints_from_obs(agent[layout.AGENT_POS[block].slice])
             fk = hand.fingertips(q)
             offset = np.mean(tips[h * FINGERS_PER_HAND : (h + 1) * FINGERS_PER_HAND] - fk, axis=0)
             sl = slice(h * FINGERS_PER_HAND, (h + 1) * FINGERS_PER_HAND)
             q_ik = hand.solve(q, targets[sl] - offset, costs[sl])
+            self._solution.append((q_ik, offset))
             q_cmd = q + hand.gains * (q_ik - q)
             n = hand.hand.model.nu
             action[h * n : (h + 1) * n] = hand.hand.normalised_action(q_cmd)
@@ -372,6 +375,20 @@ class IKController:
             note = self.schedule.current(f, self._t)
             plan.append((None if note is None else note.key, pressing is not None))
         return plan
+
+    def solution(self) -> list[np.ndarray]:
+        """Per hand, after :meth:`act`: the joint positions the IK solved for this step (the hand model's qpos)."""
+        return [q for q, _ in self._solution]
+
+    def solved_fingertips(self) -> np.ndarray:
+        """(10, 3) after :meth:`act`: where the solved pose puts the fingertips, in the observation's frame.
+
+        Against the measured fingertips this tells a plan the hands reach late (the solution is over the key, the
+        hand is not: servo lag) from one they cannot reach (the solution is off the key too). For diagnostics.
+        """
+        return np.concatenate(
+            [h.fingertips(q) + off for h, (q, off) in zip(self.hands, self._solution, strict=True)]
+        )
 
     def _targets(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(10, 3) fingertip targets and (10, 3) per-axis task weights for this step, from the fingertips (10, 3).
