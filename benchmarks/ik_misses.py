@@ -37,7 +37,6 @@ import numpy as np  # noqa: E402
 
 DEFAULT_SONGS = "train-12,robopianist/CMajorScaleTwoHands,robopianist/TwinkleTwinkleRousseau"
 KINDS = ("hit", "no finger", "not sent down", "pressed short")
-FINGERS = 5  # per hand
 
 
 def lagging_joint(hand, q: np.ndarray, q_ik: np.ndarray, tip: int, data) -> tuple[int, float]:
@@ -60,7 +59,8 @@ def classify(song: str) -> dict:
     """One IK episode on ``song``: the count of each kind, the false presses, and the medians named above."""
     import mujoco
 
-    from pianoverse.control.ik import IKController
+    from pianoverse.control.ik import HAND_BLOCKS, IKController
+    from pianoverse.control.schedule import FINGERS_PER_HAND
     from pianoverse.env import layout
     from pianoverse.eval.rollout import make_env
 
@@ -74,8 +74,7 @@ def classify(song: str) -> dict:
     joints: dict[str, list[tuple[float, bool]]] = {}  # lagging joint -> (its share, command at a range end)
     hands = [h.hand for h in ctrl.hands]
     datas = [mujoco.MjData(h.model) for h in hands]
-    tolerance = np.where(ctrl.keys.is_black, ctrl.config.black_tolerance, ctrl.config.white_tolerance)
-    blocks = ("rh_joints", "lh_joints")
+    tolerance = ctrl.press_tolerance
     obs, _ = env.reset(seed=0)
     ctrl.reset(0)
     done = False
@@ -99,15 +98,17 @@ def classify(song: str) -> dict:
                 f = plan[k][0]
                 across.append(abs(tips[f, 1] - ctrl.press_points[k, 1]))
                 solved_over.append(abs(solved[f, 1] - ctrl.press_points[k, 1]) < tolerance[k])
-                h = f // FINGERS
+                h = f // FINGERS_PER_HAND
                 hand = hands[h]
-                q = hand.joints_from_obs(agent[layout.AGENT_POS[blocks[h]].slice])
-                j, share = lagging_joint(hand, q, ctrl.solution()[h], f % FINGERS, datas[h])
+                q = hand.joints_from_obs(agent[layout.AGENT_POS[HAND_BLOCKS[h]].slice])
+                j, share = lagging_joint(hand, q, ctrl.solution()[h], f % FINGERS_PER_HAND, datas[h])
                 rows = np.flatnonzero(hand.actuation[:, j])
                 cmd = action[h * hand.model.nu : (h + 1) * hand.model.nu][rows]
                 joint = int(np.flatnonzero(hand.model.jnt_qposadr == j)[0])
                 name = mujoco.mj_id2name(hand.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
-                name = name if name[:3] in ("rh_", "lh_") else f"{blocks[h][:2]}_{name}"  # the forearm slides
+                name = (
+                    name if name[:3] in ("rh_", "lh_") else f"{HAND_BLOCKS[h][:2]}_{name}"
+                )  # the forearm slides
                 joints.setdefault(name, []).append((share, bool(rows.size and np.any(np.abs(cmd) >= 0.999))))
             else:
                 counts["pressed short"] += 1

@@ -48,6 +48,7 @@ from pianoverse.control.hands import HandModel, KeyGeometry, hand_model, key_geo
 from pianoverse.control.schedule import FINGERS_PER_HAND, Schedule
 from pianoverse.env import layout
 
+HAND_BLOCKS = ("rh_joints", "lh_joints")  # the observation's joint block of each hand, in ``hands`` order
 IK_SOLVER = "daqp"  # what mink's dependency list brings (qpsolvers + daqp)
 # The controller's behaviour version: bump it whenever a change makes the same config act differently. A residual
 # specialist records it (pianoverse.rl.residual.pin_prior), and loading one trained on another version warns.
@@ -349,7 +350,7 @@ class IKController:
         targets, costs = self._targets(tips)
         action = np.zeros(layout.ACTION_DIM)
         self._solution = []
-        for h, (hand, block) in enumerate(zip(self.hands, ("rh_joints", "lh_joints"), strict=True)):
+        for h, (hand, block) in enumerate(zip(self.hands, HAND_BLOCKS, strict=True)):
             q = hand.hand.joints_from_obs(agent[layout.AGENT_POS[block].slice])
             fk = hand.fingertips(q)
             offset = np.mean(tips[h * FINGERS_PER_HAND : (h + 1) * FINGERS_PER_HAND] - fk, axis=0)
@@ -366,6 +367,11 @@ class IKController:
     def press_points(self) -> np.ndarray:
         """(88, 3) where a finger presses each key: the key's front part, at full travel + ``press_depth``."""
         return self._press_points
+
+    @property
+    def press_tolerance(self) -> np.ndarray:
+        """(88,) m: how close across its key a fingertip must be before it is sent down (white / black option)."""
+        return np.where(self.keys.is_black, self.config.black_tolerance, self.config.white_tolerance)
 
     def finger_plan(self) -> list[tuple[int | None, bool]]:
         """Per fingertip, after :meth:`act`: the key it plays at this step (None: no note) and whether it was sent
@@ -400,7 +406,7 @@ class IKController:
         targets = np.zeros((layout.N_FINGERTIPS, 3))
         costs = np.zeros((layout.N_FINGERTIPS, 3))
         idle_z = float(np.max(self.keys.top)) + c.idle_height
-        tolerance = np.where(self.keys.is_black, c.black_tolerance, c.white_tolerance)
+        tolerance = self.press_tolerance
         for f in range(layout.N_FINGERTIPS):
             note = self.schedule.current(f, t)
             if note is None:
