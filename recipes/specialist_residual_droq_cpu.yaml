@@ -8,8 +8,8 @@
 #       --workers 2 --out runs/residual_train12            # add --backend ray for a Ray cluster
 # DroQ hyper-parameters: RP1M's (recipes/specialist_droq.yaml, which stays the paper's recipe) except a replay
 # sized to the run, evaluation every 2.5k steps and minibatch 128 (the CPU preset of
-# recipes/specialist_learning_curve.yaml). The plain-DroQ twin of the learning curves is
-# recipes/specialist_droq_cpu_curve.yaml (the same file without the residual block); commands:
+# recipes/specialist_learning_curve.yaml). The learning curves' other columns are this file with a field flag:
+# plain DroQ `--residual=null --droq.replay_size=50000`, PianoMime's scale `--residual.scale=0.03`; commands:
 # recipes/specialist_residual_curves.sh.
 env_id: pianoverse/Piano-v0
 env:

@@ -156,15 +156,23 @@ def test_resume_reproduces_an_uninterrupted_residual_run_exactly(wave_prior, tmp
 def test_configs_and_recipes(tmp_path):
     plain = load_recipe(REPO / "recipes" / "specialist_droq.yaml")
     assert plain.residual is None and "residual" not in plain.to_dict()  # plain config.json files unchanged
-    res = load_recipe(REPO / "recipes" / "specialist_residual_droq_cpu.yaml")
+    recipe = REPO / "recipes" / "specialist_residual_droq_cpu.yaml"
+    res = load_recipe(recipe)
     assert res.residual == ResidualConfig(prior="ik", scale=0.1, prior_options={})
     assert config_from_dict(res.to_dict()) == res
-    twin = load_recipe(REPO / "recipes" / "specialist_droq_cpu_curve.yaml")
-    assert dataclasses.replace(res, residual=None, steps=twin.steps, droq=twin.droq) == twin
-    assert dataclasses.replace(res.droq, replay_size=twin.droq.replay_size) == twin.droq
-    small = load_recipe(REPO / "recipes" / "specialist_residual_droq_cpu_scale003.yaml")  # the scale A/B
-    assert small.residual.scale == 0.03
-    assert dataclasses.replace(small, residual=dataclasses.replace(small.residual, scale=0.1)) == res
+    # the other columns of the learning curves (recipes/specialist_residual_curves.sh): the same recipe, one field
+    # flag apart, so they cannot drift from it
+    plain = load_recipe(recipe, ["--residual=null", "--droq.replay_size=50000"])
+    assert plain.residual is None and "residual" not in plain.to_dict()
+    assert dataclasses.replace(res, residual=None, droq=plain.droq) == plain
+    assert dataclasses.replace(res.droq, replay_size=50_000) == plain.droq
+    small = load_recipe(recipe, ["--residual.scale=0.03"])  # PianoMime's scale
+    assert small.residual == ResidualConfig(prior="ik", scale=0.03, prior_options={})
+    assert dataclasses.replace(small, residual=res.residual) == res
+    options = load_recipe(recipe, ["--residual.prior_options.slide_gain=6"]).residual.prior_options
+    assert options == {"slide_gain": 6}
+    with pytest.raises(ConfigError, match=r"with --residual.scale=0: .*scale must be"):
+        load_recipe(recipe, ["--residual.scale=0"])
     bad = tmp_path / "bad.yaml"
     for text, msg in (("residual: {scale: 0}\n", "scale"), ("residual: {prior: nope}\n", "prior"),
                       ("residual: {scael: 0.1}\n", "unknown field")):  # fmt: skip

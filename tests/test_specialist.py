@@ -193,14 +193,24 @@ def test_cli_train_resume_and_eval(tmp_path):
     recipe.write_text(yaml.safe_dump(cfg))
     runner = CliRunner()
     out = tmp_path / "run"
+    train = ["specialist", "train", "--recipe", str(recipe), "--out", str(out)]
     r = runner.invoke(
-        _cli(), ["specialist", "train", "--recipe", str(recipe), "--out", str(out), "--steps", str(EP)]
+        _cli(), [*train, "--steps", str(EP), "--droq.batch_size=4", "--env.max_episode_steps=25"]
     )
     assert r.exit_code == 0, r.output
-    assert json.loads((out / "config.json").read_text())["steps"] == EP
-    r = runner.invoke(_cli(), ["specialist", "train", "--recipe", str(recipe), "--out", str(out), "--steps", str(2 * EP),
-                               "--resume"])  # fmt: skip
+    saved = json.loads((out / "config.json").read_text())
+    assert (saved["steps"], saved["droq"]["batch_size"], saved["env"]) == (EP, 4, {"max_episode_steps": 25})
+    r = runner.invoke(_cli(), [*train, "--steps", str(2 * EP), "--resume", "--droq.batch_size=8"])
+    # a run resumes only with the config it started with
+    assert r.exit_code == 2 and "'droq' differs" in r.output
+    r = runner.invoke(_cli(), [*train, "--steps", str(2 * EP), "--resume", "--droq.batch_size=4",
+                               "--env.max_episode_steps=25"])  # fmt: skip
     assert r.exit_code == 0, r.output
+    for flag, msg in (("--droq.batch_sise=4", "unknown field"), ("--droq.batch_size=four", "expected an integer"),
+                      ("--steps.x=1", "not a mapping"), ("droq.batch_size", "must look like --key=value")):  # fmt: skip
+        r = runner.invoke(_cli(), [*train, flag])
+        assert r.exit_code == 2 and msg in r.output, (flag, r.output)
+        assert "Traceback" not in r.output
     assert json.loads((out / "metrics.json").read_text())["step"] == 2 * EP
     r = runner.invoke(_cli(), ["specialist", "eval", str(out), "--episodes", "2"])
     assert r.exit_code == 0, r.output
@@ -245,7 +255,7 @@ def test_train_song_task_is_the_picklable_per_song_job(tmp_path):
     assert _same(before, _weights(tmp_path / "s"))
 
 
-def test_cli_train_many_rejects_a_bad_backend(tmp_path):
+def test_cli_train_many_rejects_a_bad_backend_and_bad_field_flags(tmp_path):
     args = [
         "specialist",
         "train-many",
@@ -256,6 +266,9 @@ def test_cli_train_many_rejects_a_bad_backend(tmp_path):
     assert r.exit_code == 2 and "unknown backend 'slurm'" in r.output
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert set(manifest["songs"]) == {"robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau"}
+    r = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path / "flags"), "--residual.scael=0.03"])
+    assert r.exit_code == 2 and "residual: unknown field(s) ['scael']" in r.output
+    assert not (tmp_path / "flags").exists()  # refused before any song starts
 
 
 def test_hub_push_pull_round_trip(tmp_path):

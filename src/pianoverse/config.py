@@ -8,14 +8,22 @@ read through :func:`read_mapping` and built with :func:`from_dict`, so a mistake
 
 Each caller may pass its own ``error`` class (a subclass of :class:`ConfigError` or ``ValueError``) so its
 command can tell a config error from a failed run.
+
+Command lines override a file's fields the way LeRobot's do, ``--key.sub=value`` (:func:`parse_overrides`);
+:func:`apply_overrides` sets them in the mapping before :func:`from_dict` checks it, so a bad override reads like
+a bad file::
+
+    data = apply_overrides(read_mapping(path, "recipe"), parse_overrides(["--residual.scale=0.03"]))
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import re
 import types
 import typing
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +63,60 @@ def read_mapping(
         if unknown:
             raise error(f"{path}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
     return data
+
+
+def parse_overrides(args: Sequence[str], error: type[Exception] = ConfigError) -> dict[str, str]:
+    """``--steps=10 --policy.dim=64`` (the dashes are optional) -> ``{"steps": "10", "policy.dim": "64"}``.
+
+    Values stay strings: LeRobot's parser types its own flags, :func:`apply_overrides` types ours.
+    """
+    out: dict[str, str] = {}
+    for a in args:
+        key, sep, value = a.lstrip("-").partition("=")
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise error(f"override {a!r} must look like --key=value or --key.sub=value (e.g. --steps=100)")
+        out[key] = value
+    return out
+
+
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
+def override_value(text: str) -> Any:
+    """A flag's value as YAML reads it (``0.03``, ``true``, ``null``, ``[256, 256]``, ``{a: 1}``); ``3e-4``, which
+    YAML 1.1 leaves a string, is a number too. Text that is not valid YAML stays the string it is."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if isinstance(value, str) and _NUMBER.fullmatch(value.strip()):
+        return float(value)
+    return value
+
+
+def apply_overrides(
+    data: Mapping[str, Any], overrides: Mapping[str, str], src: str = "", error: type[Exception] = ConfigError
+) -> dict[str, Any]:
+    """A deep copy of ``data`` with each dotted key of ``overrides`` set to its :func:`override_value`.
+
+    Missing or null mappings on the way are created (``--residual.scale=0.03`` on a recipe without a residual
+    block adds one); a key through a value that is not a mapping raises ``error`` naming ``src`` and the flag.
+    Whether the result is a valid config is :func:`from_dict`'s job.
+    """
+    out = copy.deepcopy(dict(data))
+    for key, text in overrides.items():
+        *parents, leaf = key.split(".")
+        node = out
+        for i, part in enumerate(parents):
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                where = ".".join(parents[: i + 1])
+                raise error(f"{src}: --{key}: {where} is {child!r}, not a mapping of fields")
+            node = child
+        node[leaf] = override_value(text)
+    return out
 
 
 def from_dict[T](

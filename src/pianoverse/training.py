@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from pianoverse.config import from_dict, read_mapping
+from pianoverse.config import parse_overrides as _parse_overrides
 from pianoverse.data_sources import (  # noqa: F401  (re-exported: the recipe API)
     DATA_SOURCES,
     LEROBOT,
@@ -108,14 +109,8 @@ def load_recipe(path: str | Path) -> Recipe:
 
 
 def parse_overrides(args: Sequence[str]) -> dict[str, str]:
-    """``--steps=10 --policy.dim=64`` (or without the dashes) -> {"steps": "10", "policy.dim": "64"}."""
-    out: dict[str, str] = {}
-    for a in args:
-        key, sep, value = a.lstrip("-").partition("=")
-        if not sep or not key:
-            raise RecipeError(f"override {a!r} must look like --key=value (e.g. --steps=100)")
-        out[key] = value
-    return out
+    """``--steps=10 --policy.dim=64`` -> {"steps": "10", "policy.dim": "64"} (:func:`pianoverse.config.parse_overrides`)."""
+    return _parse_overrides(args, RecipeError)
 
 
 def _flag_value(v: Any) -> str:

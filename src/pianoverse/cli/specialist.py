@@ -24,15 +24,15 @@ specialist_app = typer.Typer(
 CHECKPOINT_PATTERNS = ["checkpoints/*", "checkpoints/**"]
 
 
-def _config(recipe: Path | None, **overrides: Any):
-    from pianoverse.rl.specialist import ConfigError, SpecialistConfig, config_from_dict, load_recipe
+# Commands that take a recipe also take LeRobot-style field flags after their own: --residual.scale=0.03
+EXTRA_FLAGS = {"allow_extra_args": True, "ignore_unknown_options": True}
+
+
+def _config(recipe: Path | None, sets: list[str], **overrides: Any):
+    from pianoverse.rl.specialist import ConfigError, load_recipe
 
     try:
-        if recipe is not None:
-            return load_recipe(recipe, **overrides)
-        base = SpecialistConfig().to_dict()
-        base.update({k: v for k, v in overrides.items() if v is not None})
-        return config_from_dict(base, "command-line flags")
+        return load_recipe(recipe, sets, **overrides)
     except ConfigError as e:
         fail(str(e), USAGE)
 
@@ -47,8 +47,9 @@ def resolve_songs(selector: str) -> list[str]:
         fail(f"--songs {selector!r}: {e}", USAGE)
 
 
-@specialist_app.command("train")
+@specialist_app.command("train", context_settings=EXTRA_FLAGS)
 def train_command(
+    ctx: typer.Context,
     out: Annotated[
         Path,
         typer.Option("--out", help="Run directory (config.json, model.safetensors, curve, checkpoints)."),
@@ -74,12 +75,15 @@ def train_command(
         float | None, typer.Option("--max-wall-time", help="Stop (checkpointed) after this many seconds.")
     ] = None,
 ) -> None:
-    """Train one specialist with a progress bar, periodic evaluation and atomic checkpoints."""
+    """Train one specialist with a progress bar, periodic evaluation and atomic checkpoints.
+
+    Any recipe field can be set after the flags, LeRobot-style: ``--residual.scale=0.03 --droq.batch_size=256``.
+    """
     from rich.console import Console
 
     from pianoverse.rl.specialist import ConfigError, train
 
-    cfg = _config(recipe, song=song, steps=steps, seed=seed, max_wall_time_s=max_wall_time)
+    cfg = _config(recipe, ctx.args, song=song, steps=steps, seed=seed, max_wall_time_s=max_wall_time)
     if not cfg.song and cfg.env_id.startswith("pianoverse/"):
         fail("no song: pass --song or set 'song' in the recipe", USAGE)
     try:
@@ -127,8 +131,9 @@ def eval_command(
     Console().print(table)
 
 
-@specialist_app.command("train-many")
+@specialist_app.command("train-many", context_settings=EXTRA_FLAGS)
 def train_many_command(
+    ctx: typer.Context,
     songs: Annotated[str, typer.Option("--songs", help="Split name, source, or comma-separated song ids.")],
     out: Annotated[Path, typer.Option("--out", help="Root dir: one subdir per song + manifest.json.")],
     workers: Annotated[int, typer.Option("--workers", help="Parallel songs (one core each).")] = 1,
@@ -148,14 +153,17 @@ def train_many_command(
         ),
     ] = False,
 ) -> None:
-    """Train many specialists at once; rerunning skips finished songs and resumes unfinished (and stopped) ones."""
+    """Train many specialists at once; rerunning skips finished songs and resumes unfinished (and stopped) ones.
+
+    Recipe fields can be set after the flags, as for ``train``: ``--residual.scale=0.03``.
+    """
     from rich.console import Console
     from rich.table import Table
 
     from pianoverse.rl.specialist import ConfigError, train_many
     from pianoverse.runners import TaskError
 
-    cfg = _config(recipe, steps=steps, seed=seed)
+    cfg = _config(recipe, ctx.args, steps=steps, seed=seed)
     ids = resolve_songs(songs)
     try:
         manifest = train_many(

@@ -30,7 +30,7 @@ import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,7 +40,7 @@ import torch
 
 from pianoverse import config
 from pianoverse.atomic import atomic_write_json, atomic_write_text
-from pianoverse.config import from_dict, read_mapping
+from pianoverse.config import apply_overrides, from_dict, parse_overrides, read_mapping
 from pianoverse.env.factory import ENV_ID
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.observation import OBS_KEYS, flatten_obs, obs_dim_of  # noqa: F401 (re-exported)
@@ -122,12 +122,19 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
     return cfg
 
 
-def load_recipe(path: str | Path, **overrides: Any) -> SpecialistConfig:
-    """Read a YAML recipe (or config.json) and apply non-None top-level overrides (CLI flags)."""
-    path = Path(path)
-    data = read_mapping(path, "recipe file", ConfigError)
+def load_recipe(path: str | Path | None, sets: Sequence[str] = (), **overrides: Any) -> SpecialistConfig:
+    """Read a YAML recipe (or config.json; None: the defaults), then apply ``sets``, LeRobot-style field flags
+    (``--residual.scale=0.03``, ``--droq.batch_size=256``), then the non-None top-level ``overrides`` (the
+    commands' named flags: song, steps, seed). Any problem raises ConfigError naming the file and the flag."""
+    if path is None:
+        data, source = SpecialistConfig().to_dict(), "the default config"
+    else:
+        data, source = read_mapping(Path(path), "recipe file", ConfigError), str(path)
+    if sets:
+        source = f"{source} with {' '.join(sets)}"
+        data = apply_overrides(data, parse_overrides(sets, ConfigError), source, ConfigError)
     data.update({k: v for k, v in overrides.items() if v is not None})
-    return config_from_dict(data, str(path))
+    return config_from_dict(data, source)
 
 
 # --- env helpers --------------------------------------------------------------------------------------------
