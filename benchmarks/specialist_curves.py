@@ -2,9 +2,11 @@
 
     .venv/bin/python benchmarks/specialist_curves.py runs/curves [--png runs/curves/curves.png] [--no-step0]
     .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 200000 --table-only [--markdown]
+    .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 --best 50000 --table-only --markdown
 
 ``--at`` adds the issue's table: one row per song, each method's F1 / onset F1 at the named steps (a step the run has
-not reached is "-"), the wall time to the last of them, and a median row over the songs that reached each step.
+not reached is "-"), the wall time to the last of them, and a median row over the songs that reached each step;
+``--best STEP`` adds each method's best evaluation up to STEP (what its ``best/`` directory held then).
 
 Reads every run directory under the root (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh``
 writes them; any specialist run dir works, its method is taken from its config.json) and prints, per song, one
@@ -85,11 +87,22 @@ def _fmt(x: float | None) -> str:
     return "-" if x is None else f"{x:.3f}"
 
 
-def table_at(runs: list[dict], steps: list[int]) -> tuple[list[str], list[list[str]]]:
+def best_until(curve: list[dict], step: int) -> dict | None:
+    """The evaluation with the highest F1 among those after the start and at most ``step`` (None: the run has not
+    reached ``step``). It is what the run's ``best/`` held at that step."""
+    if not any(x["step"] >= step for x in curve):
+        return None
+    return max((x for x in curve if 0 < x["step"] <= step), key=lambda x: x["f1"], default=None)
+
+
+def table_at(
+    runs: list[dict], steps: list[int], best_to: int | None = None
+) -> tuple[list[str], list[list[str]]]:
     """The side-by-side table: per song, each method's (F1, onset F1) at each step, then the median per column.
 
     A song with several runs of one method keeps the run that reached furthest; the median of a column counts only
-    the songs that reached its step, and says how many (``n=``).
+    the songs that reached its step, and says how many (``n=``). ``best_to`` adds a column per method: the best
+    evaluation up to that step and where it was (``0.823 @ 40k``), for the runs that reached it.
     """
 
     def furthest(r: dict) -> int:
@@ -104,6 +117,8 @@ def table_at(runs: list[dict], steps: list[int]) -> tuple[list[str], list[list[s
     header = ["song"]
     for m in methods:
         header += [f"{m} @ {s / 1000:g}k {what}" for s in steps for what in ("F1", "onset")]
+        if best_to is not None:
+            header.append(f"{m} best ≤ {best_to / 1000:g}k")
         header.append(f"{m} wall min")
     rows, scores = [], []  # scores: per song, the F1 / onset values behind the cells (None = not reached)
     for song in dict.fromkeys(r["cfg"].song for r in runs):
@@ -115,11 +130,16 @@ def table_at(runs: list[dict], steps: list[int]) -> tuple[list[str], list[list[s
             reached = [s for s in steps if s in by_step and s > 0]  # step 0 is the start: no time spent
             wall = by_step[reached[-1]].get("wall_s") if reached else None
             values += points
-            cells += [*map(_fmt, points), "-" if wall is None else f"{wall / 60:.1f}"]
+            cells += list(map(_fmt, points))
+            if best_to is not None:
+                best = best_until(run["curve"], best_to) if run else None
+                values.append(None if best is None else best["f1"])
+                cells.append("-" if best is None else f"{best['f1']:.3f} @ {best['step'] / 1000:g}k")
+            cells.append("-" if wall is None else f"{wall / 60:.1f}")
         rows.append(cells)
         scores.append(values)
     median = ["median"]
-    per_method = 2 * len(steps)
+    per_method = 2 * len(steps) + (best_to is not None)
     for i, column in enumerate(zip(*scores, strict=True)):
         got = [v for v in column if v is not None]
         median.append(f"{float(np.median(got)):.3f} (n={len(got)})" if got else "")
@@ -135,11 +155,13 @@ def main() -> None:
     ap.add_argument("--no-step0", action="store_true", help="do not evaluate the untrained policies")
     ap.add_argument("--at", type=int, nargs="+", default=None, metavar="STEP",
                     help="also print the per-song table of F1 / onset F1 at these env steps (0 = the start)")  # fmt: skip
+    ap.add_argument("--best", type=int, default=None, metavar="STEP",
+                    help="with --at: add each method's best evaluation up to this env step")  # fmt: skip
     ap.add_argument("--table-only", action="store_true", help="with --at: print only that table")
     ap.add_argument("--markdown", action="store_true", help="with --at: print that table as Markdown")
     args = ap.parse_args()
-    if (args.table_only or args.markdown) and not args.at:
-        ap.error("--table-only and --markdown need --at")
+    if (args.table_only or args.markdown or args.best is not None) and not args.at:
+        ap.error("--table-only, --markdown and --best need --at")
     runs = [
         load_run(d, not args.no_step0) for d in sorted(args.root.iterdir()) if (d / "config.json").is_file()
     ]
@@ -148,7 +170,7 @@ def main() -> None:
     console = Console(width=240)
     songs = list(dict.fromkeys(r["cfg"].song for r in runs))
     if args.at:
-        header, rows = table_at(runs, sorted(set(args.at)))
+        header, rows = table_at(runs, sorted(set(args.at)), args.best)
         if args.markdown:
             print("\n".join("| " + " | ".join(r) + " |" for r in [header, ["---"] * len(header), *rows]))
         else:

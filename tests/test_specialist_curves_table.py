@@ -53,3 +53,24 @@ def test_table_reads_each_step_keeps_the_furthest_run_and_medians_the_songs_that
     assert median["plain @ 50k onset"] == "0.100 (n=1)"
     assert by_song["c"]["plain wall min"] == "-" and median["plain @ 0k F1"] == "0.000 (n=2)"
     assert median["residual wall min"] == ""
+
+
+def test_best_column_is_the_best_evaluation_up_to_the_step_for_runs_that_reached_it() -> None:
+    table_at = _script().table_at
+    runs = [
+        _run(
+            "a",
+            "residual",
+            {0: (0.9, 0.1), 2_500: (0.4, 0.1), 40_000: (0.8, 0.3), 50_000: (0.7, 0.3), 60_000: (0.95, 0.4)},
+        ),  # fmt: skip
+        _run("b", "residual", {0: (0.5, 0.1), 2_500: (0.6, 0.2)}),  # not at 50k yet: no best column value
+    ]
+    header, rows = table_at(runs, [0, 50_000], best_to=50_000)
+    assert header == ["song", "residual @ 0k F1", "residual @ 0k onset", "residual @ 50k F1", "residual @ 50k onset",
+                      "residual best ≤ 50k", "residual wall min"]  # fmt: skip
+    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
+    # step 0 (the untrained start) and evaluations after 50k do not count
+    assert by_song["a"]["residual best ≤ 50k"] == "0.800 @ 40k"
+    assert by_song["b"]["residual best ≤ 50k"] == "-"
+    assert by_song["median"]["residual best ≤ 50k"] == "0.800 (n=1)"
+    assert by_song["median"]["residual wall min"] == ""
