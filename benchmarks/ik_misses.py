@@ -12,7 +12,9 @@ holds down is one of:
 * **not sent down**: a finger plans it, but is not sent down: it is still more than the key's tolerance across
   from it (the median distance across is printed), in front of the key, or held up a step to re-strike the key.
   Also printed: how often the IK's own solution of that step is over the key (then the hand lags its command;
-  else the QP did not put it there), and a second table of the joint that carries the largest share of the
+  else the QP did not put it there), how often the finger's hand holds down a key the goal holds up (a false press
+  nearest, across the keys, to one of its fingertips: a finger pressed into a key holds the hand by friction), and
+  a second table of the joint that carries the largest share of the
   fingertip's gap across the keys (``J_y (q_ik - q)`` at the measured pose) and how often its command is at the end
   of its range;
 * **pressed short**: the finger was sent down and the key is not fully down (robopianist counts a key within
@@ -70,7 +72,7 @@ def classify(song: str) -> dict:
     key_joints = base.physics.bind(base.piano_task.piano.joints)
     travel = np.asarray(key_joints.range)[:, 1]
     counts = dict.fromkeys(KINDS, 0)
-    across, reached, false_presses, solved_over = [], [], 0, []
+    across, reached, false_presses, solved_over, held_down = [], [], 0, [], []
     joints: dict[str, list[tuple[float, bool]]] = {}  # lagging joint -> (its share, command at a range end)
     hands = [h.hand for h in ctrl.hands]
     datas = [mujoco.MjData(h.model) for h in hands]
@@ -87,6 +89,10 @@ def classify(song: str) -> dict:
         obs, _r, term, trunc, info = env.step(action)
         goal, on = info["goal_keys"].astype(bool), info["key_activation"].astype(bool)
         false_presses += int((on & ~goal).sum())
+        # the hand of the fingertip nearest (across the keys) to each key held down that the goal holds up
+        wrong = np.flatnonzero(on & ~goal)
+        near = np.abs(tips[:, 1][None, :] - ctrl.press_points[wrong, 1][:, None]).argmin(axis=1)
+        anchored = {int(f) // FINGERS_PER_HAND for f in near}
         angles = np.asarray(key_joints.qpos)
         for k in np.flatnonzero(goal):
             if on[k]:
@@ -99,6 +105,7 @@ def classify(song: str) -> dict:
                 across.append(abs(tips[f, 1] - ctrl.press_points[k, 1]))
                 solved_over.append(abs(solved[f, 1] - ctrl.press_points[k, 1]) < tolerance[k])
                 h = f // FINGERS_PER_HAND
+                held_down.append(h in anchored)
                 hand = hands[h]
                 q = hand.joints_from_obs(agent[layout.AGENT_POS[HAND_BLOCKS[h]].slice])
                 j, share = lagging_joint(hand, q, ctrl.solution()[h], f % FINGERS_PER_HAND, datas[h])
@@ -116,7 +123,7 @@ def classify(song: str) -> dict:
         done = bool(term or trunc)
     env.close()
     return {"song": song, "counts": counts, "false": false_presses, "across": across, "reached": reached,
-            "solved_over": solved_over, "joints": joints}  # fmt: skip
+            "solved_over": solved_over, "held_down": held_down, "joints": joints}  # fmt: skip
 
 
 def _median(xs: list[float], scale: float = 1.0) -> str:
@@ -147,6 +154,7 @@ def main() -> None:
         "false / goal",
         "not sent: median mm across",
         "not sent: IK solution over the key",
+        "not sent: its hand holds a wrong key down",
         "short: median travel %",
     ]
     print("| " + " | ".join(head) + " |")
@@ -157,9 +165,11 @@ def main() -> None:
         for k in KINDS:
             total[k] += r["counts"][k]
         cells = [r["song"], str(n), *(f"{r['counts'][k] / n:.2f}" for k in KINDS), f"{r['false'] / n:.2f}"]
-        over = _fraction(r["solved_over"])
+        over, held = _fraction(r["solved_over"]), _fraction(r["held_down"])
         print(
-            "| " + " | ".join([*cells, _median(r["across"], 1000), over, _median(r["reached"], 100)]) + " |"
+            "| "
+            + " | ".join([*cells, _median(r["across"], 1000), over, held, _median(r["reached"], 100)])
+            + " |"
         )
     n = max(sum(total.values()), 1)
     fractions = [f"{total[k] / n:.2f}" for k in KINDS]
@@ -167,8 +177,9 @@ def main() -> None:
     across = [x for r in rows for x in r["across"]]
     reached = [x for r in rows for x in r["reached"]]
     over = _fraction([x for r in rows for x in r["solved_over"]])
+    held = _fraction([x for r in rows for x in r["held_down"]])
     print(f"| all ({len(rows)} songs) | {n} | " + " | ".join(fractions) + f" | {false:.2f} | "
-          f"{_median(across, 1000)} | {over} | {_median(reached, 100)} |")  # fmt: skip
+          f"{_median(across, 1000)} | {over} | {held} | {_median(reached, 100)} |")  # fmt: skip
     joints: dict[str, list[tuple[float, bool]]] = {}
     for r in rows:
         for name, xs in r["joints"].items():

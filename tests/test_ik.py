@@ -119,6 +119,29 @@ def test_an_unrelated_observation_starts_a_new_plan(env, ctrl: IKController) -> 
     assert ctrl._t == 0
 
 
+def test_a_free_finger_on_a_key_the_goal_holds_up_is_lifted(ctrl: IKController) -> None:
+    """IK v4: a fingertip resting on a key that should be up anchors its hand; the controller lifts that finger
+    (idle height, full z weight), and only a free finger within ``lift_radius`` across of the key."""
+    key, c = 44, ctrl.config
+    tips = np.tile(ctrl.press_points[key], (layout.N_FINGERTIPS, 1))
+    tips[:, 1] += np.linspace(0.05, 0.5, layout.N_FINGERTIPS)  # every fingertip far across from the key ...
+    tips[2, 1] = ctrl.press_points[key, 1] + 0.6 * c.lift_radius  # ... but finger 2, over it
+    tips[3, 1] = ctrl.press_points[key, 1] - 1.5 * c.lift_radius  # finger 3 beside it, outside the radius
+    targets = np.zeros((layout.N_FINGERTIPS, 3))
+    costs = np.full((layout.N_FINGERTIPS, 3), 0.1)
+    ctrl.reset(0)
+    ctrl._lift_wrong(np.array([key]), tips, targets, costs)
+    idle_z = float(np.max(ctrl.keys.top)) + c.idle_height
+    assert targets[2, 2] == pytest.approx(idle_z) and costs[2, 2] == c.tip_cost
+    untouched = [f for f in range(layout.N_FINGERTIPS) if f != 2]
+    assert np.all(targets[untouched] == 0.0) and np.all(costs[untouched] == 0.1)
+    ctrl._pressing[2] = (key, 0)  # a finger sent down on its own note is never lifted
+    targets[:], costs[:] = 0.0, 0.1
+    ctrl._lift_wrong(np.array([key]), tips, targets, costs)
+    assert np.all(targets == 0.0)
+    ctrl.reset(0)
+
+
 def test_config_rejects_unknown_options() -> None:
     with pytest.raises(ValueError, match="unknown IK option"):
         IKConfig.from_dict({"press_leed": 2})

@@ -23,7 +23,8 @@ Each call (``t`` = calls since ``reset``):
    point: a point on the front part of the key, ``press_depth`` below the fully pressed key surface; a finger
    whose note comes later hovers ``hover_height`` above that key; the others only keep a height above the keys
    (a z-only task, so the hand can still translate). The score is led by ``press_lead`` / ``release_lead`` steps
-   to beat the position servos' lag.
+   to beat the position servos' lag. A free finger over a key that is down while the goal holds it up (the
+   observation's key states) is lifted: a finger pressed into a key holds its whole hand by friction.
 3. **IK**: per hand, ``iterations`` steps of mink's QP differential IK (fingertip position tasks, a posture
    regulariser, the J1 = J2 coupling the tendon actuators impose, joint limits as constraints) over the 23 dofs,
    forearm slides included: the slides carry the hand to its keys.
@@ -53,11 +54,16 @@ IK_SOLVER = "daqp"  # what mink's dependency list brings (qpsolvers + daqp)
 # The controller's behaviour version: bump it whenever a change makes the same config act differently. A residual
 # specialist records it (pianoverse.rl.residual.pin_prior), and loading one trained on another version warns.
 # 1: the first controller; 2: hand span and low white-key hover (issue 11, stop 17); 3: notes beyond a hand's
-# reach are skipped, wider press tolerances (stop 18).
-IK_VERSION = "3"
+# reach are skipped, wider press tolerances (stop 18); 4: fingers on keys held down that the goal holds up are
+# lifted (stop 24).
+IK_VERSION = "4"
 # Options added after version 1, each with (the version that added it, the value that acts as before it). A
 # config pinned by an older version lacks them; :func:`pinned_options` fills them so it still acts as it did.
-ADDED_OPTIONS: dict[str, tuple[str, Any]] = {"reach": ("3", 0.0)}
+ADDED_OPTIONS: dict[str, tuple[str, Any]] = {
+    "reach": ("3", 0.0),
+    "lift_wrong": ("4", False),
+    "lift_radius": ("4", 0.01),
+}
 
 
 def pinned_options(options: dict[str, Any], version: str | None) -> dict[str, Any]:
@@ -113,6 +119,11 @@ class IKConfig:
     # m: a hand skips a new note outside the window of this width that holds its sounding notes and most of its new
     # ones (0 = try every note). Tuned on held-out segments: 0.14 m = 6 white keys, less than `span`.
     reach: float = 0.14
+    # A finger pressed into a key it should not hold anchors its hand by friction (benchmarks/ik_misses.py: 30% of
+    # the notes not reached). The free fingertip within ``lift_radius`` across of a key held down that the goal
+    # holds up is lifted to ``idle_height`` (z weight ``tip_cost``). Tuned on held-out segments (IK v4).
+    lift_wrong: bool = True
+    lift_radius: float = 0.01  # m
     spacing_cost: float = 0.0  # per m of a stretch beyond the ready pose's finger spacing + slack (0 = off)
     spacing_slack: float = 0.02  # m
 
@@ -348,6 +359,9 @@ class IKController:
         tips = agent[layout.AGENT_POS["fingertip_positions"].slice].reshape(layout.N_FINGERTIPS, 3)
         self.schedule.update(keys, self._t, tips, self._press_points)
         targets, costs = self._targets(tips)
+        if self.config.lift_wrong:
+            state = env_state[layout.ENVIRONMENT_STATE["piano_state"].slice]
+            self._lift_wrong(np.flatnonzero((state > 0.5) & ~keys[0]), tips, targets, costs)
         action = np.zeros(layout.ACTION_DIM)
         self._solution = []
         for h, (hand, block) in enumerate(zip(self.hands, HAND_BLOCKS, strict=True)):
@@ -395,6 +409,23 @@ class IKController:
         return np.concatenate(
             [h.fingertips(q) + off for h, (q, off) in zip(self.hands, self._solution, strict=True)]
         )
+
+    def _lift_wrong(
+        self, wrong: np.ndarray, tips: np.ndarray, targets: np.ndarray, costs: np.ndarray
+    ) -> None:
+        """Lift the fingertip nearest to each key held down that the goal holds up (it anchors its hand)."""
+        c = self.config
+        idle_z = float(np.max(self.keys.top)) + c.idle_height
+        free = np.array([p is None for p in self._pressing])
+        if not free.any():
+            return
+        for k in wrong:
+            gap = np.abs(tips[:, 1] - self._press_points[k, 1])
+            gap[~free] = np.inf
+            f = int(np.argmin(gap))
+            if gap[f] < c.lift_radius:
+                targets[f, 2] = max(targets[f, 2], idle_z)
+                costs[f, 2] = max(costs[f, 2], c.tip_cost)
 
     def _targets(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(10, 3) fingertip targets and (10, 3) per-axis task weights for this step, from the fingertips (10, 3).
