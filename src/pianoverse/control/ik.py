@@ -23,8 +23,8 @@ Each call (``t`` = calls since ``reset``):
    point: a point on the front part of the key, ``press_depth`` below the fully pressed key surface; a finger
    whose note comes later hovers ``hover_height`` above that key; the others only keep a height above the keys
    (a z-only task, so the hand can still translate). The score is led by ``press_lead`` / ``release_lead`` steps
-   to beat the position servos' lag. A free finger over a key that is down while the goal holds it up (the
-   observation's key states) is lifted: a finger pressed into a key holds its whole hand by friction.
+   to beat the position servos' lag. With ``lift_wrong``, a free finger over a key that is down while the goal
+   holds it up (the observation's key states) is lifted: a finger pressed into a key holds its hand by friction.
 3. **IK**: per hand, ``iterations`` steps of mink's QP differential IK (fingertip position tasks, a posture
    regulariser, the J1 = J2 coupling the tendon actuators impose, joint limits as constraints) over the 23 dofs,
    forearm slides included: the slides carry the hand to its keys.
@@ -54,16 +54,11 @@ IK_SOLVER = "daqp"  # what mink's dependency list brings (qpsolvers + daqp)
 # The controller's behaviour version: bump it whenever a change makes the same config act differently. A residual
 # specialist records it (pianoverse.rl.residual.pin_prior), and loading one trained on another version warns.
 # 1: the first controller; 2: hand span and low white-key hover (issue 11, stop 17); 3: notes beyond a hand's
-# reach are skipped, wider press tolerances (stop 18); 4: fingers on keys held down that the goal holds up are
-# lifted (stop 24).
-IK_VERSION = "4"
+# reach are skipped, wider press tolerances (stop 18).
+IK_VERSION = "3"
 # Options added after version 1, each with (the version that added it, the value that acts as before it). A
 # config pinned by an older version lacks them; :func:`pinned_options` fills them so it still acts as it did.
-ADDED_OPTIONS: dict[str, tuple[str, Any]] = {
-    "reach": ("3", 0.0),
-    "lift_wrong": ("4", False),
-    "lift_radius": ("4", 0.01),
-}
+ADDED_OPTIONS: dict[str, tuple[str, Any]] = {"reach": ("3", 0.0)}
 
 
 def pinned_options(options: dict[str, Any], version: str | None) -> dict[str, Any]:
@@ -120,10 +115,12 @@ class IKConfig:
     # ones (0 = try every note). Tuned on held-out segments: 0.14 m = 6 white keys, less than `span`.
     reach: float = 0.14
     # A finger pressed into a key it should not hold anchors its hand by friction (benchmarks/ik_misses.py: 30% of
-    # the notes not reached). The free fingertip within ``lift_radius`` across of a key held down that the goal
-    # holds up is lifted to ``idle_height`` (z weight ``tip_cost``). Tuned on held-out segments (IK v4).
-    lift_wrong: bool = True
-    lift_radius: float = 0.01  # m
+    # the notes not reached). On, the free fingertip within ``lift_radius`` across of a key held down that the goal
+    # holds up is lifted to ``idle_height`` (z weight ``tip_cost``). Off by default: it lifts the IK's own F1 (train
+    # songs: median 0.603 -> 0.650), but the demo's FMT trained on its rollouts scored 0.20 instead of 0.49
+    # (docs/references.md §7).
+    lift_wrong: bool = False
+    lift_radius: float = 0.01  # m, chosen on held-out segments
     spacing_cost: float = 0.0  # per m of a stretch beyond the ready pose's finger spacing + slack (0 = off)
     spacing_slack: float = 0.02  # m
 
