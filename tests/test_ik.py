@@ -120,7 +120,7 @@ def test_an_unrelated_observation_starts_a_new_plan(env, ctrl: IKController) -> 
 
 
 def test_a_free_finger_on_a_key_the_goal_holds_up_is_lifted(ctrl: IKController) -> None:
-    """IK v4: a fingertip resting on a key that should be up anchors its hand; the controller lifts that finger
+    """``lift_wrong``: a fingertip resting on a key that should be up anchors its hand; the controller lifts that finger
     (idle height, full z weight), and only a free finger within ``lift_radius`` across of the key."""
     key, c = 44, ctrl.config
     tips = np.tile(ctrl.press_points[key], (layout.N_FINGERTIPS, 1))
