@@ -113,9 +113,8 @@ def classify(song: str) -> dict:
                 cmd = action[h * hand.model.nu : (h + 1) * hand.model.nu][rows]
                 joint = int(np.flatnonzero(hand.model.jnt_qposadr == j)[0])
                 name = mujoco.mj_id2name(hand.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
-                name = (
-                    name if name[:3] in ("rh_", "lh_") else f"{HAND_BLOCKS[h][:2]}_{name}"
-                )  # the forearm slides
+                if name[:3] not in ("rh_", "lh_"):  # the forearm slides
+                    name = f"{HAND_BLOCKS[h][:2]}_{name}"
                 joints.setdefault(name, []).append((share, bool(rows.size and np.any(np.abs(cmd) >= 0.999))))
             else:
                 counts["pressed short"] += 1

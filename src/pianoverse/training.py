@@ -34,8 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pianoverse.config import from_dict, read_mapping
-from pianoverse.config import parse_overrides as _parse_overrides
+from pianoverse.config import from_dict, parse_overrides, read_mapping
 from pianoverse.data_sources import (  # noqa: F401  (re-exported: the recipe API)
     DATA_SOURCES,
     LEROBOT,
@@ -108,11 +107,6 @@ def load_recipe(path: str | Path) -> Recipe:
     return Recipe(path, preset, train, source, epochs, fields.description)
 
 
-def parse_overrides(args: Sequence[str]) -> dict[str, str]:
-    """``--steps=10 --policy.dim=64`` -> {"steps": "10", "policy.dim": "64"} (:func:`pianoverse.config.parse_overrides`)."""
-    return _parse_overrides(args, RecipeError)
-
-
 def _flag_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -146,7 +140,7 @@ def _steps_from_epochs(recipe: Recipe, flat: dict[str, Any]) -> int:
 
 def build_args(recipe: Recipe, overrides: Sequence[str] = (), resume: bool = False) -> list[str]:
     """The ``lerobot-train`` flags for this recipe (overrides win over the recipe, the recipe over the preset)."""
-    over = parse_overrides(overrides)
+    over = parse_overrides(overrides, RecipeError)
     if resume:
         ckpt = (
             output_dir(recipe, overrides) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
@@ -190,7 +184,7 @@ def _runner(recipe: Recipe) -> list[str]:
 
 def output_dir(recipe: Recipe, overrides: Sequence[str] = ()) -> Path:
     """Where the run writes its checkpoints: an ``--output_dir`` override, else the recipe's."""
-    return Path(str(parse_overrides(overrides).get("output_dir", recipe.output_dir)))
+    return Path(str(parse_overrides(overrides, RecipeError).get("output_dir", recipe.output_dir)))
 
 
 def run(recipe_path: str | Path, overrides: Sequence[str] = (), resume: bool = False) -> Path:

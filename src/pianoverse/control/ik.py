@@ -270,6 +270,7 @@ class IKController:
         self.keys: KeyGeometry = key_geometry(physics, task.piano)
         self.hands = [_HandIK(hand_model(h), self.config) for h in (task.right_hand, task.left_hand)]
         self._press_points, self._hover_points = self._key_points()
+        self._idle_z = float(np.max(self.keys.top)) + self.config.idle_height  # fingers without a note
         self._thumb_press, self._thumb_hover = self._key_points(self.config.thumb_ahead)
         self._set_ready_poses(task, physics)
         self._rows = env_options.n_steps_lookahead + 1
@@ -412,16 +413,13 @@ class IKController:
     ) -> None:
         """Lift the fingertip nearest to each key held down that the goal holds up (it anchors its hand)."""
         c = self.config
-        idle_z = float(np.max(self.keys.top)) + c.idle_height
         free = np.array([p is None for p in self._pressing])
-        if not free.any():
-            return
         for k in wrong:
             gap = np.abs(tips[:, 1] - self._press_points[k, 1])
             gap[~free] = np.inf
             f = int(np.argmin(gap))
             if gap[f] < c.lift_radius:
-                targets[f, 2] = max(targets[f, 2], idle_z)
+                targets[f, 2] = max(targets[f, 2], self._idle_z)
                 costs[f, 2] = max(costs[f, 2], c.tip_cost)
 
     def _targets(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -433,13 +431,12 @@ class IKController:
         c, t = self.config, self._t
         targets = np.zeros((layout.N_FINGERTIPS, 3))
         costs = np.zeros((layout.N_FINGERTIPS, 3))
-        idle_z = float(np.max(self.keys.top)) + c.idle_height
         tolerance = self.press_tolerance
         for f in range(layout.N_FINGERTIPS):
             note = self.schedule.current(f, t)
             if note is None:
                 self._pressing[f] = None
-                targets[f] = (0.0, 0.0, idle_z)
+                targets[f] = (0.0, 0.0, self._idle_z)
                 costs[f] = (0.0, 0.0, c.idle_cost)
                 continue
             press_from = note.start - c.press_lead
