@@ -32,6 +32,7 @@ import torch  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
+from pianoverse.control.ik import IKConfig  # noqa: E402
 from pianoverse.rl.droq import DroQ  # noqa: E402
 from pianoverse.rl.residual import zero_residual_start  # noqa: E402
 from pianoverse.rl.specialist import (  # noqa: E402
@@ -45,11 +46,18 @@ from pianoverse.rl.specialist import (  # noqa: E402
 
 
 def method_of(cfg: SpecialistConfig) -> str:
-    return (
-        "plain DroQ"
-        if cfg.residual is None
-        else f"residual DroQ ({cfg.residual.prior}, {cfg.residual.scale:g})"
-    )
+    """The run's column name: plain, or residual with its prior, the prior's options that differ from the IK's
+    defaults (a run pins them all) and its scale, so runs on differently set priors get their own columns."""
+    if cfg.residual is None:
+        return "plain DroQ"
+    res = cfg.residual
+    changed = ""
+    if res.prior == "ik":
+        defaults = IKConfig().to_dict()
+        changed = "".join(
+            f" {k}={v}" for k, v in sorted(res.prior_options.items()) if k in defaults and defaults[k] != v
+        )
+    return f"residual DroQ ({res.prior}{changed}, {res.scale:g})"
 
 
 def step0(cfg: SpecialistConfig) -> dict[str, float]:

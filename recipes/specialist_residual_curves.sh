@@ -3,6 +3,8 @@
 # Every method is recipes/specialist_residual_droq_cpu.yaml with field flags (`specialist train ... --key=value`):
 #   residual     the recipe as it is: the IK prior, residual scale 0.1
 #   residual003  --residual.scale=0.03: PianoMime's residual scale (docs/references.md §8)
+#   residual_lift --residual.prior_options.lift_wrong=true: the prior with IKConfig.lift_wrong (a free finger on a
+#                key the goal holds up is lifted; docs/references.md §7)
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # Every run is resumable: rerun this script to continue (each call gets a fresh --max-wall-time budget), or raise
@@ -25,8 +27,9 @@ for song in $SONGS; do
     case $method in
       residual) flags=() ;;
       residual003) flags=(--residual.scale=0.03) ;;
+      residual_lift) flags=(--residual.prior_options.lift_wrong=true) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, plain)" >&2; exit 2 ;;
     esac
     dir="$OUT/${method}__${song//\//_}"
     resume=()

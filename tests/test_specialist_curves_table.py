@@ -74,3 +74,21 @@ def test_best_column_is_the_best_evaluation_up_to_the_step_for_runs_that_reached
     assert by_song["b"]["residual best ≤ 50k"] == "-"
     assert by_song["median"]["residual best ≤ 50k"] == "0.800 (n=1)"
     assert by_song["median"]["residual wall min"] == ""
+
+
+def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
+    from dataclasses import replace
+
+    from pianoverse.rl.residual import pin_prior
+    from pianoverse.rl.specialist import load_recipe
+
+    recipe = REPO / "recipes" / "specialist_residual_droq_cpu.yaml"
+    method_of = _script().method_of
+    lifted = load_recipe(recipe, ["--residual.prior_options.lift_wrong=true", "--residual.scale=0.03"])
+    assert method_of(load_recipe(recipe, ["--residual=null"])) == "plain DroQ"
+    assert method_of(load_recipe(recipe)) == "residual DroQ (ik, 0.1)"
+    assert method_of(lifted) == "residual DroQ (ik lift_wrong=True, 0.03)"
+    # a run's config.json pins every IK option: only the one set apart from the defaults names the column
+    pinned = replace(lifted, residual=pin_prior(lifted.residual))
+    assert len(pinned.residual.prior_options) > 1
+    assert method_of(pinned) == method_of(lifted)
