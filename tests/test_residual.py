@@ -109,6 +109,36 @@ def test_training_explores_within_scale_of_the_prior(wave_prior, monkeypatch, tm
     assert max(deviations[:warmup]) > 0.025 and max(deviations[warmup : 3 * EP]) > 0.0  # it does explore
 
 
+def test_an_anchored_warmup_plays_the_prior_and_a_small_init_std_explores_near_it(
+    wave_prior, monkeypatch, tmp_path
+):
+    """warmup "prior" (DAWN's data-anchored warm-up): every warm-up step executes the prior's action and the replay
+    holds residual 0; init_std starts the residual's exploration at that std, with the mean still at 0."""
+    deviations: list[float] = []
+    step = ResidualEnv.step
+
+    def recording_step(self, action):
+        out = step(self, action)
+        deviations.append(float(np.abs(out[4]["executed_action"] - out[4][PRIOR_KEY]).max()))
+        return out
+
+    monkeypatch.setattr(ResidualEnv, "step", recording_step)
+    res = ResidualConfig(prior=wave_prior, scale=0.05, warmup="prior", init_std=0.1)
+    train(_tiny(wave_prior, steps=3 * EP, residual=res), tmp_path / "run", progress=False)
+    warmup = 20
+    assert max(deviations[:warmup]) == 0.0 and max(deviations[warmup : 3 * EP]) > 0.0
+    agent = DroQ(3, 1, DroQConfig(hidden_dims=(16, 16)))
+    residual.zero_residual_start(agent.actor, 0.1)
+    obs = torch.randn(64, 3)
+    assert torch.equal(agent.act(obs, deterministic=True), torch.zeros(64, 1))
+    std = agent.actor.dist(obs).base_dist.stddev
+    torch.testing.assert_close(std, torch.full_like(std, 0.1))
+    with pytest.raises(ValueError, match="residual.warmup must be one of"):
+        ResidualConfig(warmup="noise")
+    with pytest.raises(ValueError, match="residual.init_std must be a positive number"):
+        ResidualConfig(init_std=0)
+
+
 def test_zero_start_is_the_prior_exactly(wave_prior, tmp_path):
     cfg = _tiny(wave_prior, steps=EP, droq=dataclasses.replace(_tiny().droq, warmup_steps=EP + 1))
     train(
@@ -151,6 +181,23 @@ def test_resume_reproduces_an_uninterrupted_residual_run_exactly(wave_prior, tmp
     other = dataclasses.replace(cfg, residual=ResidualConfig(prior=wave_prior, scale=0.3), steps=4 * EP)
     with pytest.raises(ConfigError, match="'residual' differs"):
         train(other, tmp_path / "resumed", resume=True, progress=False)
+    anchored = dataclasses.replace(
+        cfg, residual=ResidualConfig(prior=wave_prior, warmup="prior"), steps=4 * EP
+    )
+    with pytest.raises(ConfigError, match="'residual' differs"):
+        train(anchored, tmp_path / "resumed", resume=True, progress=False)
+
+
+def test_a_checkpoint_written_before_the_warmup_options_existed_still_resumes(wave_prior, tmp_path):
+    """A field added later, at the default that acts as before, does not block the resume of an older run."""
+    cfg = _tiny(wave_prior, steps=3 * EP)
+    train(cfg, tmp_path / "run", progress=False, stop_after_steps=EP)
+    (ckpt,) = (tmp_path / "run" / "checkpoints").glob("step_*")
+    state = torch.load(ckpt / "state.pt", weights_only=True)
+    for key in ("warmup", "init_std"):
+        del state["config"]["residual"][key]
+    torch.save(state, ckpt / "state.pt")
+    assert train(cfg, tmp_path / "run", resume=True, progress=False).step == 3 * EP
 
 
 def test_configs_and_recipes(tmp_path):

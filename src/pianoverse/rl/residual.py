@@ -5,7 +5,7 @@ and DroQ learns a small correction. Nothing in the learner changes: :class:`Resi
 
 * the *action* DroQ chooses is the residual, in [-1, 1] (its tanh-squashed Gaussian), so every action the env
   executes lies within ``scale`` of the prior's, exploration and warm-up included (warm-up draws uniform
-  *residuals*, not uniform actions);
+  *residuals*, not uniform actions, or with ``warmup: prior`` plays the prior itself);
 * the *observation* DroQ sees is the env's plus the prior's action (key ``prior_action``, flattened last);
 * the actor's mean layer starts at zero (:func:`zero_residual_start`), so tanh(mean) = 0 and the deterministic
   policy at step 0 *is* the prior, exactly.
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,6 +36,7 @@ from pianoverse.rl.observation import flatten_obs
 PRIOR_KEY = "prior_action"  # observation key of the prior's action (sorts after the piano env's two keys)
 BOX_KEY = "observation"  # key of a Box observation once the prior's action is added beside it
 DEFAULT_SCALE = 0.1  # residual bound in the env's normalised action units (see docs/references.md)
+WARMUPS = ("uniform", "prior")  # what a residual run's warm-up steps play (ResidualConfig.warmup)
 
 
 class Prior(Protocol):
@@ -55,6 +57,13 @@ class ResidualConfig:
     # The prior's behaviour version when the residual was trained (set by :func:`pin_prior`; None = unknown). A
     # residual is a correction of one prior: a later prior with other behaviour makes it mean something else.
     prior_version: str | None = None
+    # What the warm-up steps play: "uniform" residuals (DroQ's uniform warm-up, within ``scale`` of the prior) or
+    # the "prior" itself (residual 0). "prior" is DAWN's data-anchored warm-up [DAWN]: the critic first learns the
+    # value of the behaviour it is to correct, not of the prior drowned in noise.
+    warmup: str = "uniform"
+    # The residual's initial exploration std (of the Gaussian before the tanh); None = the actor's own init
+    # (std about 1: near-uniform residuals). Small, the first episodes explore close to the prior.
+    init_std: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.prior, str) or (self.prior not in PRIORS and ":" not in self.prior):
@@ -66,6 +75,14 @@ class ResidualConfig:
         self.scale = float(self.scale)
         if not isinstance(self.prior_options, dict):
             raise ValueError("residual.prior_options must be a mapping")
+        if self.warmup not in WARMUPS:
+            raise ValueError(f"residual.warmup must be one of {list(WARMUPS)}, got {self.warmup!r}")
+        if self.init_std is not None and (
+            isinstance(self.init_std, bool)
+            or not isinstance(self.init_std, int | float)
+            or self.init_std <= 0
+        ):
+            raise ValueError(f"residual.init_std must be a positive number or null, got {self.init_std!r}")
 
 
 def pin_prior(cfg: ResidualConfig) -> ResidualConfig:
@@ -90,7 +107,12 @@ def resumed_prior(cfg: ResidualConfig, saved: dict[str, Any] | None) -> Residual
     refuses as a changed config)."""
     if saved and saved.get("prior_version") is not None:
         old = ResidualConfig(**saved)
-        same = old.prior == cfg.prior and old.scale == cfg.scale
+        same = (old.prior, old.scale, old.warmup, old.init_std) == (
+            cfg.prior,
+            cfg.scale,
+            cfg.warmup,
+            cfg.init_std,
+        )
         if same and all(old.prior_options.get(k) == v for k, v in cfg.prior_options.items()):
             return old
     return pin_prior(cfg)
@@ -231,11 +253,23 @@ class ResidualEnv(gym.Wrapper):
         return self._observe(obs), reward, terminated, truncated, info
 
 
-def zero_residual_start(actor: torch.nn.Module) -> None:
-    """Zero the actor's mean layer (its bias is already 0): tanh(mean) = 0, so step 0 acts as the prior."""
+def zero_residual_start(actor: torch.nn.Module, init_std: float | None = None) -> None:
+    """Zero the actor's mean layer (its bias is already 0): tanh(mean) = 0, so step 0 acts as the prior. With
+    ``init_std``, the log-std layer starts constant at log(init_std): exploration starts that close to the prior."""
     with torch.no_grad():
         actor.mean.weight.zero_()
         actor.mean.bias.zero_()
+        if init_std is not None:
+            actor.log_std.weight.zero_()
+            actor.log_std.bias.fill_(math.log(init_std))
+
+
+def warmup_action(cfg: ResidualConfig | None, act_dim: int, rng: np.random.Generator) -> np.ndarray:
+    """One warm-up action of the learner: uniform in [-1, 1] (plain DroQ; a residual run: uniform residuals),
+    or 0 for a residual whose ``warmup`` is "prior" (the executed action is then the prior's)."""
+    if cfg is not None and cfg.warmup == "prior":
+        return np.zeros(act_dim, np.float32)
+    return rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
 
 
 # --- a trained residual specialist --------------------------------------------------------------------------

@@ -52,6 +52,7 @@ from pianoverse.rl.residual import (
     check_prior_version,
     make_prior,
     resumed_prior,
+    warmup_action,
     zero_residual_start,
 )
 
@@ -379,7 +380,7 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)
     if cfg.residual is not None:  # residual DroQ: the deterministic policy starts as the prior, exactly
-        zero_residual_start(agent.actor)
+        zero_residual_start(agent.actor, cfg.residual.init_std)
     # np.zeros pages are only committed when written, so a 1M buffer costs memory as it fills.
     replay = ReplayBuffer(cfg.droq.replay_size, obs_dim, act_dim, cfg.droq.obs_dtype)
     step, episode, wall_before = 0, 0, 0.0
@@ -390,7 +391,7 @@ def train(
 
     if ckpt is not None:
         st = torch.load(ckpt / "state.pt", weights_only=True)
-        old = st["config"]
+        old = config_from_dict(st["config"], str(ckpt / "state.pt")).to_dict()  # fields added since: defaults
         for key in ("droq", "env_id", "env", "song", "seed", "residual"):
             if old.get(key) != cfg.to_dict().get(key):
                 raise ConfigError(f"{ckpt}: cannot resume, '{key}' differs from the checkpoint's config")
@@ -423,8 +424,8 @@ def train(
             obs = flatten_obs(obs)
             ep_ret, done = 0.0, False
             while not done:
-                if step < cfg.droq.warmup_steps:  # (a residual run: uniform residuals around the prior)
-                    a = rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
+                if step < cfg.droq.warmup_steps:
+                    a = warmup_action(cfg.residual, act_dim, rng)
                 else:
                     a = agent.act(torch.from_numpy(obs)[None], deterministic=False)[0].numpy()
                 next_obs, r, term, trunc, _info = env.step(scale(a))
