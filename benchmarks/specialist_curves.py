@@ -6,7 +6,8 @@
 
 ``--at`` adds the issue's table: one row per song, each method's F1 / onset F1 at the named steps (a step the run has
 not reached is "-"), the wall time to the last of them, and a median row over the songs that reached each step;
-``--best STEP`` adds each method's best evaluation up to STEP (what its ``best/`` directory held then).
+``--best STEP`` adds each method's best evaluation up to STEP (what its ``best/`` directory held then), and
+``--window FROM TO`` the median F1 of its evaluations between those steps.
 
 Reads every run directory under the root (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh``
 writes them; any specialist run dir works, its method is taken from its config.json) and prints, per song, one
@@ -108,14 +109,27 @@ def best_until(curve: list[dict], step: int) -> dict | None:
     return max((x for x in curve if 0 < x["step"] <= step), key=lambda x: x["f1"], default=None)
 
 
+def window_median(curve: list[dict], low: int, high: int) -> float | None:
+    """The median F1 of the evaluations from env step ``low`` to ``high`` (None: the run has not reached ``high``).
+    One evaluation moves by about 0.1 from the next, so this says more of where a run stands than its last one."""
+    if not any(x["step"] >= high for x in curve):
+        return None
+    got = [x["f1"] for x in curve if low <= x["step"] <= high]
+    return float(np.median(got)) if got else None
+
+
 def table_at(
-    runs: list[dict], steps: list[int], best_to: int | None = None
+    runs: list[dict],
+    steps: list[int],
+    best_to: int | None = None,
+    window: tuple[int, int] | None = None,
 ) -> tuple[list[str], list[list[str]]]:
     """The side-by-side table: per song, each method's (F1, onset F1) at each step, then the median per column.
 
     A song with several runs of one method keeps the run that reached furthest; the median of a column counts only
     the songs that reached its step, and says how many (``n=``). ``best_to`` adds a column per method: the best
-    evaluation up to that step and where it was (``0.823 @ 40k``), for the runs that reached it.
+    evaluation up to that step and where it was (``0.823 @ 40k``), for the runs that reached it; ``window`` one
+    more: the median F1 of the evaluations in that range of steps (:func:`window_median`).
     """
 
     def furthest(r: dict) -> int:
@@ -132,6 +146,8 @@ def table_at(
         header += [f"{m} @ {s / 1000:g}k {what}" for s in steps for what in ("F1", "onset")]
         if best_to is not None:
             header.append(f"{m} best ≤ {best_to / 1000:g}k")
+        if window is not None:
+            header.append(f"{m} median {window[0] / 1000:g}k–{window[1] / 1000:g}k")
         header.append(f"{m} wall min")
     rows, scores = [], []  # scores: per song, the F1 / onset values behind the cells (None = not reached)
     for song in dict.fromkeys(r["cfg"].song for r in runs):
@@ -148,11 +164,15 @@ def table_at(
                 best = best_until(run["curve"], best_to) if run else None
                 values.append(None if best is None else best["f1"])
                 cells.append("-" if best is None else f"{best['f1']:.3f} @ {best['step'] / 1000:g}k")
+            if window is not None:
+                med = window_median(run["curve"], *window) if run else None
+                values.append(med)
+                cells.append(_fmt(med))
             cells.append("-" if wall is None else f"{wall / 60:.1f}")
         rows.append(cells)
         scores.append(values)
     median = ["median"]
-    per_method = 2 * len(steps) + (best_to is not None)
+    per_method = 2 * len(steps) + (best_to is not None) + (window is not None)
     for i, column in enumerate(zip(*scores, strict=True)):
         got = [v for v in column if v is not None]
         median.append(f"{float(np.median(got)):.3f} (n={len(got)})" if got else "")
@@ -170,11 +190,13 @@ def main() -> None:
                     help="also print the per-song table of F1 / onset F1 at these env steps (0 = the start)")  # fmt: skip
     ap.add_argument("--best", type=int, default=None, metavar="STEP",
                     help="with --at: add each method's best evaluation up to this env step")  # fmt: skip
+    ap.add_argument("--window", type=int, nargs=2, default=None, metavar=("FROM", "TO"),
+                    help="with --at: add each method's median F1 of the evaluations from FROM to TO steps")  # fmt: skip
     ap.add_argument("--table-only", action="store_true", help="with --at: print only that table")
     ap.add_argument("--markdown", action="store_true", help="with --at: print that table as Markdown")
     args = ap.parse_args()
-    if (args.table_only or args.markdown or args.best is not None) and not args.at:
-        ap.error("--table-only, --markdown and --best need --at")
+    if (args.table_only or args.markdown or args.best is not None or args.window) and not args.at:
+        ap.error("--table-only, --markdown, --best and --window need --at")
     runs = [
         load_run(d, not args.no_step0) for d in sorted(args.root.iterdir()) if (d / "config.json").is_file()
     ]
@@ -183,7 +205,7 @@ def main() -> None:
     console = Console(width=240)
     songs = list(dict.fromkeys(r["cfg"].song for r in runs))
     if args.at:
-        header, rows = table_at(runs, sorted(set(args.at)), args.best)
+        header, rows = table_at(runs, sorted(set(args.at)), args.best, args.window)
         if args.markdown:
             print("\n".join("| " + " | ".join(r) + " |" for r in [header, ["---"] * len(header), *rows]))
         else:

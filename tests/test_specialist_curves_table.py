@@ -76,6 +76,22 @@ def test_best_column_is_the_best_evaluation_up_to_the_step_for_runs_that_reached
     assert by_song["median"]["residual wall min"] == ""
 
 
+def test_window_column_is_the_median_of_the_evaluations_in_the_range() -> None:
+    table_at = _script().table_at
+    points = {0: (0.9, 0.1), 20_000: (0.1, 0.0), 25_000: (0.4, 0.1), 40_000: (0.8, 0.3), 50_000: (0.6, 0.3)}
+    runs = [
+        _run("a", "residual", points),
+        _run("b", "residual", {0: (0.5, 0.1), 30_000: (0.6, 0.2)}),  # not at 50k yet
+    ]
+    header, rows = table_at(runs, [50_000], best_to=50_000, window=(25_000, 50_000))
+    assert header[-3:] == ["residual best ≤ 50k", "residual median 25k–50k", "residual wall min"]
+    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
+    assert by_song["a"]["residual median 25k–50k"] == "0.600"  # of 0.4, 0.8, 0.6: not step 0, not 20k
+    assert by_song["b"]["residual median 25k–50k"] == "-"
+    assert by_song["median"]["residual median 25k–50k"] == "0.600 (n=1)"
+    assert by_song["median"]["residual wall min"] == ""
+
+
 def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
     from dataclasses import replace
 
