@@ -48,8 +48,8 @@ from pianoverse.rl.specialist import (  # noqa: E402
 
 def method_of(cfg: SpecialistConfig) -> str:
     """The run's column name: plain, or residual with its prior, the prior's options that differ from the IK's
-    defaults (a run pins them all), its scale and its non-default warm-up and initial std, so runs on differently
-    set priors or learners get their own columns."""
+    defaults (a run pins them all), its scale and a non-default warm-up, so runs on differently set priors or
+    learners get their own columns."""
     if cfg.residual is None:
         return "plain DroQ"
     res = cfg.residual
@@ -59,10 +59,7 @@ def method_of(cfg: SpecialistConfig) -> str:
         changed = "".join(
             f" {k}={v}" for k, v in sorted(res.prior_options.items()) if k in defaults and defaults[k] != v
         )
-    default = ResidualConfig()
-    learner = "".join(
-        f", {k}={getattr(res, k)}" for k in ("warmup", "init_std") if getattr(res, k) != getattr(default, k)
-    )
+    learner = f", warmup={res.warmup}" if res.warmup != ResidualConfig().warmup else ""
     return f"residual DroQ ({res.prior}{changed}, {res.scale:g}{learner})"
 
 
@@ -74,7 +71,7 @@ def step0(cfg: SpecialistConfig) -> dict[str, float]:
     torch.manual_seed(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)
     if cfg.residual is not None:
-        zero_residual_start(agent.actor, cfg.residual.init_std)
+        zero_residual_start(agent.actor)
 
     def policy(flat: np.ndarray) -> np.ndarray:
         return agent.act(torch.from_numpy(flat)[None], deterministic=True)[0].numpy()

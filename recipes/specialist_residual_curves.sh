@@ -5,8 +5,9 @@
 #   residual003  --residual.scale=0.03: PianoMime's residual scale (docs/references.md §8)
 #   residual_lift --residual.prior_options.lift_wrong=true: the prior with IKConfig.lift_wrong (a free finger on a
 #                key the goal holds up is lifted; docs/references.md §7)
-#   residual_lift_anchored  residual_lift plus --residual.warmup=prior --residual.init_std=0.1: the warm-up plays the
-#                prior itself (DAWN's data-anchored warm-up) and exploration starts close to it (docs/references.md §8)
+#   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
+#                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
+#                what was explored (docs/references.md §8)
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # Every run is resumable: rerun this script to continue (each call gets a fresh --max-wall-time budget), or raise
@@ -30,9 +31,9 @@ for song in $SONGS; do
       residual) flags=() ;;
       residual003) flags=(--residual.scale=0.03) ;;
       residual_lift) flags=(--residual.prior_options.lift_wrong=true) ;;
-      residual_lift_anchored) flags=(--residual.prior_options.lift_wrong=true --residual.warmup=prior --residual.init_std=0.1) ;;
+      residual_lift_narrow) flags=(--residual.prior_options.lift_wrong=true --residual.warmup=prior --droq.log_std_max=-1.6) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_anchored, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, plain)" >&2; exit 2 ;;
     esac
     dir="$OUT/${method}__${song//\//_}"
     resume=()

@@ -109,11 +109,9 @@ def test_training_explores_within_scale_of_the_prior(wave_prior, monkeypatch, tm
     assert max(deviations[:warmup]) > 0.025 and max(deviations[warmup : 3 * EP]) > 0.0  # it does explore
 
 
-def test_an_anchored_warmup_plays_the_prior_and_a_small_init_std_explores_near_it(
-    wave_prior, monkeypatch, tmp_path
-):
-    """warmup "prior" (DAWN's data-anchored warm-up): every warm-up step executes the prior's action and the replay
-    holds residual 0; init_std starts the residual's exploration at that std, with the mean still at 0."""
+def test_an_anchored_warmup_plays_the_prior_then_explores(wave_prior, monkeypatch, tmp_path):
+    """warmup "prior" (DAWN's data-anchored warm-up): every warm-up step executes the prior's action (residual 0),
+    and the steps after it explore."""
     deviations: list[float] = []
     step = ResidualEnv.step
 
@@ -123,20 +121,12 @@ def test_an_anchored_warmup_plays_the_prior_and_a_small_init_std_explores_near_i
         return out
 
     monkeypatch.setattr(ResidualEnv, "step", recording_step)
-    res = ResidualConfig(prior=wave_prior, scale=0.05, warmup="prior", init_std=0.1)
+    res = ResidualConfig(prior=wave_prior, scale=0.05, warmup="prior")
     train(_tiny(wave_prior, steps=3 * EP, residual=res), tmp_path / "run", progress=False)
     warmup = 20
     assert max(deviations[:warmup]) == 0.0 and max(deviations[warmup : 3 * EP]) > 0.0
-    agent = DroQ(3, 1, DroQConfig(hidden_dims=(16, 16)))
-    residual.zero_residual_start(agent.actor, 0.1)
-    obs = torch.randn(64, 3)
-    assert torch.equal(agent.act(obs, deterministic=True), torch.zeros(64, 1))
-    std = agent.actor.dist(obs).base_dist.stddev
-    torch.testing.assert_close(std, torch.full_like(std, 0.1))
     with pytest.raises(ValueError, match="residual.warmup must be one of"):
         ResidualConfig(warmup="noise")
-    with pytest.raises(ValueError, match="residual.init_std must be a positive number"):
-        ResidualConfig(init_std=0)
 
 
 def test_zero_start_is_the_prior_exactly(wave_prior, tmp_path):
@@ -194,8 +184,7 @@ def test_a_checkpoint_written_before_the_warmup_options_existed_still_resumes(wa
     train(cfg, tmp_path / "run", progress=False, stop_after_steps=EP)
     (ckpt,) = (tmp_path / "run" / "checkpoints").glob("step_*")
     state = torch.load(ckpt / "state.pt", weights_only=True)
-    for key in ("warmup", "init_std"):
-        del state["config"]["residual"][key]
+    del state["config"]["residual"]["warmup"]
     torch.save(state, ckpt / "state.pt")
     assert train(cfg, tmp_path / "run", resume=True, progress=False).step == 3 * EP
 

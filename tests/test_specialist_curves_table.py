@@ -104,8 +104,9 @@ def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
     assert method_of(load_recipe(recipe, ["--residual=null"])) == "plain DroQ"
     assert method_of(load_recipe(recipe)) == "residual DroQ (ik, 0.1)"
     assert method_of(lifted) == "residual DroQ (ik lift_wrong=True, 0.03)"
-    anchored = load_recipe(recipe, ["--residual.warmup=prior", "--residual.init_std=0.1"])
-    assert method_of(anchored) == "residual DroQ (ik, 0.1, warmup=prior, init_std=0.1)"
+    assert (
+        method_of(load_recipe(recipe, ["--residual.warmup=prior"])) == "residual DroQ (ik, 0.1, warmup=prior)"
+    )
     # a run's config.json pins every IK option: only the one set apart from the defaults names the column
     pinned = replace(lifted, residual=pin_prior(lifted.residual))
     assert len(pinned.residual.prior_options) > 1

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -61,9 +60,6 @@ class ResidualConfig:
     # the "prior" itself (residual 0). "prior" is DAWN's data-anchored warm-up [DAWN]: the critic first learns the
     # value of the behaviour it is to correct, not of the prior drowned in noise.
     warmup: str = "uniform"
-    # The residual's initial exploration std (of the Gaussian before the tanh); None = the actor's own init
-    # (std about 1: near-uniform residuals). Small, the first episodes explore close to the prior.
-    init_std: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.prior, str) or (self.prior not in PRIORS and ":" not in self.prior):
@@ -77,12 +73,6 @@ class ResidualConfig:
             raise ValueError("residual.prior_options must be a mapping")
         if self.warmup not in WARMUPS:
             raise ValueError(f"residual.warmup must be one of {list(WARMUPS)}, got {self.warmup!r}")
-        if self.init_std is not None and (
-            isinstance(self.init_std, bool)
-            or not isinstance(self.init_std, int | float)
-            or self.init_std <= 0
-        ):
-            raise ValueError(f"residual.init_std must be a positive number or null, got {self.init_std!r}")
 
 
 def pin_prior(cfg: ResidualConfig) -> ResidualConfig:
@@ -107,12 +97,7 @@ def resumed_prior(cfg: ResidualConfig, saved: dict[str, Any] | None) -> Residual
     refuses as a changed config)."""
     if saved and saved.get("prior_version") is not None:
         old = ResidualConfig(**saved)
-        same = (old.prior, old.scale, old.warmup, old.init_std) == (
-            cfg.prior,
-            cfg.scale,
-            cfg.warmup,
-            cfg.init_std,
-        )
+        same = (old.prior, old.scale, old.warmup) == (cfg.prior, cfg.scale, cfg.warmup)
         if same and all(old.prior_options.get(k) == v for k, v in cfg.prior_options.items()):
             return old
     return pin_prior(cfg)
@@ -253,15 +238,11 @@ class ResidualEnv(gym.Wrapper):
         return self._observe(obs), reward, terminated, truncated, info
 
 
-def zero_residual_start(actor: torch.nn.Module, init_std: float | None = None) -> None:
-    """Zero the actor's mean layer (its bias is already 0): tanh(mean) = 0, so step 0 acts as the prior. With
-    ``init_std``, the log-std layer starts constant at log(init_std): exploration starts that close to the prior."""
+def zero_residual_start(actor: torch.nn.Module) -> None:
+    """Zero the actor's mean layer (its bias is already 0): tanh(mean) = 0, so step 0 acts as the prior."""
     with torch.no_grad():
         actor.mean.weight.zero_()
         actor.mean.bias.zero_()
-        if init_std is not None:
-            actor.log_std.weight.zero_()
-            actor.log_std.bias.fill_(math.log(init_std))
 
 
 def warmup_action(cfg: ResidualConfig | None, act_dim: int, rng: np.random.Generator) -> np.ndarray:

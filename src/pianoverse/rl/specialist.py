@@ -380,7 +380,7 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)
     if cfg.residual is not None:  # residual DroQ: the deterministic policy starts as the prior, exactly
-        zero_residual_start(agent.actor, cfg.residual.init_std)
+        zero_residual_start(agent.actor)
     # np.zeros pages are only committed when written, so a 1M buffer costs memory as it fills.
     replay = ReplayBuffer(cfg.droq.replay_size, obs_dim, act_dim, cfg.droq.obs_dtype)
     step, episode, wall_before = 0, 0, 0.0
