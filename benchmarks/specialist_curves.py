@@ -9,9 +9,9 @@ not reached is "-"), the wall time to the last of them, and a median row over th
 ``--best STEP`` adds each method's best evaluation up to STEP (what its ``best/`` directory held then), and
 ``--window FROM TO`` the median F1 of its evaluations between those steps.
 
-Reads every run directory under the root (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh``
-writes them; any specialist run dir works, its method is taken from its config.json) and prints, per song, one
-row per evaluation step with eval F1 and onset F1 of each method, then a summary row per run: steps reached,
+Reads every run directory under the root (one named ``<method>__<song>``, as
+``recipes/specialist_residual_curves.sh`` writes them, is labelled ``<method>``; any other specialist run dir works,
+its label is taken from its config.json) and prints, per song, one row per evaluation step with eval F1 and onset F1 of each method, then a summary row per run: steps reached,
 wall time and env steps/s (from metrics.json when the run has stopped). Step 0 is evaluated here (``--no-step0`` skips it): the untrained policy the run
 started from, rebuilt from the run's seed exactly as ``train`` builds it, scored on the same evaluation episode.
 For a residual run that is the prior alone (its residual starts at zero). The load average is printed beside the
@@ -63,6 +63,15 @@ def method_of(cfg: SpecialistConfig) -> str:
     return f"residual DroQ ({res.prior}{changed}, {res.scale:g}{learner})"
 
 
+def method_label(run: Path, cfg: SpecialistConfig) -> str:
+    """The method a run directory names (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh`` writes
+    them, so its field flags need not be spelled out again), else :func:`method_of` its config."""
+    method, sep, song = run.name.partition("__")
+    if sep and cfg.song and song == cfg.song.replace("/", "_"):
+        return method
+    return method_of(cfg)
+
+
 def step0(cfg: SpecialistConfig) -> dict[str, float]:
     """The evaluation ``train`` would have made before its first step (same init, same eval episode)."""
     torch.set_num_threads(1)
@@ -91,7 +100,7 @@ def load_run(run: Path, with_step0: bool) -> dict:
             cached.write_text(json.dumps(step0(cfg)))
         curve = [{"step": 0, "wall_s": 0.0, **json.loads(cached.read_text())}, *curve]
     done = json.loads((run / "metrics.json").read_text()) if (run / "metrics.json").is_file() else {}
-    return {"dir": run, "cfg": cfg, "method": method_of(cfg), "curve": curve, "metrics": done}
+    return {"dir": run, "cfg": cfg, "method": method_label(run, cfg), "curve": curve, "metrics": done}
 
 
 def _fmt(x: float | None) -> str:

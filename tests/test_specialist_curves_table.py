@@ -111,3 +111,9 @@ def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
     pinned = replace(lifted, residual=pin_prior(lifted.residual))
     assert len(pinned.residual.prior_options) > 1
     assert method_of(pinned) == method_of(lifted)
+    # a run dir of the curves script is labelled with its method; any other dir by its config
+    label = _script().method_label
+    song = replace(lifted, song="robopianist/CMajorScaleTwoHands")
+    assert label(Path("runs/curves/residual003__robopianist_CMajorScaleTwoHands"), song) == "residual003"
+    assert label(Path("runs/cmajor_residual"), song) == method_of(lifted)
+    assert label(Path("runs/x__seg-other"), song) == method_of(lifted)
