@@ -28,7 +28,14 @@ def eval_command(
     recipe: Annotated[
         Path | None, Opt("--recipe", help="An eval recipe (recipes/eval.yaml); flags override it.")
     ] = None,
-    episodes: Annotated[int | None, Opt("--episodes", help="Episodes per song (default 1).")] = None,
+    episodes: Annotated[
+        int | None,
+        Opt(
+            "--episodes",
+            help="Episodes per song (default 1). The env is deterministic: a deterministic policy plays the same "
+            "episode each time unless the recipe's env sets randomize_hand_positions: true.",
+        ),
+    ] = None,
     workers: Annotated[int | None, Opt("--workers", help="Parallel worker processes (default 1).")] = None,
     batch_envs: Annotated[
         int | None,
