@@ -24,6 +24,7 @@ import argparse
 import json
 import os
 import statistics
+from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -96,7 +97,9 @@ def main() -> None:
     jobs += [(s, m, i, args.sigma, options) for s in songs for m in MODES[1:] for i in range(args.episodes)]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(episode, jobs))
-    f1 = {(s, m): [f for s2, m2, f in results if (s2, m2) == (s, m)] for s in songs for m in MODES}
+    f1: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for song, mode, score in results:
+        f1[song, mode].append(score)
     print(
         f"IK {options or 'defaults'}; {args.episodes} episodes per perturbation; action noise σ = {args.sigma:g}"
     )

@@ -91,8 +91,8 @@ def test_wrapper_observes_the_prior_and_rejects_other_action_spaces(wave_prior):
         ResidualEnv(gym.make("Pendulum-v1"), WavePrior(1), 0.1)
 
 
-def test_training_explores_within_scale_of_the_prior(wave_prior, monkeypatch, tmp_path):
-    """Warm-up draws uniform residuals and SAC samples are tanh-squashed: every executed action is prior ± scale."""
+def _record_deviations(monkeypatch) -> list[float]:
+    """Each ResidualEnv step appends max |executed - prior| to the returned list."""
     deviations: list[float] = []
     step = ResidualEnv.step
 
@@ -102,6 +102,12 @@ def test_training_explores_within_scale_of_the_prior(wave_prior, monkeypatch, tm
         return out
 
     monkeypatch.setattr(ResidualEnv, "step", recording_step)
+    return deviations
+
+
+def test_training_explores_within_scale_of_the_prior(wave_prior, monkeypatch, tmp_path):
+    """Warm-up draws uniform residuals and SAC samples are tanh-squashed: every executed action is prior ± scale."""
+    deviations = _record_deviations(monkeypatch)
     train(_tiny(wave_prior, scale=0.05, steps=3 * EP), tmp_path / "run", progress=False)
     warmup = 20
     assert len(deviations) > 3 * EP  # training steps and evaluation steps
@@ -112,15 +118,7 @@ def test_training_explores_within_scale_of_the_prior(wave_prior, monkeypatch, tm
 def test_an_anchored_warmup_plays_the_prior_then_explores(wave_prior, monkeypatch, tmp_path):
     """warmup "prior" (DAWN's data-anchored warm-up): every warm-up step executes the prior's action (residual 0),
     and the steps after it explore."""
-    deviations: list[float] = []
-    step = ResidualEnv.step
-
-    def recording_step(self, action):
-        out = step(self, action)
-        deviations.append(float(np.abs(out[4]["executed_action"] - out[4][PRIOR_KEY]).max()))
-        return out
-
-    monkeypatch.setattr(ResidualEnv, "step", recording_step)
+    deviations = _record_deviations(monkeypatch)
     res = ResidualConfig(prior=wave_prior, scale=0.05, warmup="prior")
     train(_tiny(wave_prior, steps=3 * EP, residual=res), tmp_path / "run", progress=False)
     warmup = 20
