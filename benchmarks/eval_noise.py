@@ -33,7 +33,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-DEFAULT_SONGS = "train-12,robopianist/CMajorScaleTwoHands,robopianist/TwinkleTwinkleRousseau"
+DEFAULT_SONGS = "specialists-14"  # train-12 + the two robopianist songs (music.selector.SONG_SETS)
 MODES = ("none", "action noise", "hand offset")
 
 

@@ -1,6 +1,6 @@
 """Where the IK specialist loses key F1: every goal step of a song, sorted by what the controller did about it.
 
-    .venv/bin/python benchmarks/ik_misses.py                       # train-12 + the two robopianist songs
+    .venv/bin/python benchmarks/ik_misses.py                       # specialists-14: train-12 + the two robopianist songs
     .venv/bin/python benchmarks/ik_misses.py --songs seg-2958ea084375,ood-100 --workers 2
 
 One deterministic episode per song (the env and seed of ``pianoverse eval --policy ik``). Each (step, key) the goal
@@ -37,7 +37,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-DEFAULT_SONGS = "train-12,robopianist/CMajorScaleTwoHands,robopianist/TwinkleTwinkleRousseau"
+DEFAULT_SONGS = "specialists-14"  # train-12 + the two robopianist songs (music.selector.SONG_SETS)
 KINDS = ("hit", "no finger", "not sent down", "pressed short")
 
 

@@ -1,7 +1,7 @@
 """Specialists that need no learning, measured: per-song key F1 / onset F1 and wall time, zero policy vs IK.
 
-Songs (issue 11 §3): the 12 segments of ``train-12`` plus ``robopianist/CMajorScaleTwoHands`` and
-``robopianist/TwinkleTwinkleRousseau`` (group ``train``), and the first ``--ood`` held-out catalogue segments
+Songs (issue 11 §3): ``specialists-14``, the 12 segments of ``train-12`` plus ``robopianist/CMajorScaleTwoHands``
+and ``robopianist/TwinkleTwinkleRousseau`` (group ``train``), and the first ``--ood`` held-out catalogue segments
 of ``ood-100`` (group ``ood``: never used to tune the controller). One deterministic episode per song and
 policy, full length unless ``--max-steps``. A second table gives the IK's per-step cost beside the env alone,
 measured in the same run on one core.
@@ -31,16 +31,16 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-EXTRA_SONGS = ("robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau")
+TRAIN_SONGS = "specialists-14"  # a named song set of pianoverse.music.select
+COST_SONG = "robopianist/TwinkleTwinkleRousseau"  # the song of the per-step cost table
 POLICIES = ("zero", "ik")
 
 
 def song_list(n_ood: int) -> list[tuple[str, str]]:
-    from pianoverse.music import catalog
+    from pianoverse.music import select
 
-    cat = catalog()
-    train = [("train", s.id) for s in cat.select("train-12")] + [("train", s) for s in EXTRA_SONGS]
-    ood = [("ood", s.id) for s in cat.select("ood-100")[:n_ood]]
+    train = [("train", s) for s in select(TRAIN_SONGS)]
+    ood = [("ood", s) for s in select("ood-100")[:n_ood]]
     return train + ood
 
 
@@ -136,9 +136,7 @@ def print_cost(costs: list[dict[str, float]]) -> None:
     the repeats, because a shared (virtualised) host's speed drifts by tens of percent from minute to minute.
     """
     n = len(costs)
-    print(
-        f"\n## Per-step cost, one process, one thread ({EXTRA_SONGS[1]}); {n} repeat(s); load {os.getloadavg()}"
-    )
+    print(f"\n## Per-step cost, one process, one thread ({COST_SONG}); {n} repeat(s); load {os.getloadavg()}")
     print("| run | CPU ms/step, median | min - max | wall ms/step, median | steps/s (CPU, median) |")
     print("|---|---|---|---|---|")
     for label, cpu, wall in (
@@ -189,7 +187,7 @@ def main() -> None:
         args.column += [f"{k}={v}" for k, v in columns.items()]
 
     if args.cost_only:
-        print_cost(step_costs(EXTRA_SONGS[1], args.cost_steps, args.cost_repeats))
+        print_cost(step_costs(COST_SONG, args.cost_steps, args.cost_repeats))
         return
     songs = song_list(args.ood)
     cache = args.out / "episodes"
@@ -230,7 +228,7 @@ def main() -> None:
         print(f"| {g} | " + " | ".join(_fmt(statistics.median(v)) if v else "   -  " for v in vals) + " |")
     print(f"\nall episodes: {wall:.0f} s wall with {args.workers} workers")
 
-    costs = step_costs(EXTRA_SONGS[1], args.cost_steps, args.cost_repeats)
+    costs = step_costs(COST_SONG, args.cost_steps, args.cost_repeats)
     print_cost(costs)
     (args.out / "summary.json").write_text(json.dumps({"rows": rows, "cost": costs}, indent=2))
 

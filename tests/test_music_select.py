@@ -36,6 +36,20 @@ def test_split_names_expand_through_the_catalogue_with_their_group(monkeypatch) 
     ]
 
 
+def test_a_named_song_set_stands_for_its_selector(monkeypatch) -> None:
+    monkeypatch.setattr(pv_music, "catalog", lambda: FakeCatalogue())
+    ids = [f"seg-{i:012d}" for i in range(3)]
+    robopianist = ["robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau"]
+    assert select_groups("specialists-14") == [("train-12", i) for i in ids] + [
+        ("songs", r) for r in robopianist
+    ]
+    assert select("robopianist/TwinkleTwinkleRousseau,specialists-14") == [
+        robopianist[1],
+        *ids,
+        robopianist[0],
+    ]
+
+
 def test_bad_selectors_name_the_item(monkeypatch) -> None:
     monkeypatch.setattr(pv_music, "catalog", lambda: FakeCatalogue())
     with pytest.raises(SelectionError, match="empty"):

@@ -18,7 +18,6 @@ from pianoverse.eval.policy import BASELINES, PolicySpec, detect_kind, resolve_d
 from pianoverse.eval.rollout import SongJob, evaluate_song
 
 EVAL_INFO = "eval_info.json"
-DIRECT_GROUP = "songs"  # task_group of songs named directly (ids, robopianist/<Piece>, .mid)
 
 
 def resolve_songs(selector: str) -> list[tuple[str, str]]:

@@ -5,6 +5,9 @@ A selector is a comma-separated list of items; each item is one of
 * a song named directly, kept as given: a segment id (``seg-...``), a robopianist piece
   (``robopianist/<Piece>``) or a MIDI path (``.mid`` / ``.midi`` / ``.proto``);
 * ``robopianist/debug``: robopianist's built-in pieces;
+* a named song set (:data:`SONG_SETS`), which stands for the selector it is defined as: ``specialists-14``, the
+  14 songs of the specialist benchmarks (``train-12`` plus robopianist's two-hand C major scale and Twinkle
+  Twinkle; GitHub issue 11 §3), so every benchmark that measures them names the same songs;
 * a selection of the default catalogue (:func:`pianoverse.music.splits.select`): a named subset
   (``train-12``, ``ood-100``, ``train-300@v1``), ``in`` / ``ood``, ``all``, a source or a collection name.
 
@@ -21,6 +24,9 @@ ROBOPIANIST_PREFIX = "robopianist/"
 ROBOPIANIST_DEBUG_SUITE = "robopianist/debug"
 MIDI_SUFFIXES = (".mid", ".midi", ".proto")
 DIRECT_GROUP = "songs"  # the group of songs named directly (not through a split)
+SONG_SETS: dict[str, tuple[str, ...]] = {
+    "specialists-14": ("train-12", "robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau"),
+}
 
 
 class SelectionError(ValueError):
@@ -39,6 +45,7 @@ def select_groups(selector: str | Iterable[str]) -> list[tuple[str, str]]:
     song (a split name) or ``"songs"`` for a song named directly."""
     items = selector.split(",") if isinstance(selector, str) else list(selector)
     items = [s.strip() for s in items if s and s.strip()]
+    items = [part for item in items for part in SONG_SETS.get(item, (item,))]
     if not items:
         raise SelectionError(
             "the song selector is empty: give a split (e.g. train-12), song ids or .mid paths"
