@@ -49,9 +49,14 @@ from pianoverse.rl.specialist import (  # noqa: E402
 def method_of(cfg: SpecialistConfig) -> str:
     """The run's column name: plain, or residual with its prior, the prior's options that differ from the IK's
     defaults (a run pins them all), its scale and a non-default warm-up, so runs on differently set priors or
-    learners get their own columns."""
+    learners get their own columns; an evaluation other than one episode of the training env is named too."""
+    protocol = ""
+    if cfg.eval_episodes != 1 or cfg.eval_env:
+        protocol = f"; eval {cfg.eval_episodes} ep" + "".join(
+            f" {k}={v}" for k, v in sorted(cfg.eval_env.items())
+        )
     if cfg.residual is None:
-        return "plain DroQ"
+        return "plain DroQ" + (f" ({protocol[2:]})" if protocol else "")
     res = cfg.residual
     changed = ""
     if res.prior == "ik":
@@ -60,7 +65,7 @@ def method_of(cfg: SpecialistConfig) -> str:
             f" {k}={v}" for k, v in sorted(res.prior_options.items()) if k in defaults and defaults[k] != v
         )
     learner = f", warmup={res.warmup}" if res.warmup != ResidualConfig().warmup else ""
-    return f"residual DroQ ({res.prior}{changed}, {res.scale:g}{learner})"
+    return f"residual DroQ ({res.prior}{changed}, {res.scale:g}{learner}{protocol})"
 
 
 def method_label(run: Path, cfg: SpecialistConfig) -> str:
@@ -73,9 +78,9 @@ def method_label(run: Path, cfg: SpecialistConfig) -> str:
 
 
 def step0(cfg: SpecialistConfig) -> dict[str, float]:
-    """The evaluation ``train`` would have made before its first step (same init, same eval episode)."""
+    """The evaluation ``train`` would have made before its first step (same init, same eval episodes)."""
     torch.set_num_threads(1)
-    env = make_env(cfg)
+    env = make_env(cfg, evaluation=True)
     obs_dim, act_dim = obs_dim_of(env.observation_space), int(np.prod(env.action_space.shape))
     torch.manual_seed(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)

@@ -10,6 +10,10 @@
 #                what was explored (docs/references.md §8)
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
+# EVAL_EPISODES=N (N > 1) evaluates each point as the mean of N episodes with robopianist's
+# randomize_hand_positions (--eval_episodes=N --eval_env.randomize_hand_positions=true) instead of the papers' one
+# deterministic episode, which is one sample of a chaotic simulation (benchmarks/eval_noise.py: F1 SD 0.02-0.07 per
+# song); such runs go to <method>_eval<N>__<song>.
 # Every run is resumable: rerun this script to continue (each call gets a fresh --max-wall-time budget), or raise
 # STEPS (a run resumes only with the config it started with).
 #   STEPS=50000 WALL=3500 SONGS="robopianist/CMajorScaleTwoHands seg-a9a46f03a363" recipes/specialist_residual_curves.sh
@@ -23,6 +27,7 @@ WALL=${WALL:-3500}
 SONGS=${SONGS:-"robopianist/CMajorScaleTwoHands seg-a9a46f03a363"}   # seg-a9a46f03a363: bwv190.7, an in-split segment outside train-12
 OUT=${OUT:-runs/curves}
 METHODS=${METHODS:-"plain residual"}
+EVAL_EPISODES=${EVAL_EPISODES:-1}
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1 WANDB_MODE=disabled
 mkdir -p "$OUT"
 for song in $SONGS; do
@@ -35,7 +40,12 @@ for song in $SONGS; do
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
       *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, plain)" >&2; exit 2 ;;
     esac
-    dir="$OUT/${method}__${song//\//_}"
+    name=$method
+    if [ "$EVAL_EPISODES" -gt 1 ]; then
+      flags+=(--eval_episodes="$EVAL_EPISODES" --eval_env.randomize_hand_positions=true)
+      name=${method}_eval$EVAL_EPISODES
+    fi
+    dir="$OUT/${name}__${song//\//_}"
     resume=()
     [ -f "$dir/checkpoints/LATEST" ] && resume=(--resume)
     nice -n 5 .venv/bin/pianoverse specialist train --song "$song" --recipe recipes/specialist_residual_droq_cpu.yaml \

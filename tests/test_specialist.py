@@ -112,6 +112,17 @@ def test_best_keeps_the_weights_of_the_best_evaluation_and_survives_a_resume(tmp
     assert not (tmp_path / "nobest" / "best").exists()
 
 
+def test_eval_env_options_apply_to_the_evaluation_env_only(tmp_path):
+    """eval_env overrides env options in the evaluation env (here its episode length); training is unchanged."""
+    train(_tiny(), tmp_path / "a", progress=False)
+    train(_tiny(eval_env={"max_episode_steps": 7}, eval_episodes=2), tmp_path / "b", progress=False)
+    curve_a, curve_b = (json.loads((tmp_path / r / "curve.json").read_text()) for r in "ab")
+    assert [r["eval_length"] for r in curve_a] == [EP, EP]
+    assert [r["eval_length"] for r in curve_b] == [7, 7]
+    assert [r["train_return"] for r in curve_a] == [r["train_return"] for r in curve_b]
+    assert _same(_weights(tmp_path / "a"), _weights(tmp_path / "b"))  # evaluation does not touch the learner
+
+
 def test_save_load_round_trip_and_outputs(tmp_path):
     cfg = _tiny()
     train(cfg, tmp_path / "run", progress=False)

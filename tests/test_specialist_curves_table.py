@@ -107,6 +107,14 @@ def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
     assert (
         method_of(load_recipe(recipe, ["--residual.warmup=prior"])) == "residual DroQ (ik, 0.1, warmup=prior)"
     )
+    offsets = ["--eval_episodes=5", "--eval_env.randomize_hand_positions=true"]
+    assert (
+        method_of(load_recipe(recipe, offsets))
+        == "residual DroQ (ik, 0.1; eval 5 ep randomize_hand_positions=True)"
+    )
+    assert method_of(load_recipe(recipe, ["--residual=null", *offsets])) == (
+        "plain DroQ (eval 5 ep randomize_hand_positions=True)"
+    )
     # a run's config.json pins every IK option: only the one set apart from the defaults names the column
     pinned = replace(lifted, residual=pin_prior(lifted.residual))
     assert len(pinned.residual.prior_options) > 1

@@ -83,6 +83,11 @@ class SpecialistConfig:
     droq: DroQConfig = field(default_factory=DroQConfig)
     eval_interval: int = EVAL_INTERVAL
     eval_episodes: int = 1
+    # Env options that differ in the evaluation env, over `env`. The env is deterministic and chaotic: one
+    # episode is one sample (F1 SD 0.02-0.07 per song, benchmarks/eval_noise.py), so e.g.
+    # {randomize_hand_positions: true} with eval_episodes 5 averages robopianist's own starting offsets.
+    # {} = the papers' protocol: one deterministic episode.
+    eval_env: dict[str, Any] = field(default_factory=dict)
     checkpoint_interval: int = 100_000  # a checkpoint at the first episode end after this many steps
     keep_checkpoints: int = 1
     max_wall_time_s: float = (
@@ -141,24 +146,26 @@ def load_recipe(path: str | Path | None, sets: Sequence[str] = (), **overrides: 
 # --- env helpers --------------------------------------------------------------------------------------------
 
 
-def make_env(cfg: SpecialistConfig):
+def make_env(cfg: SpecialistConfig, evaluation: bool = False):
     """The piano env through :func:`pianoverse.env.make` (``cfg.env`` = its options); any other gymnasium id
-    through ``gymnasium.make(env_id, **env)`` (tests use small classic-control envs). A residual run's env is
-    wrapped in :class:`ResidualEnv`: its actions are residuals around the prior's.
+    through ``gymnasium.make(env_id, **env)`` (tests use small classic-control envs). ``evaluation``: the
+    evaluation env, ``cfg.env`` updated by ``cfg.eval_env``. A residual run's env is wrapped in
+    :class:`ResidualEnv`: its actions are residuals around the prior's.
     """
     import gymnasium as gym
 
     from pianoverse.env import ENV_ID, make
 
+    options = {**cfg.env, **cfg.eval_env} if evaluation else dict(cfg.env)
     if cfg.env_id == ENV_ID:
-        env = make(cfg.song, options=cfg.env, render_mode="rgb_array")
+        env = make(cfg.song, options=options, render_mode="rgb_array")
     else:
-        kwargs = dict(cfg.env)
+        kwargs = options
         if cfg.song:
             kwargs["task"] = cfg.song
         env = gym.make(cfg.env_id, **kwargs)
     if cfg.residual is not None:
-        prior = make_prior(cfg.residual, int(np.prod(env.action_space.shape)), env, cfg.env)
+        prior = make_prior(cfg.residual, int(np.prod(env.action_space.shape)), env, options)
         env = ResidualEnv(env, prior, cfg.residual.scale)
     return env
 
@@ -438,7 +445,7 @@ def train(
                     for _ in range(cfg.droq.updates_per_interval):
                         agent.update(replay.sample(cfg.droq.batch_size, rng))
                 if step % cfg.eval_interval == 0 or step == cfg.steps:
-                    eval_env = eval_env or make_env(cfg)
+                    eval_env = eval_env or make_env(cfg, evaluation=True)
                     last_eval = evaluate(policy, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET + cfg.seed)
                     row = {"step": step, "train_return": _mean(pending_returns), **last_eval}
                     row |= {"temperature": agent.alpha.item(), "wall_s": wall_before + time.monotonic() - t0}
