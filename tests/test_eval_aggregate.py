@@ -66,6 +66,9 @@ def test_build_eval_info_shape_and_split_aggregation():
     assert a["metrics"]["sum_rewards"] == [10.0, 30.0]
     assert a["metrics"]["f1"] == [0.8, 0.6]
     assert a["metrics"]["f1_mean"] == pytest.approx(0.7)
+    # how much one episode says: the SD over a song's episodes, NaN for a song played once
+    assert a["metrics"]["f1_episode_std"] == pytest.approx(np.std([0.8, 0.6], ddof=1))
+    assert math.isnan(info["per_task"][1]["metrics"]["f1_episode_std"])
 
     g_in, g_ood = info["per_group"]["in"], info["per_group"]["ood"]
     assert LEROBOT_GROUP_KEYS <= set(g_in)
@@ -79,6 +82,8 @@ def test_build_eval_info_shape_and_split_aggregation():
     assert g_ood["piano"]["f1"]["median"] == pytest.approx(0.2)
     assert g_ood["piano"]["f1"]["iqr"] == pytest.approx(0.4 - 0.15)
     assert g_ood["piano"]["f1"]["std"] == pytest.approx(np.std([0.1, 0.2, 0.6]))
+    assert g_in["f1_episode_std"]["n"] == 1 and g_ood["f1_episode_std"]["n"] == 0
+    assert g_in["f1_episode_std"]["median"] == pytest.approx(np.std([0.8, 0.6], ddof=1))
 
     o = info["overall"]
     assert LEROBOT_OVERALL_KEYS <= set(o)

@@ -21,17 +21,20 @@ def _trace(seed: int) -> EpisodeTrace:
     return EpisodeTrace(played, target, sustain, sustain, rewards=np.ones(60), success=False)
 
 
-def _info(tmp_path):
+def _info(tmp_path, replay_song_a: bool = False):
+    """Three songs played once; ``replay_song_a``: song-a a second time, with other key presses."""
     from pianoverse import metrics
 
     results = []
-    for i, (group, task) in enumerate([("in", "song-a"), ("in", "song-b"), ("ood", "song-c")]):
+    plays = [("in", "song-a", 0), ("in", "song-b", 0), ("ood", "song-c", 0)]
+    plays += [("in", "song-a", 1)] if replay_song_a else []
+    for i, (group, task, ep) in enumerate(plays):
         trace = _trace(i)
-        rel = f"rollouts/{task}_ep0.npz"
+        rel = f"rollouts/{task}_ep{ep}.npz"
         trace.save(tmp_path / rel)
         m = metrics.episode_metrics(trace.target_keys, trace.played_keys, trace.target_sustain,
                                     trace.played_sustain, dt=0.05)  # fmt: skip
-        results.append(EpisodeResult(group, task, 0, 0, 60, 60.0, 1.0, False, m, rollout_path=rel))
+        results.append(EpisodeResult(group, task, ep, ep, 60, 60.0, 1.0, False, m, rollout_path=rel))
     info = build_eval_info(results, eval_s=3.0, meta={"policy": "test", "songs": "in,ood"})
     write_json_atomic(info, tmp_path / "eval_info.json")
     return info
@@ -55,13 +58,18 @@ def test_write_report_files(tmp_path):
 
 
 def test_summary_table_uses_song_means(tmp_path):
-    info = _info(tmp_path)
+    info = _info(tmp_path, replay_song_a=True)
     rows = summary_table(info)
     assert rows[0][:4] == ["split", "songs", "episodes", "F1 mean"]
     by_split = {r[0]: r for r in rows[1:]}
     f1_in = np.mean([t["metrics"]["f1_mean"] for t in info["per_task"] if t["task_group"] == "in"])
     assert by_split["in"][3] == f"{f1_in:.3f}"
     assert set(by_split) == {"in", "ood", "all"}
+    sd = rows[0].index("F1 SD (episodes)")
+    song_a = info["per_task"][0]["metrics"]["f1"]
+    assert len(song_a) == 2 and song_a[0] != song_a[1]
+    assert by_split["in"][sd] == f"{np.std(song_a, ddof=1):.3f}"  # the only song played twice
+    assert by_split["ood"][sd] == "–"  # one episode: no spread to report
     assert set(info["overall"]["piano"]) == set(PIANO_METRICS)
 
 

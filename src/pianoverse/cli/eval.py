@@ -93,9 +93,9 @@ def eval_command(
 
     console = Console()
 
-    rows = [r[:9] for r in summary_table(info)]  # the F1 columns; the rest is in report.md
+    rows = [r[:10] for r in summary_table(info)]  # the F1 columns; the rest is in report.md
     table = Table(title=f"eval of {cfg.policy}")
-    for col in ["split", "songs", "eps", "F1", "F1 med", "F1 std", "F1 IQR", "P", "R"]:
+    for col in ["split", "songs", "eps", "F1", "F1 med", "F1 SD songs", "F1 IQR", "F1 SD eps", "P", "R"]:
         table.add_column(col, no_wrap=True)
     for row in rows[1:]:
         table.add_row(*row)

@@ -9,6 +9,10 @@ notes lerobot-0.6.md §2.2) so tools that read LeRobot eval files keep working. 
   (each song counted once, its value the mean over its episodes): mean, median, std, IQR, quartiles,
   min, max and n. Songs are the unit because the papers report "mean F1 over N songs"
   (OmniPianist Fig. 8/9, docs/references.md §3).
+* ``per_task[i].metrics.f1_episode_std`` is the SD of F1 over a song's episodes (NaN below 2), and
+  ``per_group[split].f1_episode_std`` / ``overall.f1_episode_std`` its spread over songs: how much one episode
+  says (the env is deterministic but chaotic, so episodes differ only with ``randomize_hand_positions`` or a
+  stochastic policy; README, "what one episode's F1 is worth").
 """
 
 from __future__ import annotations
@@ -89,6 +93,13 @@ def _nanmean(xs: list[float]) -> float:
     return float(arr.mean()) if arr.size else float("nan")
 
 
+def _episode_std(xs: list[float]) -> float:
+    """The sample SD of a song's per-episode values (NaN with fewer than two finite ones)."""
+    arr = np.asarray(xs, dtype=float)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.std(ddof=1)) if arr.size > 1 else float("nan")
+
+
 def _task_entry(group: str, task_id: str, episodes: list[EpisodeResult]) -> dict[str, Any]:
     episodes = sorted(episodes, key=lambda e: e.episode)
     metrics: dict[str, Any] = {
@@ -106,6 +117,7 @@ def _task_entry(group: str, task_id: str, episodes: list[EpisodeResult]) -> dict
         vals = [float(e.metrics.get(key, float("nan"))) for e in episodes]
         metrics[key] = vals
         metrics[f"{key}_mean"] = _nanmean(vals)
+    metrics["f1_episode_std"] = _episode_std(metrics["f1"])
     return {"task_group": group, "task_id": task_id, "metrics": metrics}
 
 
@@ -123,6 +135,7 @@ def _group_summary(tasks: list[dict[str, Any]]) -> dict[str, Any]:
         "video_paths": videos,
         "predicted_video_paths": [],
         "piano": {key: spread([t["metrics"][f"{key}_mean"] for t in tasks]) for key in PIANO_METRICS},
+        "f1_episode_std": spread([t["metrics"]["f1_episode_std"] for t in tasks]),
     }
 
 

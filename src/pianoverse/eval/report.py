@@ -143,15 +143,17 @@ def write_report(info: dict[str, Any], out_dir: Path, pianoroll_songs: int = N_P
 
 
 def summary_table(info: dict[str, Any]) -> list[list[str]]:
-    """Rows: one per split plus 'all', columns = n songs, n episodes and mean / median / std / IQR of F1."""
-    rows = [["split", "songs", "episodes", "F1 mean", "F1 median", "F1 std", "F1 IQR", "P mean", "R mean",
-             "sustain F1", "onset F1", "onset err (ms)"]]  # fmt: skip
+    """Rows: one per split plus 'all', columns = n songs, n episodes, mean / median / SD / IQR of the songs' F1, the
+    median over songs of the SD of F1 over a song's episodes ("-" with one episode per song), then the rest."""
+    rows = [["split", "songs", "episodes", "F1 mean", "F1 median", "F1 SD (songs)", "F1 IQR", "F1 SD (episodes)",
+             "P mean", "R mean", "sustain F1", "onset F1", "onset err (ms)"]]  # fmt: skip
     groups = list(info["per_group"].items()) + [("all", info["overall"])]
     for name, g in groups:
         p = g["piano"]
         rows.append([
             name, str(g.get("n_songs", "")), str(g["n_episodes"]), _fmt(p["f1"]["mean"]), _fmt(p["f1"]["median"]),
-            _fmt(p["f1"]["std"]), _fmt(p["f1"]["iqr"]), _fmt(p["precision"]["mean"]), _fmt(p["recall"]["mean"]),
+            _fmt(p["f1"]["std"]), _fmt(p["f1"]["iqr"]), _fmt(g.get("f1_episode_std", {}).get("median", float("nan"))),
+            _fmt(p["precision"]["mean"]), _fmt(p["recall"]["mean"]),
             _fmt(p["sustain_f1"]["mean"]), _fmt(p["onset_f1"]["mean"]), _fmt(p["onset_median_abs_error_ms"]["median"]),
         ])  # fmt: skip
     return rows
