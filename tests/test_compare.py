@@ -228,3 +228,6 @@ def test_shipped_recipes_load():
     ev = EvalConfig.from_yaml(REPO / "recipes" / "eval.yaml")
     ev.check()
     assert ev.episodes == 1
+    offsets = EvalConfig.from_yaml(REPO / "recipes" / "eval_offsets.yaml")
+    offsets.check()
+    assert offsets.episodes == 5 and offsets.env == {"randomize_hand_positions": True}
