@@ -183,6 +183,15 @@ def test_recipes_map_onto_the_config(tmp_path):
         load_recipe(tmp_path / "missing.yaml")
     with pytest.raises(ConfigError, match="bootstrap_terminal"):
         config_from_dict({"env": {"wrong_press_termination": True}})
+    # a misspelt env option fails when the config is read, naming its block (eval_env is only used at evaluations)
+    with pytest.raises(
+        ConfigError,
+        match=r"specialist_residual_droq_cpu.yaml.*eval_env: unknown env option.*randomise_hand_positions",
+    ):
+        load_recipe(REPO / "recipes" / "specialist_residual_droq_cpu.yaml",
+                    ["--eval_env.randomise_hand_positions=true"])  # fmt: skip
+    with pytest.raises(ConfigError, match=r"the default config.*env: unknown env option"):
+        load_recipe(None, ["--env.strech=1.0"])
 
 
 def _cli() -> typer.Typer:

@@ -121,6 +121,14 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
     cfg = from_dict(SpecialistConfig, data, source, error=ConfigError)
     if cfg.steps < 1 or cfg.eval_interval < 1 or cfg.checkpoint_interval < 1:
         raise ConfigError(f"{source}: steps, eval_interval and checkpoint_interval must be >= 1")
+    if cfg.env_id == ENV_ID:  # both option sets now, not at the first evaluation thousands of steps later
+        from pianoverse.env.options import EnvOptions
+
+        for name, options in (("env", cfg.env), ("eval_env", {**cfg.env, **cfg.eval_env})):
+            try:
+                EnvOptions.from_dict(options)
+            except (TypeError, ValueError) as e:
+                raise ConfigError(f"{source}: {name}: {e}") from None
     if cfg.bootstrap_terminal and cfg.env.get("wrong_press_termination"):
         raise ConfigError(
             f"{source}: wrong_press_termination makes `terminated` a failure; set bootstrap_terminal: false"
