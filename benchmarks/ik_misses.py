@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/ik_misses.py                       # specialists-14: train-12 + the two robopianist songs
     .venv/bin/python benchmarks/ik_misses.py --songs seg-2958ea084375,ood-100 --workers 2
+    .venv/bin/python benchmarks/ik_misses.py --ik-options '{"lift_wrong": true}'   # IKConfig fields as JSON
 
 One deterministic episode per song (the env and seed of ``pianoverse eval --policy ik``). Each (step, key) the goal
 holds down is one of:
@@ -27,6 +28,7 @@ controller to work on: the plan (no finger), the reach (not sent down) or the pr
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 from concurrent.futures import ProcessPoolExecutor
@@ -57,8 +59,10 @@ def lagging_joint(hand, q: np.ndarray, q_ik: np.ndarray, tip: int, data) -> tupl
     return j, float(contrib[j] / max(contrib.sum(), 1e-12))
 
 
-def classify(song: str) -> dict:
-    """One IK episode on ``song``: the count of each kind, the false presses, and the medians named above."""
+def classify(job: tuple[str, dict]) -> dict:
+    """One IK episode on ``song`` with IK ``options``: the count of each kind, the false presses, and the medians
+    named above."""
+    song, options = job
     import mujoco
 
     from pianoverse.control.ik import HAND_BLOCKS, IKController
@@ -68,7 +72,7 @@ def classify(song: str) -> dict:
 
     env = make_env(song, {}, None)
     base = env.unwrapped
-    ctrl = IKController.from_env(base)
+    ctrl = IKController.from_env(base, options)
     key_joints = base.physics.bind(base.piano_task.piano.joints)
     travel = np.asarray(key_joints.range)[:, 1]
     counts = dict.fromkeys(KINDS, 0)
@@ -136,16 +140,20 @@ def _fraction(flags: list[bool]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--songs", default=DEFAULT_SONGS, help="a song SELECTOR (pianoverse.music.select)")
+    ap.add_argument("--ik-options", default="{}", help="IKConfig fields as JSON")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
+    from pianoverse.control.ik import IKConfig
     from pianoverse.music.selector import SelectionError, select
 
     try:
         songs = select(args.songs)
-    except SelectionError as e:
-        raise SystemExit(f"--songs {args.songs!r}: {e}") from None
+        options = json.loads(args.ik_options)
+        IKConfig.from_dict(options)
+    except (SelectionError, ValueError) as e:
+        raise SystemExit(f"ik_misses: {e}") from None
     with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(classify, songs))
+        rows = list(pool.map(classify, [(song, options) for song in songs]))
     head = [
         "song",
         "goal steps",
