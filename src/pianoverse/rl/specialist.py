@@ -168,7 +168,7 @@ def make_env(cfg: SpecialistConfig, evaluation: bool = False):
     if cfg.env_id == ENV_ID:
         env = make(cfg.song, options=options, render_mode="rgb_array")
     else:
-        kwargs = options
+        kwargs = dict(options)
         if cfg.song:
             kwargs["task"] = cfg.song
         env = gym.make(cfg.env_id, **kwargs)
