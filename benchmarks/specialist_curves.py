@@ -65,6 +65,7 @@ def method_of(cfg: SpecialistConfig) -> str:
             f" {k}={v}" for k, v in sorted(res.prior_options.items()) if k in defaults and defaults[k] != v
         )
     learner = f", warmup={res.warmup}" if res.warmup != ResidualConfig().warmup else ""
+    learner += f", penalty={res.penalty:g}" if res.penalty != ResidualConfig().penalty else ""
     return f"residual DroQ ({res.prior}{changed}, {res.scale:g}{learner}{protocol})"
 
 

@@ -91,6 +91,22 @@ def test_wrapper_observes_the_prior_and_rejects_other_action_spaces(wave_prior):
         ResidualEnv(gym.make("Pendulum-v1"), WavePrior(1), 0.1)
 
 
+def test_the_penalty_takes_the_residual_mean_square_from_the_reward(wave_prior):
+    """Same env, seed and actions: the penalised reward is the plain one minus penalty x mean(residual^2);
+    the residual is counted within its bound, and a residual of zero costs nothing."""
+    plain = ResidualEnv(gym.make("MountainCarContinuous-v0"), WavePrior(1), 0.2)
+    taxed = ResidualEnv(gym.make("MountainCarContinuous-v0"), WavePrior(1), 0.2, penalty=0.5)
+    plain.reset(seed=3)
+    taxed.reset(seed=3)
+    for action, cost in ((np.full(1, 0.4, np.float32), 0.5 * 0.16), (np.full(1, -3.0, np.float32), 0.5),
+                         (np.zeros(1, np.float32), 0.0)):  # fmt: skip
+        _, r_plain, *_ = plain.step(action)
+        _, r_taxed, *_ = taxed.step(action)
+        assert r_taxed == pytest.approx(r_plain - cost)
+    with pytest.raises(ValueError, match="residual.penalty"):
+        ResidualConfig(penalty=-1.0)
+
+
 def _record_deviations(monkeypatch) -> list[float]:
     """Each ResidualEnv step appends max |executed - prior| to the returned list."""
     deviations: list[float] = []
@@ -232,6 +248,11 @@ def test_a_pinned_prior_keeps_acting_as_its_version_across_new_ik_options() -> N
     anew = residual.resumed_prior(other, dataclasses.asdict(saved))
     assert anew.prior_version == IK_VERSION and anew.prior_options["reach"] == 0.2
     assert residual.resumed_prior(recipe, None).prior_options == IKConfig().to_dict()
+    # a saved block written before `penalty` existed reads as penalty 0; asking for another one is a new block
+    old_block = {k: v for k, v in dataclasses.asdict(saved).items() if k != "penalty"}
+    assert residual.resumed_prior(recipe, old_block) == saved
+    taxed = residual.resumed_prior(ResidualConfig(prior="ik", scale=0.1, penalty=0.5), old_block)
+    assert taxed.penalty == 0.5 and taxed != saved
 
 
 def _piano_cfg(**kw) -> SpecialistConfig:

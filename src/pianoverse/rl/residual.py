@@ -60,6 +60,10 @@ class ResidualConfig:
     # the "prior" itself (residual 0). "prior" is DAWN's data-anchored warm-up [DAWN]: the critic first learns the
     # value of the behaviour it is to correct, not of the prior drowned in noise.
     warmup: str = "uniform"
+    # Each step's reward loses ``penalty`` x the mean square of the residual (in units of ``scale``): a correction
+    # must earn what it costs. 0 = none: nothing but the critic keeps the residual near zero, and a 112k-step run's
+    # mean |residual| was 0.57 of its bound on every actuator.
+    penalty: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.prior, str) or (self.prior not in PRIORS and ":" not in self.prior):
@@ -71,6 +75,9 @@ class ResidualConfig:
         self.scale = float(self.scale)
         if not isinstance(self.prior_options, dict):
             raise ValueError("residual.prior_options must be a mapping")
+        if isinstance(self.penalty, bool) or not isinstance(self.penalty, int | float) or self.penalty < 0:
+            raise ValueError(f"residual.penalty must be a number >= 0, got {self.penalty!r}")
+        self.penalty = float(self.penalty)
         if self.warmup not in WARMUPS:
             raise ValueError(f"residual.warmup must be one of {list(WARMUPS)}, got {self.warmup!r}")
 
@@ -97,7 +104,12 @@ def resumed_prior(cfg: ResidualConfig, saved: dict[str, Any] | None) -> Residual
     refuses as a changed config)."""
     if saved and saved.get("prior_version") is not None:
         old = ResidualConfig(**saved)
-        same = (old.prior, old.scale, old.warmup) == (cfg.prior, cfg.scale, cfg.warmup)
+        same = (old.prior, old.scale, old.warmup, old.penalty) == (
+            cfg.prior,
+            cfg.scale,
+            cfg.warmup,
+            cfg.penalty,
+        )
         if same and all(old.prior_options.get(k) == v for k, v in cfg.prior_options.items()):
             return old
     return pin_prior(cfg)
@@ -205,13 +217,14 @@ def _check_action_space(space: gym.Space, where: str) -> None:
 class ResidualEnv(gym.Wrapper):
     """Steps the inner env with ``compose(prior(obs), residual)``; observations carry the prior's action.
 
-    ``info`` gets ``prior_action`` and ``executed_action`` of the step, for diagnostics and tests.
+    ``info`` gets ``prior_action`` and ``executed_action`` of the step, for diagnostics and tests. ``penalty``
+    (:attr:`ResidualConfig.penalty`) is taken from each reward, times the mean square of the residual.
     """
 
-    def __init__(self, env: gym.Env, prior: Prior, scale: float) -> None:
+    def __init__(self, env: gym.Env, prior: Prior, scale: float, penalty: float = 0.0) -> None:
         super().__init__(env)
         _check_action_space(env.action_space, f"residual on {env.spec.id if env.spec else env}")
-        self.prior, self.scale = prior, float(scale)
+        self.prior, self.scale, self.penalty = prior, float(scale), float(penalty)
         shape = env.action_space.shape
         self.action_space = spaces.Box(-1.0, 1.0, shape, np.float32)
         inner = (
@@ -234,6 +247,8 @@ class ResidualEnv(gym.Wrapper):
     def step(self, action: np.ndarray):
         executed = compose(self._prior_action, action, self.scale)
         obs, reward, terminated, truncated, info = self.env.step(executed)
+        if self.penalty:
+            reward = float(reward) - self.penalty * float(np.mean(np.square(np.clip(action, -1.0, 1.0))))
         info = {**info, PRIOR_KEY: self._prior_action, "executed_action": executed}
         return self._observe(obs), reward, terminated, truncated, info
 

@@ -174,7 +174,7 @@ def make_env(cfg: SpecialistConfig, evaluation: bool = False):
         env = gym.make(cfg.env_id, **kwargs)
     if cfg.residual is not None:
         prior = make_prior(cfg.residual, int(np.prod(env.action_space.shape)), env, options)
-        env = ResidualEnv(env, prior, cfg.residual.scale)
+        env = ResidualEnv(env, prior, cfg.residual.scale, cfg.residual.penalty)
     return env
 
 
