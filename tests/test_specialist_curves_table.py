@@ -107,7 +107,9 @@ def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
     assert (
         method_of(load_recipe(recipe, ["--residual.warmup=prior"])) == "residual DroQ (ik, 0.1, warmup=prior)"
     )
-    assert method_of(load_recipe(recipe, ["--residual.penalty=0.5"])) == "residual DroQ (ik, 0.1, penalty=0.5)"
+    assert (
+        method_of(load_recipe(recipe, ["--residual.penalty=0.5"])) == "residual DroQ (ik, 0.1, penalty=0.5)"
+    )
     offsets = ["--eval_episodes=5", "--eval_env.randomize_hand_positions=true"]
     assert (
         method_of(load_recipe(recipe, offsets))
