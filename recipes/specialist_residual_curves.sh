@@ -10,6 +10,9 @@
 #                what was explored (docs/references.md §8)
 #   residual_lift_penalty  residual_lift plus --residual.penalty=0.5: each reward loses 0.5 x the mean square of
 #                the residual (in units of its bound), so the residual stays near the prior unless a correction pays
+#   residual_lift_nocollision  residual_lift plus --env.collision_weight=0: a diagnostic, not RP1M's reward. The
+#                hand-hand contact term is where a residual's return grows (seg-1cf87505ceb3 at 112k: +118 of +115,
+#                F1 unchanged), so this run asks what the residual learns when the return is keys only
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # EVAL_EPISODES=N (N > 1) evaluates each point as the mean of N episodes with robopianist's
@@ -40,8 +43,9 @@ for song in $SONGS; do
       residual_lift) flags=(--residual.prior_options.lift_wrong=true) ;;
       residual_lift_narrow) flags=(--residual.prior_options.lift_wrong=true --residual.warmup=prior --droq.log_std_max=-1.6) ;;
       residual_lift_penalty) flags=(--residual.prior_options.lift_wrong=true --residual.penalty=0.5) ;;
+      residual_lift_nocollision) flags=(--residual.prior_options.lift_wrong=true --env.collision_weight=0) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, plain)" >&2; exit 2 ;;
     esac
     name=$method
     if [ "$EVAL_EPISODES" -gt 1 ]; then
