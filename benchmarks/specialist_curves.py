@@ -52,11 +52,11 @@ def method_of(cfg: SpecialistConfig) -> str:
     learners get their own columns; an evaluation other than one episode of the training env is named too."""
     protocol = ""
     if cfg.eval_episodes != 1 or cfg.eval_env:
-        protocol = f"; eval {cfg.eval_episodes} ep" + "".join(
+        protocol = f"eval {cfg.eval_episodes} ep" + "".join(
             f" {k}={v}" for k, v in sorted(cfg.eval_env.items())
         )
     if cfg.residual is None:
-        return "plain DroQ" + (f" ({protocol[2:]})" if protocol else "")
+        return f"plain DroQ ({protocol})" if protocol else "plain DroQ"
     res = cfg.residual
     changed = ""
     if res.prior == "ik":
@@ -66,7 +66,8 @@ def method_of(cfg: SpecialistConfig) -> str:
         )
     learner = f", warmup={res.warmup}" if res.warmup != ResidualConfig().warmup else ""
     learner += f", penalty={res.penalty:g}" if res.penalty != ResidualConfig().penalty else ""
-    return f"residual DroQ ({res.prior}{changed}, {res.scale:g}{learner}{protocol})"
+    evaluation = f"; {protocol}" if protocol else ""
+    return f"residual DroQ ({res.prior}{changed}, {res.scale:g}{learner}{evaluation})"
 
 
 def method_label(run: Path, cfg: SpecialistConfig) -> str:

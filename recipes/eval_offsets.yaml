@@ -8,12 +8,6 @@ songs: specialists-14        # train-12 + robopianist/CMajorScaleTwoHands + robo
 out: outputs/eval/offsets
 episodes: 5                  # per song; eval_info.json's f1_episode_std and the table's "F1 SD eps" show the spread
 workers: 2
-batch_envs: 1
-backend: local
-max_steps: null
-video: false
-audio: false
-media_songs: 2
-seed: 0
-device: cpu
+seed: 0                      # episode i starts from the offsets of seed i, for every policy
 env: {randomize_hand_positions: true}   # on top of a specialist's own env options (its config.json)
+# every other field (batch_envs, max_steps, video, audio, device, backend) keeps its default, as in recipes/eval.yaml

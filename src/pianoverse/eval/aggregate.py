@@ -65,10 +65,15 @@ class EpisodeResult:
         return asdict(self)
 
 
+def _finite(values: list[float] | np.ndarray) -> np.ndarray:
+    """The finite values as a float array (NaN = metric undefined for that song or episode)."""
+    arr = np.asarray(values, dtype=float)
+    return arr[np.isfinite(arr)]
+
+
 def spread(values: list[float] | np.ndarray) -> dict[str, float]:
     """Mean, median and spread of the finite values (NaN = metric undefined for that song)."""
-    arr = np.asarray(values, dtype=float)
-    arr = arr[np.isfinite(arr)]
+    arr = _finite(values)
     if arr.size == 0:
         nan = float("nan")
         return {"mean": nan, "median": nan, "std": nan, "q25": nan, "q75": nan, "iqr": nan,
@@ -88,15 +93,13 @@ def spread(values: list[float] | np.ndarray) -> dict[str, float]:
 
 
 def _nanmean(xs: list[float]) -> float:
-    arr = np.asarray(xs, dtype=float)
-    arr = arr[np.isfinite(arr)]
+    arr = _finite(xs)
     return float(arr.mean()) if arr.size else float("nan")
 
 
 def _episode_std(xs: list[float]) -> float:
     """The sample SD of a song's per-episode values (NaN with fewer than two finite ones)."""
-    arr = np.asarray(xs, dtype=float)
-    arr = arr[np.isfinite(arr)]
+    arr = _finite(xs)
     return float(arr.std(ddof=1)) if arr.size > 1 else float("nan")
 
 

@@ -104,15 +104,15 @@ def resumed_prior(cfg: ResidualConfig, saved: dict[str, Any] | None) -> Residual
     refuses as a changed config)."""
     if saved and saved.get("prior_version") is not None:
         old = ResidualConfig(**saved)
-        same = (old.prior, old.scale, old.warmup, old.penalty) == (
-            cfg.prior,
-            cfg.scale,
-            cfg.warmup,
-            cfg.penalty,
-        )
+        # every field but the options (compared one by one below) and the version (the saved one is kept)
+        same = _without_prior(old) == _without_prior(cfg)
         if same and all(old.prior_options.get(k) == v for k, v in cfg.prior_options.items()):
             return old
     return pin_prior(cfg)
+
+
+def _without_prior(cfg: ResidualConfig) -> ResidualConfig:
+    return dataclasses.replace(cfg, prior_options={}, prior_version=None)
 
 
 def check_prior_version(cfg: ResidualConfig, source: str) -> None:

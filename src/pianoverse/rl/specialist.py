@@ -104,6 +104,10 @@ class SpecialistConfig:
     # the final weights are often not the best a run reached; a dataset's expert can use best/ instead.
     keep_best: bool = True
 
+    def env_options(self, evaluation: bool = False) -> dict[str, Any]:
+        """The env's options (``env``), with ``eval_env`` over them for the evaluation env."""
+        return {**self.env, **self.eval_env} if evaluation else dict(self.env)
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["droq"]["hidden_dims"] = list(self.droq.hidden_dims)
@@ -124,9 +128,9 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
     if cfg.env_id == ENV_ID:  # both option sets now, not at the first evaluation thousands of steps later
         from pianoverse.env.options import EnvOptions
 
-        for name, options in (("env", cfg.env), ("eval_env", {**cfg.env, **cfg.eval_env})):
+        for name, evaluation in (("env", False), ("eval_env", True)):
             try:
-                EnvOptions.from_dict(options)
+                EnvOptions.from_dict(cfg.env_options(evaluation))
             except (TypeError, ValueError) as e:
                 raise ConfigError(f"{source}: {name}: {e}") from None
     if cfg.bootstrap_terminal and cfg.env.get("wrong_press_termination"):
@@ -164,7 +168,7 @@ def make_env(cfg: SpecialistConfig, evaluation: bool = False):
 
     from pianoverse.env import ENV_ID, make
 
-    options = {**cfg.env, **cfg.eval_env} if evaluation else dict(cfg.env)
+    options = cfg.env_options(evaluation)
     if cfg.env_id == ENV_ID:
         env = make(cfg.song, options=options, render_mode="rgb_array")
     else:
