@@ -21,7 +21,6 @@ single-episode figures of one song against the SD here; a median over n songs mo
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 from collections import defaultdict
@@ -87,8 +86,7 @@ def main() -> None:
 
     try:
         songs = select(args.songs)
-        options = json.loads(args.ik_options)
-        IKConfig.from_dict(options)
+        options = IKConfig.from_json(args.ik_options).to_dict()
     except (SelectionError, ValueError) as e:
         raise SystemExit(f"eval_noise: {e}") from None
     if args.episodes < 2:

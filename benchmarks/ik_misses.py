@@ -28,7 +28,6 @@ controller to work on: the plan (no finger), the reach (not sent down) or the pr
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 from concurrent.futures import ProcessPoolExecutor
@@ -148,8 +147,7 @@ def main() -> None:
 
     try:
         songs = select(args.songs)
-        options = json.loads(args.ik_options)
-        IKConfig.from_dict(options)
+        options = IKConfig.from_json(args.ik_options).to_dict()
     except (SelectionError, ValueError) as e:
         raise SystemExit(f"ik_misses: {e}") from None
     with ProcessPoolExecutor(args.workers) as pool:

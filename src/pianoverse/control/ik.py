@@ -38,6 +38,7 @@ labeller that is never reset still labels each episode as if it had been.
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -134,6 +135,17 @@ class IKConfig:
         if unknown:
             raise ValueError(f"unknown IK option(s) {unknown}; known options: {sorted(known)}")
         return cls(**(data or {}))
+
+    @classmethod
+    def from_json(cls, text: str) -> IKConfig:
+        """The config a JSON object of its fields names (the benchmarks' ``--ik-options``); ValueError if not one."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"IK options {text!r} are not JSON: {e}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"IK options must be a JSON object of IKConfig fields, got {text!r}")
+        return cls.from_dict(data)
 
 
 class _CouplingTask(mink.Task):
