@@ -168,6 +168,21 @@ def test_eval_policy_ik_on_a_short_song(tmp_path: Path) -> None:
     assert 0.0 <= task["metrics"]["f1_mean"] <= 1.0
 
 
+def test_keys_go_down_near_the_score_onsets() -> None:
+    """The press lead puts key-downs within onset tolerance (±50 ms) of most score notes: with the old lead of 2
+    steps this song's onset F1 was 0.11 (keys went down 50-100 ms early), with 1 it is 0.48."""
+    from pianoverse.control.policy import IKPolicy
+    from pianoverse.eval.rollout import episode_metrics, make_env, run_episode
+
+    env = make_env("robopianist/CMajorScaleOneHand", {}, None)
+    policy = IKPolicy()
+    policy.bind_env(env.unwrapped)
+    metrics = episode_metrics(run_episode(env, policy, seed=0))
+    env.close()
+    assert metrics["onset_f1"] >= 0.3, metrics
+    assert metrics["f1"] >= 0.45, metrics
+
+
 def test_env_rollout_policy_ik(tmp_path: Path) -> None:
     from pianoverse.cli import app
 
@@ -190,7 +205,7 @@ def test_card_ik_expert(tmp_path: Path) -> None:
         "rollouts": {"per_song": 1},
     }
     path = tmp_path / "build.yaml"
-    path.write_text(yaml.safe_dump({**base, "specialists": {"ik": {"press_lead": 1}}}))
+    path.write_text(yaml.safe_dump({**base, "specialists": {"ik": {"press_lead": 2}}}))
     spec = load_spec(path)
     expert = ik_expert(spec)
     assert expert.specialist_id.startswith("ik:")

@@ -75,7 +75,10 @@ def pinned_options(options: dict[str, Any], version: str | None) -> dict[str, An
 class IKConfig:
     """Every knob of the controller (tuned on the train songs only; see benchmarks/specialists.py)."""
 
-    press_lead: int = 2  # start pressing this many steps before the onset (servo lag)
+    # Start pressing this many steps before the onset (servo lag). 1 on 16 held-out segments, 5 hand offsets each:
+    # onset F1 0.142 -> 0.299 and key F1 0.522 -> 0.534 against 2, which pressed keys 50-100 ms early
+    # (docs/references.md §7).
+    press_lead: int = 1
     release_lead: int = 0  # lift this many steps before the note's end
     min_lift_steps: int = 1  # a finger is up at least this long between two of its notes
     press_depth: float = 0.004  # m below the fully pressed key surface at the press point
