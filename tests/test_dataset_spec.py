@@ -41,7 +41,7 @@ def test_paper_scale_values() -> None:
     assert plus.relabel.enabled and plus.relabel.student.hidden_dims == [512, 512, 512]
     tiny = load_card(CARDS / "rp1m-plus-plus-tiny").spec
     assert tiny.relabel.enabled and len(tiny.songs.ids) == 3 and tiny.rollouts.per_song < 10
-    assert tiny.specialists.ik == {} and tiny.specialists.train is None  # the IK specialist, no training
+    assert tiny.specialists.ik == {"press_lead": 2} and tiny.specialists.train is None  # the IK, no training
 
 
 def test_fingerprint_is_stable_and_sensitive(tmp_path: Path) -> None:
@@ -55,6 +55,27 @@ def test_fingerprint_is_stable_and_sensitive(tmp_path: Path) -> None:
     c.write_text(yaml.safe_dump({**GOOD, "specialists": {"dir": "specialists", "checkpoint": "final"}}))
     d.write_text(yaml.safe_dump({**GOOD, "specialists": {"dir": "specialists", "checkpoint": "best"}}))
     assert load_spec(c).fingerprint() == load_spec(a).fingerprint() != load_spec(d).fingerprint()
+
+
+def test_fingerprint_of_an_ik_expert_is_its_resolved_config(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """An IK card is keyed on the controller it runs: the defaults it leaves out and the controller's version."""
+    import pianoverse.control.ik as ik
+
+    def fp(options: dict) -> str:
+        path = tmp_path / "ik.yaml"
+        path.write_text(yaml.safe_dump({**GOOD, "specialists": {"ik": options}}))
+        return load_spec(path).fingerprint()
+
+    default = fp({})
+    assert (
+        default
+        == fp({"press_lead": ik.IKConfig().press_lead})
+        != fp({"press_lead": ik.IKConfig().press_lead + 1})
+    )
+    monkeypatch.setattr(ik, "IK_VERSION", ik.IK_VERSION + "-changed")
+    assert fp({}) != default
 
 
 def _bad(tmp_path: Path, patch: dict) -> str:

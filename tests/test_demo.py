@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from pianoverse.demo import DemoConfig, DemoError, demo_songs
+from pianoverse.demo import DemoConfig, DemoError, demo_songs, stage_dataset
 from pianoverse.resources import demo_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,6 +28,18 @@ def test_bad_dagger_block_names_the_file_and_field(tmp_path: Path) -> None:
     bad.write_text(text)
     with pytest.raises(DemoError, match=rf"{bad}: dagger: need rounds >= 0"):
         DemoConfig.load(bad)
+
+
+def test_a_dataset_of_another_spec_is_not_reused(tmp_path: Path) -> None:
+    """A demo folder holding a dataset built from another card (or an older expert) is refused, not reused."""
+    from rich.console import Console
+
+    cfg = DemoConfig.load(demo_recipe(), out=tmp_path / "demo")
+    stale = cfg.out / "rp1m-plus-plus-tiny"
+    (stale / "meta").mkdir(parents=True)
+    (stale / "meta" / "info.json").write_text("{}")
+    with pytest.raises(DemoError, match="dataset stage: .*is not this spec's build"):
+        stage_dataset(Console(quiet=True), cfg)
 
 
 def test_bad_recipe_names_the_file(tmp_path: Path) -> None:

@@ -144,15 +144,19 @@ def stage_catalogue(console: Console) -> dict[str, Any]:
 
 
 def stage_dataset(console: Console, cfg: DemoConfig) -> Path:
-    from pianoverse.data.build import build
+    from pianoverse.data.build import BuildError, build
     from pianoverse.data.spec import load_card
 
     card = load_card(cfg.dataset_card)
     root = cfg.out / card.spec.name
-    if (root / "meta" / "info.json").is_file():
+    try:  # build() reuses a finished build of this very spec (its fingerprint) and refuses another one
+        result = build(cfg.dataset_card, root, workers=cfg.workers)
+    except BuildError as e:
+        raise DemoError(f"dataset stage: {e}") from None
+    if result.already_built:
         console.print(f"reusing dataset {root}")
         return root
-    report = build(cfg.dataset_card, root, workers=cfg.workers).report
+    report = result.report
     console.print(
         f"built {root}: {report['episodes']['total']} episodes ({report['episodes']['expert']} expert, "
         f"{report['episodes']['relabel']} relabelled), {report['frames']} frames, "

@@ -130,8 +130,20 @@ class BuildSpec:
         return d
 
     def fingerprint(self) -> str:
-        """sha256 of the canonical spec: what a build's work dir and output are keyed on."""
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+        """sha256 of the canonical spec: what a build's work dir and output are keyed on.
+
+        An IK expert counts with every option resolved and the controller's behaviour version, so a change of
+        an IKConfig default or of the controller re-keys the build instead of resuming it with another expert.
+        """
+        d = self.to_dict()
+        if d["specialists"].get("ik") is not None:
+            from pianoverse.control.ik import IK_VERSION, IKConfig
+
+            d["specialists"]["ik"] = {
+                **IKConfig.from_dict(d["specialists"]["ik"]).to_dict(),
+                "version": IK_VERSION,
+            }
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
     def identity(self) -> dict[str, str]:
         """What names a built dataset version (heads build_info and the build report alike)."""
