@@ -16,3 +16,4 @@ media_songs: 2
 seed: 0
 device: cpu
 env: {}                      # pianoverse.env.options.EnvOptions fields, e.g. {stretch: 1.0}
+ik: {}                       # IKConfig fields when policy is ik (--ik-options JSON), e.g. {press_lead: 2}

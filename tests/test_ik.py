@@ -166,6 +166,35 @@ def test_eval_policy_ik_on_a_short_song(tmp_path: Path) -> None:
     (task,) = info["per_task"]
     assert task["metrics"]["n_steps"] == [30]
     assert 0.0 <= task["metrics"]["f1_mean"] <= 1.0
+    assert "ik_options" not in info["pianoverse"]
+
+
+def test_eval_ik_options(tmp_path: Path) -> None:
+    """``--ik-options`` runs the IK with those fields (recorded in eval_info); on another policy, or not a JSON
+    object of IKConfig fields, it is a clear error."""
+    from pianoverse.cli import app
+
+    out = tmp_path / "eval"
+    args = [
+        "eval",
+        "--songs",
+        "robopianist/CMajorScaleOneHand",
+        "--out",
+        str(out),
+        "--max-steps",
+        "5",
+        "--no-report",
+    ]
+    res = CliRunner().invoke(app, [*args, "--policy", "ik", "--ik-options", '{"press_lead": 2}'])
+    assert res.exit_code == 0, res.output
+    assert json.loads((out / "eval_info.json").read_text())["pianoverse"]["ik_options"] == {"press_lead": 2}
+    for policy, options, message in (
+        ("zero", '{"press_lead": 2}', "apply to `policy: ik` only"),
+        ("ik", '{"press_leed": 2}', "unknown IK option"),
+        ("ik", "[2]", "JSON object"),
+    ):
+        res = CliRunner().invoke(app, [*args, "--policy", policy, "--ik-options", options])
+        assert res.exit_code != 0 and message in res.output, res.output
 
 
 def test_keys_go_down_near_the_score_onsets() -> None:

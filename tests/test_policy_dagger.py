@@ -89,3 +89,20 @@ def test_a_reused_env_and_labeller_relabel_as_fresh_ones(tmp_path):
     for a, b, c in zip(first, again, fresh, strict=True):
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(a, c)
+
+
+def test_the_labeller_is_the_datasets_own_ik_expert(tmp_path):
+    """DAgger labels with the IK options of the card the dataset was built from; a dataset without a build record
+    (or built from other experts) gets the defaults."""
+    import json
+
+    from pianoverse.data import features as F
+    from pianoverse.policy_dagger import labeller_options
+
+    record = tmp_path / "ds" / F.BUILD_FILE
+    record.parent.mkdir(parents=True)
+    record.write_text(json.dumps({"spec": {"specialists": {"ik": {"press_lead": 2}, "dir": None}}}))
+    assert labeller_options(tmp_path / "ds") == {"press_lead": 2}
+    record.write_text(json.dumps({"spec": {"specialists": {"ik": None, "dir": "specialists"}}}))
+    assert labeller_options(tmp_path / "ds") == {}
+    assert labeller_options(tmp_path / "elsewhere") == {}

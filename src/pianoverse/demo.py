@@ -317,11 +317,18 @@ def stage_eval(console: Console, cfg: DemoConfig, policy: Path) -> dict[str, Any
 
 def stage_reference(console: Console, cfg: DemoConfig, policy: str) -> dict[str, Any]:
     """The zero policy and the IK specialist on the demo's songs: the rows the FMT is read against."""
+    from pianoverse.control.ik import IKConfig
+    from pianoverse.data.spec import load_card
     from pianoverse.eval.evaluate import EVAL_INFO, evaluate
 
     out = cfg.out / f"eval_{policy}"
+    ik: dict[str, Any] = {}
+    if policy == "ik":  # the card's own expert, every option spelled out (so a cached row is of this very IK)
+        ik = IKConfig.from_dict(load_card(cfg.dataset_card).spec.specialists.ik).to_dict()
     if (out / EVAL_INFO).is_file():
-        return json.loads((out / EVAL_INFO).read_text())
+        info = json.loads((out / EVAL_INFO).read_text())
+        if info.get("pianoverse", {}).get("ik_options", {}) == ik:  # else made with another IK: redo it
+            return info
     return evaluate(
         policy,
         demo_songs(cfg),
@@ -331,6 +338,7 @@ def stage_reference(console: Console, cfg: DemoConfig, policy: str) -> dict[str,
         max_steps=cfg.max_steps,
         songs_label=f"demo reference: {policy}",
         report=False,
+        ik_options=ik,
     )
 
 

@@ -7,7 +7,8 @@ worse). Each round here:
 1. the policy plays ``episodes`` episodes of every song (its own actions executed), with episode seeds from 1000
    up, apart from the evaluation's 0, 1, ...;
 2. the IK specialist labels every visited state (:class:`pianoverse.control.IKController`, fed each episode in
-   order, as the dataset card's DAgger labeller is);
+   order, as the dataset card's DAgger labeller is), with the options of the dataset's own IK expert (its build
+   record), so the labels are the actions of the expert the policy imitates;
 3. the policy is fine-tuned ``steps`` optimiser steps on batches of half training-dataset windows, half
    relabelled windows (every round so far), with its config's optimiser settings, advancing its EMA of the
    weights as ``lerobot-train`` does.
@@ -56,14 +57,27 @@ def training_windows(root: Path, horizon: int, n_obs: int, cache_dir: Path, n: i
     return {k: v for k, v in batch.items() if k in (*OBS_KEYS, ACTION_KEY, f"{ACTION_KEY}_is_pad")}
 
 
-def labelled_env(song: str, max_steps: int) -> tuple[Any, Any]:
-    """The env of ``song`` and its IK labeller, built once per song and reused for every episode of every round
-    (an env and its IK controller take about 1.5 s to build; the FMT plays 200 steps in about 8 s)."""
+def labeller_options(dataset: Path) -> dict[str, Any]:
+    """The IKConfig options of ``dataset``'s own IK expert (its build record's card), so the student's states are
+    labelled as the expert it imitates acts; ``{}`` (the defaults) when its experts were not the IK."""
+    from pianoverse.data import features as F
+
+    path = Path(dataset) / F.BUILD_FILE
+    if not path.is_file():
+        return {}
+    ik = ((json.loads(path.read_text()).get("spec") or {}).get("specialists") or {}).get("ik")
+    return dict(ik) if isinstance(ik, dict) else {}
+
+
+def labelled_env(song: str, max_steps: int, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
+    """The env of ``song`` and its IK labeller (IKConfig ``options``), built once per song and reused for every
+    episode of every round (an env and its IK controller take about 1.5 s to build; the FMT plays 200 steps in
+    about 8 s)."""
     from pianoverse.control import IKController
     from pianoverse.eval.rollout import make_env
 
     env = make_env(song, {}, max_steps)
-    return env, IKController.from_env(env.unwrapped)
+    return env, IKController.from_env(env.unwrapped, options)
 
 
 def relabelled_episode(adapter: Any, env: Any, labeller: Any, seed: int) -> tuple[np.ndarray, ...]:
@@ -202,9 +216,10 @@ def run_rounds(
     if rounds < 1:
         raise ValueError(f"DAgger needs rounds >= 1, got {rounds}")
     last = round_dir(out, rounds - 1)
+    options = labeller_options(dataset)
     key = run_key(
         policy_dir, songs=list(songs), rounds=rounds, steps=steps, episodes=episodes, batch_size=batch_size,
-        max_steps=max_steps, seed=seed,
+        max_steps=max_steps, seed=seed, labeller=options,
     )  # fmt: skip
     if finished(out, rounds, key):
         return last
@@ -215,7 +230,7 @@ def run_rounds(
     base = training_windows(dataset, cfg.horizon, cfg.n_obs_steps, out / "frame_cache")
     opt = optimizer_for(adapter.policy)
     relabelled: list[Batch] = []
-    envs = {song: labelled_env(song, max_steps) for song in songs} if episodes > 0 else {}
+    envs = {song: labelled_env(song, max_steps, options) for song in songs} if episodes > 0 else {}
     try:
         for r in range(rounds):
             adapter.policy.eval()

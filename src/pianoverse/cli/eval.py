@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated
 
@@ -61,6 +62,10 @@ def eval_command(
         str | None, Opt("--device", help="torch device for LeRobot policies (default cpu).")
     ] = None,
     backend: Annotated[str | None, Opt("--backend", help="Runner backend: local (processes) or ray.")] = None,
+    ik_options: Annotated[
+        str | None,
+        Opt("--ik-options", help="IKConfig fields of --policy ik as JSON, e.g. '{\"press_lead\": 2}'."),
+    ] = None,
     report: Annotated[bool, Opt("--report/--no-report", help="Write report.md/html with plots.")] = True,
 ) -> None:
     """Replay a policy in the MuJoCo piano env and score it (per-step key P/R/F1, sustain, onsets)."""
@@ -81,6 +86,13 @@ def eval_command(
         **{"seed": seed, "device": device, "backend": backend},
     }
     try:
+        if ik_options is not None:
+            from pianoverse.control.ik import IKConfig
+
+            IKConfig.from_json(
+                ik_options
+            )  # a JSON object of IKConfig fields, or a ValueError naming the problem
+            flags["ik"] = json.loads(ik_options)
         cfg = EvalConfig.from_yaml(recipe) if recipe else EvalConfig()
         cfg = cfg.override({k: v for k, v in flags.items() if v is not None})
         cfg.check()

@@ -32,6 +32,7 @@ class EvalConfig:
     device: str = "cpu"
     backend: str = "local"
     env: dict[str, Any] = field(default_factory=dict)  # pianoverse.env.options.EnvOptions fields
+    ik: dict[str, Any] = field(default_factory=dict)  # IKConfig fields of `policy: ik` ({} = the defaults)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "eval config") -> EvalConfig:
@@ -65,6 +66,12 @@ class EvalConfig:
             from pianoverse.env.options import EnvOptions
 
             EnvOptions.from_dict(self.env)
+        if self.ik:
+            from pianoverse.control.ik import IKConfig
+
+            if self.policy != "ik":
+                raise ValueError(f"ik: IK options apply to `policy: ik` only, not {self.policy!r}")
+            IKConfig.from_dict(self.ik)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -90,4 +97,5 @@ class EvalConfig:
             report=report,
             songs_label=self.songs,
             batch_envs=self.batch_envs,
+            ik_options=self.ik,
         )

@@ -47,8 +47,10 @@ def evaluate(
     report: bool = True,
     songs_label: str | None = None,
     batch_envs: int = 1,
+    ik_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Evaluate ``policy`` on ``songs``; ``video`` / ``audio`` = how many songs get media for their episode 0."""
+    """Evaluate ``policy`` on ``songs``; ``video`` / ``audio`` = how many songs get media for their episode 0;
+    ``ik_options``: IKConfig fields of ``policy="ik"``."""
     if batch_envs < 1:
         raise ValueError(f"--batch-envs must be >= 1, got {batch_envs}")
     if episodes < 1:
@@ -57,7 +59,13 @@ def evaluate(
         raise ValueError(f"--max-steps must be >= 1, got {max_steps}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    spec = PolicySpec(policy, device=device)
+    if ik_options and policy != "ik":
+        raise ValueError(f"IK options apply to --policy ik only, not {policy!r}")
+    if ik_options:
+        from pianoverse.control.ik import IKConfig
+
+        IKConfig.from_dict(ik_options)  # unknown fields fail here, before any worker starts
+    spec = PolicySpec(policy, device=device, ik=tuple(sorted((ik_options or {}).items())))
     if policy not in BASELINES:
         detect_kind(resolve_dir(policy))  # a bad --policy fails here, before any worker starts
     # a specialist replays the env settings it was trained with (e.g. tempo stretch); explicit options win
@@ -99,6 +107,7 @@ def evaluate(
         "mode": mode,  # "batched": lockstep envs in a process; "workers": one episode at a time per process
         "batch_envs": batch_envs,
         "env_options": dict(env_options or {}),
+        **({"ik_options": dict(ik_options)} if ik_options else {}),
         "step_s": sum(r.step_s for r in results),
         "n_steps": sum(r.n_steps for r in results),
         "failed": failed,

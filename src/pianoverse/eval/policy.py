@@ -243,6 +243,9 @@ class PolicySpec:
 
     ref: str
     device: str = "cpu"
+    ik: tuple[
+        tuple[str, Any], ...
+    ] = ()  # IKConfig fields of ``ik`` as (name, value) pairs (hashable, as the spec)
 
     @property
     def label(self) -> str:
@@ -345,7 +348,7 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
     if spec.ref == "ik":
         from pianoverse.control.policy import IKPolicy
 
-        return IKPolicy()
+        return IKPolicy(dict(spec.ik))
     path = resolve_dir(spec.ref)
     kind = detect_kind(path)
     if kind == "lerobot":
