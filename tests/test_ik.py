@@ -189,7 +189,7 @@ def test_eval_ik_options(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert json.loads((out / "eval_info.json").read_text())["pianoverse"]["ik_options"] == {"press_lead": 2}
     for policy, options, message in (
-        ("zero", '{"press_lead": 2}', "apply to `policy: ik` only"),
+        ("zero", '{"press_lead": 2}', "apply to policy ik only"),
         ("ik", '{"press_leed": 2}', "unknown IK option"),
         ("ik", "[2]", "JSON object"),
     ):

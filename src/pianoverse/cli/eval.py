@@ -89,9 +89,7 @@ def eval_command(
         if ik_options is not None:
             from pianoverse.control.ik import IKConfig
 
-            IKConfig.from_json(
-                ik_options
-            )  # a JSON object of IKConfig fields, or a ValueError naming the problem
+            IKConfig.from_json(ik_options)  # a JSON object of IKConfig fields, or a ValueError saying why not
             flags["ik"] = json.loads(ik_options)
         cfg = EvalConfig.from_yaml(recipe) if recipe else EvalConfig()
         cfg = cfg.override({k: v for k, v in flags.items() if v is not None})

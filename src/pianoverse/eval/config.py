@@ -66,12 +66,6 @@ class EvalConfig:
             from pianoverse.env.options import EnvOptions
 
             EnvOptions.from_dict(self.env)
-        if self.ik:
-            from pianoverse.control.ik import IKConfig
-
-            if self.policy != "ik":
-                raise ValueError(f"ik: IK options apply to `policy: ik` only, not {self.policy!r}")
-            IKConfig.from_dict(self.ik)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -59,12 +59,12 @@ def evaluate(
         raise ValueError(f"--max-steps must be >= 1, got {max_steps}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if ik_options and policy != "ik":
-        raise ValueError(f"IK options apply to --policy ik only, not {policy!r}")
-    if ik_options:
+    if ik_options:  # a mistake fails here, before any worker starts
         from pianoverse.control.ik import IKConfig
 
-        IKConfig.from_dict(ik_options)  # unknown fields fail here, before any worker starts
+        if policy != "ik":
+            raise ValueError(f"IK options (--ik-options, `ik:`) apply to policy ik only, not {policy!r}")
+        IKConfig.from_dict(ik_options)
     spec = PolicySpec(policy, device=device, ik=tuple(sorted((ik_options or {}).items())))
     if policy not in BASELINES:
         detect_kind(resolve_dir(policy))  # a bad --policy fails here, before any worker starts
