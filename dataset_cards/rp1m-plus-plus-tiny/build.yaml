@@ -2,7 +2,7 @@
 # tests use it. Same pipeline as the paper-scale cards, with every count cut down:
 #   pianoverse dataset build dataset_cards/rp1m-plus-plus-tiny --out runs/rp1m-plus-plus-tiny --workers 2
 name: rp1m-plus-plus-tiny
-version: 1.3.0
+version: 1.4.0
 codebase_version: v3.0
 repo_id: pianoverse/rp1m-plus-plus-tiny
 description: >-
@@ -17,11 +17,7 @@ songs:
     - seg-027d184bd438            # CMajorScaleOneHand, 7.5 s
     - seg-b1af9512e2ff            # TwinkleTwinkleLittleStar, 8 s
 specialists:
-  # The OT-guided IK specialist (pianoverse.control) with its earlier press lead of 2 steps (IKConfig's default is
-  # 1 since stop 27: onsets twice as often within 50 ms). The demo's FMT learned less from the lead-1 experts:
-  # one demo run each, FMT F1 0.49 in / 0.13 OOD on lead 2 against 0.29 / 0.04 on lead 1 (6 episodes per song:
-  # 0.35 against 0.28), with IK experts at 0.62 / 0.46 against 0.63 / 0.52. So this card, and the demo, keep 2.
-  ik: {press_lead: 2}
+  ik: {}                          # the OT-guided IK specialist (pianoverse.control), default IKConfig
   min_f1: 0.0
 rollouts:
   per_song: 4                     # RP1M: 500
