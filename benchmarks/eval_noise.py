@@ -81,12 +81,12 @@ def main() -> None:
     ap.add_argument("--ik-options", default="{}", help="IKConfig fields as JSON")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    from pianoverse.control.ik import IKConfig
+    from pianoverse.control.ik import options_from_json
     from pianoverse.music.selector import SelectionError, select
 
     try:
         songs = select(args.songs)
-        options = IKConfig.from_json(args.ik_options).to_dict()
+        options = options_from_json(args.ik_options)
     except (SelectionError, ValueError) as e:
         raise SystemExit(f"eval_noise: {e}") from None
     if args.episodes < 2:

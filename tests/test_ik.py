@@ -147,12 +147,14 @@ def test_config_rejects_unknown_options() -> None:
         IKConfig.from_dict({"press_leed": 2})
 
 
-def test_config_from_json_names_what_is_wrong() -> None:
-    assert IKConfig.from_json('{"lift_wrong": true}').lift_wrong
+def test_options_from_json_names_what_is_wrong() -> None:
+    from pianoverse.control.ik import options_from_json
+
+    assert IKConfig.from_dict(options_from_json('{"lift_wrong": true}')).lift_wrong
     for text, match in (("[1]", "JSON object"), ("{lift_wrong: 1}", "are not JSON"),
                         ('{"press_leed": 2}', "unknown IK option")):  # fmt: skip
         with pytest.raises(ValueError, match=match):
-            IKConfig.from_json(text)
+            options_from_json(text)
 
 
 def test_eval_policy_ik_on_a_short_song(tmp_path: Path) -> None:

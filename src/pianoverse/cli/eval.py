@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
@@ -87,10 +86,9 @@ def eval_command(
     }
     try:
         if ik_options is not None:
-            from pianoverse.control.ik import IKConfig
+            from pianoverse.control.ik import options_from_json
 
-            IKConfig.from_json(ik_options)  # a JSON object of IKConfig fields, or a ValueError saying why not
-            flags["ik"] = json.loads(ik_options)
+            flags["ik"] = options_from_json(ik_options)
         cfg = EvalConfig.from_yaml(recipe) if recipe else EvalConfig()
         cfg = cfg.override({k: v for k, v in flags.items() if v is not None})
         cfg.check()

@@ -139,16 +139,17 @@ class IKConfig:
             raise ValueError(f"unknown IK option(s) {unknown}; known options: {sorted(known)}")
         return cls(**(data or {}))
 
-    @classmethod
-    def from_json(cls, text: str) -> IKConfig:
-        """The config a JSON object of its fields names (the benchmarks' ``--ik-options``); ValueError if not one."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ValueError(f"IK options {text!r} are not JSON: {e}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"IK options must be a JSON object of IKConfig fields, got {text!r}")
-        return cls.from_dict(data)
+
+def options_from_json(text: str) -> dict[str, Any]:
+    """The IKConfig fields a JSON object names (``--ik-options``), as given and checked; ValueError saying why not."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"IK options {text!r} are not JSON: {e}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"IK options must be a JSON object of IKConfig fields, got {text!r}")
+    IKConfig.from_dict(data)
+    return data
 
 
 class _CouplingTask(mink.Task):

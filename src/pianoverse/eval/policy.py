@@ -243,9 +243,8 @@ class PolicySpec:
 
     ref: str
     device: str = "cpu"
-    ik: tuple[
-        tuple[str, Any], ...
-    ] = ()  # IKConfig fields of ``ik`` as (name, value) pairs (hashable, as the spec)
+    # IKConfig fields of ``ik`` as (name, value) pairs: a tuple, so the spec stays hashable
+    ik: tuple[tuple[str, Any], ...] = ()
 
     @property
     def label(self) -> str:
