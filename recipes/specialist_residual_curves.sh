@@ -13,6 +13,12 @@
 #   residual_lift_nocollision  residual_lift plus --env.collision_weight=0: a diagnostic, not RP1M's reward. The
 #                hand-hand contact term is where a residual's return grows (seg-1cf87505ceb3 at 112k: +118 of +115,
 #                F1 unchanged), so this run asks what the residual learns when the return is keys only
+#   residual_lift_utd1  residual_lift plus --droq.update_interval=1: one update per env step (RoboPianist's UTD 1)
+#                instead of RP1M's one per 2 steps; twice the updates. Measured (stop 28, seg-b8b1b8a7cf3f, 5 offsets):
+#                F1 at 50k 0.680 against residual_lift's 0.757, median of the evaluations from 25k 0.618 against 0.693
+#   residual_lift_utd025  residual_lift plus --droq.update_interval=4: one update per 4 env steps (half the updates)
+#   residual_lift_tau05   residual_lift plus --droq.tau=0.05: the target rate RP1M's Table 4 prints ("EMA 0.05"),
+#                not RoboPianist's 0.005 (the default, docs/references.md §11)
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # EVAL_EPISODES=N (N > 1) evaluates each point as the mean of N episodes with robopianist's
@@ -44,8 +50,11 @@ for song in $SONGS; do
       residual_lift_narrow) flags=(--residual.prior_options.lift_wrong=true --residual.warmup=prior --droq.log_std_max=-1.6) ;;
       residual_lift_penalty) flags=(--residual.prior_options.lift_wrong=true --residual.penalty=0.5) ;;
       residual_lift_nocollision) flags=(--residual.prior_options.lift_wrong=true --env.collision_weight=0) ;;
+      residual_lift_utd1) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=1) ;;
+      residual_lift_utd025) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=4) ;;
+      residual_lift_tau05) flags=(--residual.prior_options.lift_wrong=true --droq.tau=0.05) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, plain)" >&2; exit 2 ;;
     esac
     name=$method
     if [ "$EVAL_EPISODES" -gt 1 ]; then
