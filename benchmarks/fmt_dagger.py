@@ -58,6 +58,7 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=200, help="episode length (rollouts and eval)")
     ap.add_argument("--eval-episodes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=1, help="rollout processes (the same episodes as one)")
     args = ap.parse_args()
 
     start = evaluate_f1(args.policy, args.out / "eval_start", args.songs, args.eval_episodes, args.max_steps)
@@ -92,6 +93,7 @@ def main() -> None:
         max_steps=args.max_steps,
         seed=args.seed,
         on_round=on_round,
+        workers=args.workers,
     )
 
 

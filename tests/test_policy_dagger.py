@@ -106,3 +106,25 @@ def test_the_labeller_is_the_datasets_own_ik_expert(tmp_path):
     record.write_text(json.dumps({"spec": {"specialists": {"ik": None, "dir": "specialists"}}}))
     assert labeller_options(tmp_path / "ds") == {}
     assert labeller_options(tmp_path / "elsewhere") == {}
+
+
+def test_rollout_workers_relabel_the_same_episodes(tmp_path):
+    """Two rollout processes play the round's episodes from the saved weights: the rounds end with the very
+    weights of the serial loop (the same episodes, seeds, order and fine-tuning batches)."""
+    from safetensors.torch import load_file
+
+    from pianoverse.policy_dagger import run_rounds
+    from pianoverse.testing import untrained_fmt
+
+    ds = tmp_path / "ds"
+    policy_dataset(ds, episodes=2, frames=12)
+    start = untrained_fmt(tmp_path / "start", dim=32, n_layers=1, n_heads=4, num_inference_steps=2)
+    kw = dict(steps=3, episodes=2, batch_size=8, max_steps=6)
+    song = ["robopianist/CMajorScaleTwoHands"]
+    serial = load_file(run_rounds(start, ds, song, tmp_path / "serial", 2, **kw) / "model.safetensors")
+    pooled = load_file(
+        run_rounds(start, ds, song, tmp_path / "pool", 2, workers=2, **kw) / "model.safetensors"
+    )
+    assert serial.keys() == pooled.keys()
+    for k in serial:
+        torch.testing.assert_close(pooled[k], serial[k], rtol=0, atol=0, msg=k)

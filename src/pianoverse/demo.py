@@ -275,7 +275,7 @@ def stage_dagger(console: Console, cfg: DemoConfig, dataset: Path, policy: Path)
 
     return run_rounds(
         policy, dataset, songs, out, d.rounds, steps=d.steps, episodes=d.episodes, max_steps=d.max_steps,
-        on_round=progress,
+        on_round=progress, workers=cfg.workers,
     )  # fmt: skip
 
 
@@ -315,16 +315,17 @@ def stage_eval(console: Console, cfg: DemoConfig, policy: Path) -> dict[str, Any
     return info
 
 
-def stage_reference(console: Console, cfg: DemoConfig, policy: str) -> dict[str, Any]:
-    """The zero policy and the IK specialist on the demo's songs: the rows the FMT is read against."""
+def stage_reference(console: Console, cfg: DemoConfig, policy: str, dataset: Path) -> dict[str, Any]:
+    """The zero policy and the IK specialist on the demo's songs: the rows the FMT is read against. The IK row is
+    ``dataset``'s own expert, read from its build record as the DAgger labeller reads it (one IK per dataset)."""
     from pianoverse.control.ik import IKConfig
-    from pianoverse.data.spec import load_card
     from pianoverse.eval.evaluate import EVAL_INFO, evaluate
+    from pianoverse.policy_dagger import labeller_options
 
     out = cfg.out / f"eval_{policy}"
     ik: dict[str, Any] = {}
-    if policy == "ik":  # the card's own expert, every option spelled out (so a cached row is of this very IK)
-        ik = IKConfig.from_dict(load_card(cfg.dataset_card).spec.specialists.ik).to_dict()
+    if policy == "ik":  # every option spelled out, so a cached row is of this very IK
+        ik = IKConfig.from_dict(labeller_options(dataset)).to_dict()
     if (out / EVAL_INFO).is_file():
         info = json.loads((out / EVAL_INFO).read_text())
         if info.get("pianoverse", {}).get("ik_options", {}) == ik:  # else made with another IK: redo it
@@ -390,7 +391,7 @@ def run_demo(
 
     t0 = _stage(console, stages, stages, "eval in- and out-of-distribution")
     info = stage_eval(console, cfg, policy)
-    reference = {name: _group_f1(stage_reference(console, cfg, name)) for name in ("zero", "ik")}
+    reference = {name: _group_f1(stage_reference(console, cfg, name, dataset)) for name in ("zero", "ik")}
     _done(console, t0, f"eval at {cfg.out / 'eval'}")
 
     report = (

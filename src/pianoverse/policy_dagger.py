@@ -13,6 +13,10 @@ worse). Each round here:
    relabelled windows (every round so far), with its config's optimiser settings, advancing its EMA of the
    weights as ``lerobot-train`` does.
 
+With ``workers`` > 1 the round's episodes are played in that many spawned processes (one torch thread each), each
+loading the round's starting weights from their saved dir and keeping its envs and labellers for the whole run; the
+episodes, their seeds and their order are those of the serial loop, so the relabelled data are the same.
+
 Each round's weights are saved as a LeRobot ``pretrained_model`` dir (the source checkpoint's processors and
 configs copied beside them), written to a temporary dir and renamed, so a finished round is always whole. A
 rerun with the same start weights and settings reuses the finished run (``run.json`` records them); an
@@ -94,6 +98,26 @@ def relabelled_episode(adapter: Any, env: Any, labeller: Any, seed: int) -> tupl
         obs, _, terminated, truncated, _ = env.step(adapter.act(obs))
         done = terminated or truncated
     return tuple(np.asarray(x, dtype=np.float32) for x in (states, envs, labels))
+
+
+_WORKER: dict[
+    str, Any
+] = {}  # in a rollout worker: its envs and labellers by song, its adapter and its weights' dir
+
+
+def _worker_episode(
+    checkpoint: str, song: str, max_steps: int, options: dict[str, Any], seed: int
+) -> tuple[np.ndarray, ...]:
+    """One relabelled episode in a rollout worker: the policy saved at ``checkpoint`` plays ``song``."""
+    from pianoverse.eval.policy import load_lerobot
+
+    envs = _WORKER.setdefault("envs", {})
+    if song not in envs:
+        envs[song] = labelled_env(song, max_steps, options)
+    if _WORKER.get("checkpoint") != checkpoint:
+        _WORKER["adapter"], _WORKER["checkpoint"] = load_lerobot(Path(checkpoint)), checkpoint
+    env, labeller = envs[song]
+    return relabelled_episode(_WORKER["adapter"], env, labeller, seed)
 
 
 def episode_windows(episode: tuple[np.ndarray, ...], n_obs: int, horizon: int) -> Batch:
@@ -205,11 +229,13 @@ def run_rounds(
     max_steps: int = 200,
     seed: int = 0,
     on_round: Callable[[int, dict[str, Any], Path], None] | None = None,
+    workers: int = 1,
 ) -> Path:
     """``rounds`` DAgger rounds from the checkpoint ``policy_dir``; returns the last round's checkpoint dir.
 
     ``episodes=0`` fine-tunes on the dataset alone (the control). ``on_round(r, stats, checkpoint)`` is called after
-    each round (progress, per-round evaluation).
+    each round (progress, per-round evaluation). ``workers`` > 1 plays each round's episodes in that many processes
+    (the same episodes as one).
     """
     from pianoverse.eval.policy import load_lerobot
 
@@ -230,15 +256,31 @@ def run_rounds(
     base = training_windows(dataset, cfg.horizon, cfg.n_obs_steps, out / "frame_cache")
     opt = optimizer_for(adapter.policy)
     relabelled: list[Batch] = []
-    envs = {song: labelled_env(song, max_steps, options) for song in songs} if episodes > 0 else {}
+    jobs = [(song, k) for song in songs for k in range(episodes)]  # one round's episodes, in their order
+    pool = rollout_pool(workers, len(jobs))
+    envs = {song: labelled_env(song, max_steps, options) for song in songs} if jobs and pool is None else {}
     try:
         for r in range(rounds):
             adapter.policy.eval()
-            for env, labeller in envs.values():
-                for k in range(episodes):
-                    episode = relabelled_episode(adapter, env, labeller, ROLLOUT_SEED + 100 * r + k)
-                    relabelled.append(episode_windows(episode, cfg.n_obs_steps, cfg.horizon))
+            seeds = [ROLLOUT_SEED + 100 * r + k for _, k in jobs]
+            if pool is None:
+                played = [
+                    relabelled_episode(adapter, *envs[song], seed)
+                    for (song, _), seed in zip(jobs, seeds, strict=True)
+                ]
+            else:
+                start = str(policy_dir if r == 0 else round_dir(out, r - 1))  # the weights this round plays
+                futures = [
+                    pool.submit(_worker_episode, start, song, max_steps, options, seed)
+                    for (song, _), seed in zip(jobs, seeds, strict=True)
+                ]
+                played = [f.result() for f in futures]
+            relabelled += [episode_windows(e, cfg.n_obs_steps, cfg.horizon) for e in played]
             new = concat(relabelled) if relabelled else None
+            # The fine-tuning's draws (batches, flow noise and times) come from the run's seed and the round, not
+            # from wherever the rollouts left torch's generator (an episode's reset seeds it), so they are the same
+            # whether the episodes were played here or in workers.
+            torch.manual_seed(int(np.random.SeedSequence([seed, r]).generate_state(1)[0]))
             loss = fine_tune(adapter, base, new, steps, batch_size, opt)
             save_policy(adapter, policy_dir, round_dir(out, r))
             if on_round is not None:
@@ -247,5 +289,20 @@ def run_rounds(
     finally:
         for env, _ in envs.values():
             env.close()
+        if pool is not None:
+            pool.shutdown()
     (out / RUN_KEY).write_text(json.dumps(key, indent=2))
     return last
+
+
+def rollout_pool(workers: int, jobs: int) -> Any:
+    """A pool of ``min(workers, jobs)`` spawned one-thread processes for the rounds' episodes; None for one."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pianoverse.runners import one_thread_worker
+
+    n = min(workers, jobs)
+    if n <= 1:
+        return None
+    return ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=one_thread_worker)

@@ -39,7 +39,7 @@ class TaskError(RuntimeError):
     """Raised for bad runner arguments (unknown backend, workers < 1)."""
 
 
-def _init_worker() -> None:
+def one_thread_worker() -> None:
     """One BLAS/OpenMP thread per worker: env vars for libraries not loaded yet (torch reads them at import)."""
     import sys
 
@@ -50,7 +50,7 @@ def _init_worker() -> None:
 
 
 def _call(fn: Callable[[Any], Any], item: Any) -> Any:
-    _init_worker()
+    one_thread_worker()
     return fn(item)
 
 
@@ -121,7 +121,9 @@ def _run_local(fn, results, workers, retries, address, on_result, on_attempt_fai
     while todo:
         # A crashed worker (segfault, OOM kill) breaks the whole pool: rebuild it and resubmit the rest.
         with ProcessPoolExecutor(
-            max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"), initializer=_init_worker
+            max_workers=min(workers, len(todo)),
+            mp_context=mp.get_context("spawn"),
+            initializer=one_thread_worker,
         ) as pool:
             futures: dict[Future, TaskResult] = {pool.submit(_call, fn, r.item): r for r in todo}
             todo = []
