@@ -20,6 +20,10 @@ train:
     # 2026-12-18; the others from stop 19), sample 0.199 / 0.147 / 0.182. recipes/fmt_steps_sample.yaml.
     # With sample: 3000 steps 0.138, horizon 1 0.154 (seed 1000); n_obs_steps 1 0.231 / 0.092 / 0.088 (3 seeds).
     prediction: sample
+    # One Euler step: a sample net's single step from noise is its answer (docs/references.md §10). Same 3 seeds,
+    # in-distribution F1 mean at 1 / 2 / 4 / 10 steps 0.191 / 0.162 / 0.140 / 0.181 (recipes/fmt_steps_sample.yaml);
+    # 5.0 ms per select_action against 34.7 ms for 10 steps on one core, which pays for the demo's DAgger rounds.
+    num_inference_steps: 1
     optimizer_lr: 1.0e-3
     dropout: 0.0
   batch_size: 64

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -23,7 +24,7 @@ def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch, tm
 
 
 def test_bad_dagger_block_names_the_file_and_field(tmp_path: Path) -> None:
-    text = (ROOT / "recipes" / "demo.yaml").read_text().replace("  rounds: 3", "  rounds: -1")
+    text = re.sub(r"\n  rounds: \d+", "\n  rounds: -1", (ROOT / "recipes" / "demo.yaml").read_text())
     bad = tmp_path / "demo.yaml"
     bad.write_text(text)
     with pytest.raises(DemoError, match=rf"{bad}: dagger: need rounds >= 0"):

@@ -178,6 +178,7 @@ def test_shipped_recipes_resolve(name, tmp_path):
     if name == "train_fmt_cpu":  # the CPU budget's measured choice (the recipe's comment)
         assert "--policy.optimizer_lr=0.001" in args and "--policy.dropout=0.0" in args
         assert "--policy.prediction=sample" in args
+        assert "--policy.num_inference_steps=1" in args
 
 
 def test_windowed_data_source_trains_on_an_episode_subset(dataset, tmp_path, monkeypatch):
