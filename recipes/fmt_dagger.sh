@@ -11,6 +11,9 @@
 # -> 0.218; seed 1001 DAgger 0.152 -> 0.200 -> 0.231 -> 0.233, control -> 0.233 -> 0.205 -> 0.210; seed 1002 DAgger
 # 0.191 -> 0.224 -> 0.237 -> 0.285, control -> 0.201 -> 0.297 -> 0.110.
 # Each run: ~5 min on 2 cores (rollouts ~35 s, 500 fine-tuning steps ~55 s, eval ~40 s per round).
+# Stop 28 (card 1.4.0, recipes/train_fmt_cpu.yaml with one Euler step), 6 rounds, 6 episodes per song after the
+# last round: seed 1000 (1500 FMT steps) 0.28 after 3 rounds -> 0.41 after 6 (--rounds 6), seed 1001 0.19 -> 0.37;
+# --rounds 6 --steps 300: 0.34. --workers 2 plays each round's episodes in two processes (the same result).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 MUJOCO_GL=egl OMP_NUM_THREADS=1
