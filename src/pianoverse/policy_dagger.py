@@ -100,9 +100,8 @@ def relabelled_episode(adapter: Any, env: Any, labeller: Any, seed: int) -> tupl
     return tuple(np.asarray(x, dtype=np.float32) for x in (states, envs, labels))
 
 
-_WORKER: dict[
-    str, Any
-] = {}  # in a rollout worker: its envs and labellers by song, its adapter and its weights' dir
+# In a rollout worker: its envs and labellers by song, its adapter and the dir of that adapter's weights.
+_WORKER: dict[str, Any] = {}
 
 
 def _worker_episode(
