@@ -18,7 +18,8 @@
 #                F1 at 50k 0.680 against residual_lift's 0.757, median of the evaluations from 25k 0.618 against 0.693
 #   residual_lift_utd025  residual_lift plus --droq.update_interval=4: one update per 4 env steps (half the updates)
 #   residual_lift_tau05   residual_lift plus --droq.tau=0.05: the target rate RP1M's Table 4 prints ("EMA 0.05"),
-#                not RoboPianist's 0.005 (the default, docs/references.md §11)
+#                not RoboPianist's 0.005 (the default, docs/references.md §11). Measured (stop 28, as utd1): 0.745 at 50k,
+#                median from 25k 0.664, against 0.757 and 0.693
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # EVAL_EPISODES=N (N > 1) evaluates each point as the mean of N episodes with robopianist's

@@ -13,7 +13,8 @@ It follows kevinzakka/robopianist-rl ``sac.py`` (the code RoboPianist and RP1M t
 Every default names its source below ([RP-paper App. D Table 3], [RL-code] = kevinzakka/robopianist-rl,
 [RP1M-paper App. B.2 Table 4]; docs/references.md §1.9 and §11). Two are *not* RP1M's table as printed:
 ``tau`` is RoboPianist's 0.005 where RP1M's table prints "EMA 0.05", and the 1-update-every-2-steps UTD is our
-reading of RP1M's "update interval 2"; both are kept until a measurement says otherwise.
+reading of RP1M's "update interval 2"; one residual run each (docs/references.md §8) found neither 0.05 nor one
+update per step better, so both stay.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ BATCH_SIZE = 256  # [RP1M-paper Table 4; RP-paper Table 3]
 REPLAY_SIZE = 1_000_000  # [RP1M-paper Table 4; RP-paper Table 3]
 WARMUP_STEPS = 5_000  # random-action seed steps [RP-paper Table 3; RP1M Table 4]
 # Target polyak rate: RoboPianist's [RP-paper Table 3; RL-code sac.py tau]. NOT RP1M's table, which prints
-# "EMA 0.05" [RP1M-paper Table 4]; no run here measured 0.05, so the code default stays RoboPianist's.
+# "EMA 0.05" [RP1M-paper Table 4]; measured once (a residual run, docs/references.md §8) within the noise of 0.005.
 TAU = 0.005
 CRITIC_DROPOUT = (
     0.01  # DroQ [RP1M-paper Table 4; RP-paper Table 3; RL-code run.sh --critic-dropout-rate 0.01]
