@@ -249,7 +249,6 @@ def run_rounds(
     if finished(out, rounds, key):
         return last
     (out / RUN_KEY).unlink(missing_ok=True)  # rounds from other weights or settings are redone
-    torch.manual_seed(seed)
     adapter = load_lerobot(policy_dir)
     cfg = adapter.policy.config
     base = training_windows(dataset, cfg.horizon, cfg.n_obs_steps, out / "frame_cache")
