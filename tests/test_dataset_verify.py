@@ -122,6 +122,25 @@ def test_wrong_schema_is_caught(copy: Path) -> None:
     assert any("feature 'action'" in p for p in verify(copy, checksums=False))
 
 
+def test_damaged_or_missing_build_record_is_named(copy: Path) -> None:
+    """The one build-record reader: verify, the build's resume check and the Hub push all name the file."""
+    from pianoverse.data.build import BuildError, plan
+    from pianoverse.data.build_record import read_build_record
+
+    assert read_build_record(copy)["spec"]["name"]
+    (copy / F.BUILD_FILE).write_text('{"spec": ')
+    assert any(p.startswith(F.BUILD_FILE) and "not valid JSON" in p for p in verify(copy, checksums=False))
+    with pytest.raises(BuildError, match="pianoverse_build.json: build record is not valid JSON"):
+        plan(CARD, copy)
+    res = _cli("build", str(CARD), "--out", str(copy), "--dry-run")
+    assert res.exit_code == 1 and "not valid JSON" in res.output and "Traceback" not in res.output
+    (copy / F.BUILD_FILE).write_text("[1, 2]")
+    assert any("must be a JSON object" in p for p in verify(copy, checksums=False))
+    (copy / F.BUILD_FILE).unlink()
+    assert read_build_record(copy) is None
+    assert any(p.startswith(F.BUILD_FILE) and "not found" in p for p in verify(copy, checksums=False))
+
+
 def test_loaders_read_the_dataset(dataset: Path) -> None:
     """LeRobotDataset with action-chunk delta_timestamps, a torch DataLoader, and plain datasets."""
     import datasets

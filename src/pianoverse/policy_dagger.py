@@ -64,13 +64,9 @@ def training_windows(root: Path, horizon: int, n_obs: int, cache_dir: Path, n: i
 def labeller_options(dataset: Path) -> dict[str, Any]:
     """The IKConfig options of ``dataset``'s own IK expert (its build record's card), so the student's states are
     labelled as the expert it imitates acts; ``{}`` (the defaults) when its experts were not the IK."""
-    from pianoverse.data import features as F
+    from pianoverse.data.build_record import read_build_record, record_ik_options
 
-    path = Path(dataset) / F.BUILD_FILE
-    if not path.is_file():
-        return {}
-    ik = ((json.loads(path.read_text()).get("spec") or {}).get("specialists") or {}).get("ik")
-    return dict(ik) if isinstance(ik, dict) else {}
+    return record_ik_options(read_build_record(dataset))
 
 
 def labelled_env(song: str, max_steps: int, options: dict[str, Any] | None = None) -> tuple[Any, Any]:

@@ -52,6 +52,8 @@ def build_cmd(
             p = plan(card_dir, out, work_dir)
         except SpecError as e:
             fail(str(e), USAGE)
+        except BuildError as e:
+            fail(str(e))
         for key, value in p.items():
             typer.echo(f"{key:>36}: {', '.join(value) if isinstance(value, list) else value}")
         return

@@ -36,7 +36,7 @@ import numpy as np
 
 from pianoverse.atomic import atomic_write_json
 from pianoverse.data import episodes
-from pianoverse.data import features as F
+from pianoverse.data.build_record import read_build_record
 from pianoverse.data.episodes import (
     FAIL_AFTER_ENV,
     InjectedFailure,
@@ -184,8 +184,8 @@ def plan(card_dir: str | Path, out: str | Path, work_dir: str | Path | None = No
         "specialists": source,
         "expert_episodes_per_song": spec.rollouts.per_song,
         "relabel_episodes_per_song_at_most": relabel,
-        "already_built": (out / F.BUILD_FILE).is_file()
-        and json.loads((out / F.BUILD_FILE).read_text()).get("fingerprint") == spec.fingerprint(),
+        "already_built": (read_build_record(out, error=BuildError) or {}).get("fingerprint")
+        == spec.fingerprint(),
     }
 
 
@@ -279,8 +279,8 @@ def build(
     spec = card.spec
     out = Path(out).resolve()
     replace_out = False  # a published build whose failed songs this run retries
-    if (out / F.BUILD_FILE).is_file():
-        built = json.loads((out / F.BUILD_FILE).read_text())
+    built = read_build_record(out, error=BuildError)
+    if built is not None:
         if built.get("fingerprint") == spec.fingerprint():
             if not failed_songs(built):
                 rep = out / "build_report.json"

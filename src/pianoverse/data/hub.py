@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from pianoverse.data import features as F
+from pianoverse.data.build_record import read_build_record
 
 CODEBASE_TAG = F.CODEBASE_VERSION
 
@@ -65,7 +66,7 @@ def push(
         raise HubError(
             f"{root}: refusing to push a dataset that fails verification:\n  " + "\n  ".join(problems)
         )
-    build = json.loads((root / F.BUILD_FILE).read_text())
+    build = read_build_record(root, required=True, error=HubError)
     version_tag = build["version_tag"]
     api = _api(endpoint, token)
     api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)

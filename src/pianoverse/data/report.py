@@ -20,6 +20,7 @@ import numpy as np
 
 from pianoverse.atomic import atomic_write_bytes, atomic_write_json
 from pianoverse.data import features as F
+from pianoverse.data.build_record import read_build_record
 from pianoverse.data.verify import column_array
 
 PCA_AXES = 10
@@ -251,7 +252,7 @@ def write_report(root: Path, rep: dict[str, Any]) -> None:
 
 
 def _licence_counts(root: Path) -> dict[str, int]:
-    build = json.loads((root / F.BUILD_FILE).read_text())
+    build = read_build_record(root, required=True)
     out: dict[str, int] = {}
     for s in build["songs"]:
         out[s["licence"]] = out.get(s["licence"], 0) + 1

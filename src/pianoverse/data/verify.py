@@ -24,6 +24,7 @@ import numpy as np
 
 from pianoverse.atomic import atomic_write_json
 from pianoverse.data import features as F
+from pianoverse.data.build_record import BuildRecordError, read_build_record
 from pianoverse.music.selector import song_id_of_task
 
 _SKIP_CHECKSUM = {F.CHECKSUMS_FILE}
@@ -302,6 +303,8 @@ def verify(root: str | Path, checksums: bool = True) -> list[str]:
     rows = _check_episodes(root, info, per_ep, problems)
     _check_stats(root, stats, problems)
     _check_side_table(root, rows, problems)
-    if not (root / F.BUILD_FILE).is_file():
-        problems.append(f"{F.BUILD_FILE}: missing (which spec built this dataset)")
+    try:
+        read_build_record(root, required=True)
+    except BuildRecordError as e:
+        problems.append(str(e).removeprefix(f"{root}/"))  # like every problem here: relative to the dataset
     return problems
