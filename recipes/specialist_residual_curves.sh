@@ -20,6 +20,9 @@
 #   residual_lift_tau05   residual_lift plus --droq.tau=0.05: the target rate RP1M's Table 4 prints ("EMA 0.05"),
 #                not RoboPianist's 0.005 (the default, docs/references.md §11). Measured (stop 28, as utd1): 0.745 at 50k,
 #                median from 25k 0.664, against 0.757 and 0.693
+#   residual_lift_actor1e4  residual_lift plus --droq.actor_lr=1e-4: a third of the actor's step size. Why: the
+#                residual's evaluations swing by +-0.1 F1 between points 2.5k steps apart (seg-b8b1b8a7cf3f, 5 offsets
+#                each), so the policy moves more between evaluations than it gains
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # EVAL_EPISODES=N (N > 1) evaluates each point as the mean of N episodes with robopianist's
@@ -54,8 +57,9 @@ for song in $SONGS; do
       residual_lift_utd1) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=1) ;;
       residual_lift_utd025) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=4) ;;
       residual_lift_tau05) flags=(--residual.prior_options.lift_wrong=true --droq.tau=0.05) ;;
+      residual_lift_actor1e4) flags=(--residual.prior_options.lift_wrong=true --droq.actor_lr=1e-4) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, plain)" >&2; exit 2 ;;
     esac
     name=$method
     if [ "$EVAL_EPISODES" -gt 1 ]; then
