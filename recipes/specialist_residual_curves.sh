@@ -23,6 +23,8 @@
 #   residual_lift_actor1e4  residual_lift plus --droq.actor_lr=1e-4: a third of the actor's step size. Why: the
 #                residual's evaluations swing by +-0.1 F1 between points 2.5k steps apart (seg-b8b1b8a7cf3f, 5 offsets
 #                each), so the policy moves more between evaluations than it gains
+#   residual_lift_avg  residual_lift plus --droq.policy_average_rate=0.001: evaluate (and save) a polyak average of
+#                the actor over about 1000 updates (2k env steps) instead of the online actor; exploration unchanged
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # EVAL_EPISODES=N (N > 1) evaluates each point as the mean of N episodes with robopianist's
@@ -58,8 +60,9 @@ for song in $SONGS; do
       residual_lift_utd025) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=4) ;;
       residual_lift_tau05) flags=(--residual.prior_options.lift_wrong=true --droq.tau=0.05) ;;
       residual_lift_actor1e4) flags=(--residual.prior_options.lift_wrong=true --droq.actor_lr=1e-4) ;;
+      residual_lift_avg) flags=(--residual.prior_options.lift_wrong=true --droq.policy_average_rate=0.001) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, residual_lift_avg, plain)" >&2; exit 2 ;;
     esac
     name=$method
     if [ "$EVAL_EPISODES" -gt 1 ]; then

@@ -119,11 +119,41 @@ def test_update_is_deterministic_for_a_seed():
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_averaged_policy_follows_the_actor_at_its_rate_and_resumes():
+    """``policy_average_rate``: the deterministic policy is a polyak average of the actor (exploration stays
+    online), moved by the rate at every update, and kept in the training state; off, nothing changes."""
+    torch.manual_seed(0)
+    off = DroQ(OBS, ACT, _cfg())
+    assert off.actor_average is None and off.policy_actor is off.actor
+    assert "actor_average" not in off.training_state()  # checkpoints of runs without it are as before
+
+    torch.manual_seed(0)
+    agent = DroQ(OBS, ACT, _cfg(policy_average_rate=0.25))
+    with torch.no_grad():
+        agent.actor.mean.weight.zero_()  # weights set by hand (the residual's zero start) ...
+    agent.sync_average()  # ... are where the average starts
+    average_before = [p.clone() for p in agent.actor_average.parameters()]
+    agent.update(_batch())
+    pairs = zip(agent.actor_average.parameters(), agent.actor.parameters(), average_before, strict=True)
+    for a, online, before in pairs:
+        assert torch.allclose(a, before + 0.25 * (online - before), atol=1e-7)
+    obs = torch.randn(4, OBS)
+    assert torch.equal(agent.act(obs, deterministic=True), agent.actor_average.mode(obs))
+    assert not torch.equal(agent.act(obs, deterministic=True), agent.actor.mode(obs))
+
+    torch.manual_seed(1)
+    resumed = DroQ(OBS, ACT, _cfg(policy_average_rate=0.25))
+    resumed.load_training_state(agent.training_state())
+    assert torch.equal(resumed.act(obs, deterministic=True), agent.act(obs, deterministic=True))
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="activation"):
         DroQConfig(activation="swishy")
     with pytest.raises(ValueError, match="update_interval"):
         DroQConfig(update_interval=0)
+    with pytest.raises(ValueError, match="policy_average_rate"):
+        DroQConfig(policy_average_rate=1.5)
 
 
 # --- replay ---------------------------------------------------------------------------------------------------

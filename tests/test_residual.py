@@ -143,8 +143,12 @@ def test_an_anchored_warmup_plays_the_prior_then_explores(wave_prior, monkeypatc
         ResidualConfig(warmup="noise")
 
 
-def test_zero_start_is_the_prior_exactly(wave_prior, tmp_path):
-    cfg = _tiny(wave_prior, steps=EP, droq=dataclasses.replace(_tiny().droq, warmup_steps=EP + 1))
+@pytest.mark.parametrize(
+    "average", [0.0, 0.1]
+)  # droq.policy_average_rate: the averaged actor starts at zero too
+def test_zero_start_is_the_prior_exactly(wave_prior, tmp_path, average):
+    droq = dataclasses.replace(_tiny().droq, warmup_steps=EP + 1, policy_average_rate=average)
+    cfg = _tiny(wave_prior, steps=EP, droq=droq)
     train(
         cfg, tmp_path / "run", progress=False
     )  # no update before the warm-up ends: the saved actor = step 0
@@ -163,12 +167,13 @@ def test_zero_start_is_the_prior_exactly(wave_prior, tmp_path):
         sp.act(np.stack([obs, obs]))
     # And the learner itself: a fresh residual actor's mean action is 0 for any observation.
     agent = DroQ(3, 1, cfg.droq)
-    residual.zero_residual_start(agent.actor)
+    residual.zero_residual_start(agent)
     assert torch.equal(agent.act(torch.randn(64, 3), deterministic=True), torch.zeros(64, 1))
 
 
-def test_resume_reproduces_an_uninterrupted_residual_run_exactly(wave_prior, tmp_path):
-    cfg = _tiny(wave_prior, steps=3 * EP)
+@pytest.mark.parametrize("average", [0.0, 0.1])  # with droq.policy_average_rate the average resumes too
+def test_resume_reproduces_an_uninterrupted_residual_run_exactly(wave_prior, tmp_path, average):
+    cfg = _tiny(wave_prior, steps=3 * EP, droq=dataclasses.replace(_tiny().droq, policy_average_rate=average))
     train(cfg, tmp_path / "straight", progress=False)
     killed = train(cfg, tmp_path / "resumed", progress=False, stop_after_steps=EP)
     assert killed.step == EP

@@ -79,6 +79,10 @@ class DroQConfig:
     log_std_min: float = LOG_STD_MIN
     log_std_max: float = LOG_STD_MAX
     obs_dtype: str = "float32"  # replay storage; "float16" halves memory (the 968 goal dims are 0/1 anyway)
+    # Per-update polyak rate of an averaged copy of the actor that acts whenever the policy is deterministic
+    # (evaluation, the saved model); exploration stays with the online actor. 0 = off: robopianist-rl evaluates
+    # the online actor. Not a paper setting: a probe of the residual's evaluation swings (docs/references.md §8).
+    policy_average_rate: float = 0.0
 
     def __post_init__(self) -> None:
         self.hidden_dims = tuple(int(h) for h in self.hidden_dims)
@@ -90,6 +94,8 @@ class DroQConfig:
             raise ValueError("droq.update_interval must be >= 1 and droq.updates_per_interval >= 0")
         if self.num_qs < 1 or self.batch_size < 1:
             raise ValueError("droq.num_qs and droq.batch_size must be >= 1")
+        if not 0.0 <= self.policy_average_rate <= 1.0:
+            raise ValueError(f"droq.policy_average_rate must be in [0, 1], got {self.policy_average_rate}")
 
     @property
     def utd_ratio(self) -> float:
@@ -225,6 +231,10 @@ class DroQ(nn.Module):
         self.actor = Actor(obs_dim, act_dim, cfg)
         self.critic = Critic(obs_dim, act_dim, cfg)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        # the averaged actor (None when off); call sync_average() after changing the actor's weights by hand
+        self.actor_average = (
+            copy.deepcopy(self.actor).requires_grad_(False) if cfg.policy_average_rate > 0 else None
+        )
         self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.init_temperature)))
         self.target_entropy = -cfg.target_entropy_scale * act_dim
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
@@ -237,6 +247,16 @@ class DroQ(nn.Module):
     @property
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.exp()
+
+    @property
+    def policy_actor(self) -> Actor:
+        """The actor a deterministic policy uses: the averaged copy when ``policy_average_rate`` > 0."""
+        return self.actor if self.actor_average is None else self.actor_average
+
+    def sync_average(self) -> None:
+        """Restart the averaged actor from the online one (after its weights were set outside ``update``)."""
+        if self.actor_average is not None:
+            self.actor_average.load_state_dict(self.actor.state_dict())
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """Critic step, polyak target update, actor step, temperature step (robopianist-rl's order)."""
@@ -274,6 +294,10 @@ class DroQ(nn.Module):
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
+        if self.actor_average is not None:
+            with torch.no_grad():
+                for p, ap in zip(self.actor.parameters(), self.actor_average.parameters(), strict=True):
+                    ap.lerp_(p, self.cfg.policy_average_rate)
 
         # Temperature.
         temp_loss = temperature_loss(self.log_alpha, logp, self.target_entropy)
@@ -293,11 +317,12 @@ class DroQ(nn.Module):
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool) -> torch.Tensor:
         """Actions in [-1, 1] for a (batch, obs_dim) tensor."""
-        return self.actor.mode(obs) if deterministic else self.actor.sample(obs)[0]
+        return self.policy_actor.mode(obs) if deterministic else self.actor.sample(obs)[0]
 
     def training_state(self) -> dict:
         """Everything an exact resume needs from the learner (weights, optimisers, temperature)."""
-        return {
+        average = {} if self.actor_average is None else {"actor_average": self.actor_average.state_dict()}
+        return average | {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "target_critic": self.target_critic.state_dict(),
@@ -316,3 +341,5 @@ class DroQ(nn.Module):
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.temp_opt.load_state_dict(state["temp_opt"])
+        if self.actor_average is not None:
+            self.actor_average.load_state_dict(state["actor_average"])

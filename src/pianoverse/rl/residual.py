@@ -23,7 +23,7 @@ import importlib
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +31,9 @@ import torch
 from gymnasium import spaces
 
 from pianoverse.rl.observation import flatten_obs
+
+if TYPE_CHECKING:
+    from pianoverse.rl.droq import DroQ
 
 PRIOR_KEY = "prior_action"  # observation key of the prior's action (sorts after the piano env's two keys)
 BOX_KEY = "observation"  # key of a Box observation once the prior's action is added beside it
@@ -253,11 +256,13 @@ class ResidualEnv(gym.Wrapper):
         return self._observe(obs), reward, terminated, truncated, info
 
 
-def zero_residual_start(actor: torch.nn.Module) -> None:
-    """Zero the actor's mean layer (its bias is already 0): tanh(mean) = 0, so step 0 acts as the prior."""
+def zero_residual_start(agent: DroQ) -> None:
+    """Zero the DroQ ``agent``'s actor mean layer (its bias is already 0): tanh(mean) = 0, so step 0 acts as the
+    prior; its averaged actor (``droq.policy_average_rate``), if any, starts there too."""
     with torch.no_grad():
-        actor.mean.weight.zero_()
-        actor.mean.bias.zero_()
+        agent.actor.mean.weight.zero_()
+        agent.actor.mean.bias.zero_()
+    agent.sync_average()
 
 
 def warmup_action(cfg: ResidualConfig | None, act_dim: int, rng: np.random.Generator) -> np.ndarray:

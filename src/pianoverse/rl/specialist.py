@@ -267,7 +267,8 @@ def save_model(
     """
     from safetensors.torch import save_file
 
-    tensors = {f"actor.{k}": v.contiguous() for k, v in agent.actor.state_dict().items()}
+    # the actor a deterministic policy uses (the averaged one when droq.policy_average_rate > 0): what was evaluated
+    tensors = {f"actor.{k}": v.contiguous() for k, v in agent.policy_actor.state_dict().items()}
     tensors |= {f"critic.{k}": v.contiguous() for k, v in agent.critic.state_dict().items()}
     tensors["log_alpha"] = agent.log_alpha.detach().clone().reshape(1)
     meta = {
@@ -399,7 +400,7 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)
     if cfg.residual is not None:  # residual DroQ: the deterministic policy starts as the prior, exactly
-        zero_residual_start(agent.actor)
+        zero_residual_start(agent)
     # np.zeros pages are only committed when written, so a 1M buffer costs memory as it fills.
     replay = ReplayBuffer(cfg.droq.replay_size, obs_dim, act_dim, cfg.droq.obs_dtype)
     step, episode, wall_before = 0, 0, 0.0
