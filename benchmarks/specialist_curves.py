@@ -87,7 +87,7 @@ def step0(cfg: SpecialistConfig) -> dict[str, float]:
     torch.manual_seed(cfg.seed)
     agent = DroQ(obs_dim, act_dim, cfg.droq)
     if cfg.residual is not None:
-        zero_residual_start(agent.actor)
+        zero_residual_start(agent)
 
     def policy(flat: np.ndarray) -> np.ndarray:
         return agent.act(torch.from_numpy(flat)[None], deterministic=True)[0].numpy()
