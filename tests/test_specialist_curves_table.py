@@ -128,3 +128,32 @@ def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
     assert label(Path("runs/curves/residual003__robopianist_CMajorScaleTwoHands"), song) == "residual003"
     assert label(Path("runs/cmajor_residual"), song) == method_of(lifted)
     assert label(Path("runs/x__seg-other"), song) == method_of(lifted)
+
+
+def test_step0_is_the_residual_runs_prior_evaluation() -> None:
+    """The table's 0k point of a residual run evaluates the zero-started learner, i.e. its prior exactly (with the
+    averaged policy on too): the same figures as evaluating a zero residual."""
+    import dataclasses
+
+    import numpy as np
+
+    from pianoverse.rl.droq import DroQConfig
+    from pianoverse.rl.residual import ResidualConfig
+    from pianoverse.rl.specialist import EVAL_SEED_OFFSET, SpecialistConfig, evaluate, make_env
+
+    droq = DroQConfig(hidden_dims=(16, 16), batch_size=8, warmup_steps=20, replay_size=100)
+    cfg = SpecialistConfig(
+        env_id="MountainCarContinuous-v0",
+        env={"max_episode_steps": 30},
+        steps=60,
+        eval_episodes=2,
+        droq=droq,
+        residual=ResidualConfig(prior="zero", scale=0.5),
+    )
+    env = make_env(cfg, evaluation=True)
+    expected = evaluate(lambda obs: np.zeros(1, np.float32), env, 2, EVAL_SEED_OFFSET + cfg.seed)
+    env.close()
+    step0 = _script().step0
+    assert step0(cfg) == expected
+    averaged = dataclasses.replace(cfg, droq=dataclasses.replace(droq, policy_average_rate=0.1))
+    assert step0(averaged) == expected
