@@ -22,9 +22,11 @@
 #                median from 25k 0.664, against 0.757 and 0.693
 #   residual_lift_actor1e4  residual_lift plus --droq.actor_lr=1e-4: a third of the actor's step size. Why: the
 #                residual's evaluations swing by +-0.1 F1 between points 2.5k steps apart (seg-b8b1b8a7cf3f, 5 offsets
-#                each), so the policy moves more between evaluations than it gains
+#                each), so the policy moves more between evaluations than it gains. Measured (stop 29, as utd1): 0.694 at
+#                50k, median from 25k 0.645 and SD 0.100 of those evaluations, against 0.757, 0.693 and 0.049
 #   residual_lift_avg  residual_lift plus --droq.policy_average_rate=0.001: evaluate (and save) a polyak average of
-#                the actor over about 1000 updates (2k env steps) instead of the online actor; exploration unchanged
+#                the actor over about 1000 updates (2k env steps) instead of the online actor; exploration unchanged.
+#                Measured (stop 29, as utd1): 0.731 at 50k, median from 25k 0.713, SD 0.039 (within one run's noise)
 #   plain        --residual=null --droq.replay_size=50000: RP1M's DroQ with the same CPU budget (the 50k runs of the
 #                table used a 50k replay; a replay never evicts before it is full, so at 50k steps it acts as 200k)
 # EVAL_EPISODES=N (N > 1) evaluates each point as the mean of N episodes with robopianist's
