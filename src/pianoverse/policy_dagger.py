@@ -291,12 +291,7 @@ def run_rounds(
 
 def rollout_pool(workers: int, jobs: int) -> Any:
     """A pool of ``min(workers, jobs)`` spawned one-thread processes for the rounds' episodes; None for one."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    from pianoverse.runners import one_thread_worker
+    from pianoverse.runners import spawn_pool
 
     n = min(workers, jobs)
-    if n <= 1:
-        return None
-    return ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=one_thread_worker)
+    return spawn_pool(n) if n > 1 else None

@@ -39,7 +39,7 @@ class TaskError(RuntimeError):
     """Raised for bad runner arguments (unknown backend, workers < 1)."""
 
 
-def one_thread_worker() -> None:
+def _init_worker() -> None:
     """One BLAS/OpenMP thread per worker: env vars for libraries not loaded yet (torch reads them at import)."""
     import sys
 
@@ -50,8 +50,15 @@ def one_thread_worker() -> None:
 
 
 def _call(fn: Callable[[Any], Any], item: Any) -> Any:
-    one_thread_worker()
+    _init_worker()
     return fn(item)
+
+
+def spawn_pool(workers: int) -> ProcessPoolExecutor:
+    """A local pool of ``workers`` spawned processes (no forked torch / MuJoCo state), one torch thread each."""
+    import multiprocessing as mp
+
+    return ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker)
 
 
 def _format_error(e: BaseException) -> str:
@@ -113,18 +120,12 @@ def _settle(
 
 
 def _run_local(fn, results, workers, retries, address, on_result, on_attempt_failed) -> None:
-    import multiprocessing as mp
-
     if address:
         raise TaskError("--address is only for the ray backend")
     todo = list(results)
     while todo:
         # A crashed worker (segfault, OOM kill) breaks the whole pool: rebuild it and resubmit the rest.
-        with ProcessPoolExecutor(
-            max_workers=min(workers, len(todo)),
-            mp_context=mp.get_context("spawn"),
-            initializer=one_thread_worker,
-        ) as pool:
+        with spawn_pool(min(workers, len(todo))) as pool:
             futures: dict[Future, TaskResult] = {pool.submit(_call, fn, r.item): r for r in todo}
             todo = []
             broken = False
