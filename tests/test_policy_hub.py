@@ -3,38 +3,20 @@ card), ``pianoverse policy download``, ``from_pretrained(repo, revision=...)``; 
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 import torch
-import typer
+from fixtures.cli import group_app
 from fixtures.hub import local_hub, use_endpoint
 from lerobot.configs.types import FeatureType, PolicyFeature
 from typer.testing import CliRunner
 
-import pianoverse
 from pianoverse.env import layout
 from pianoverse.policies.checkpoint import PolicyLoadError
 from pianoverse.policies.fmt import FMTConfig, FMTPolicy, make_fmt_pre_post_processors
 
 REPO_ID = "pianoverse-test/fmt-tiny"
-
-
-def _app() -> typer.Typer:
-    spec = importlib.util.spec_from_file_location(
-        "pianoverse_cli_policy_under_test", Path(pianoverse.__file__).parent / "cli" / "policy.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    app = typer.Typer()
-    module.register(app)
-
-    @app.callback()
-    def _main() -> None:
-        """test app"""
-
-    return app
 
 
 def save_policy(folder: Path, seed: int) -> FMTPolicy:
@@ -77,12 +59,13 @@ def hub(tmp_path_factory):
 def test_push_download_and_load_at_revisions(hub, tmp_path):
     v1 = save_policy(tmp_path / "v1", seed=0)
     res = CliRunner().invoke(
-        _app(), ["policy", "push", str(tmp_path / "v1"), "--repo-id", REPO_ID, "--tag", "v1.0"]
+        group_app("policy"), ["policy", "push", str(tmp_path / "v1"), "--repo-id", REPO_ID, "--tag", "v1.0"]
     )
     assert res.exit_code == 0, res.output
     v2 = save_policy(tmp_path / "v2", seed=1)
     res = CliRunner().invoke(
-        _app(), ["policy", "push", str(tmp_path / "v2"), "--repo-id", REPO_ID, "--revision", "dev"]
+        group_app("policy"),
+        ["policy", "push", str(tmp_path / "v2"), "--repo-id", REPO_ID, "--revision", "dev"],
     )
     assert res.exit_code == 0, res.output
 
@@ -98,7 +81,9 @@ def test_push_download_and_load_at_revisions(hub, tmp_path):
         )
 
     out = tmp_path / "downloaded"
-    res = CliRunner().invoke(_app(), ["policy", "download", REPO_ID, "--revision", "dev", "--out", str(out)])
+    res = CliRunner().invoke(
+        group_app("policy"), ["policy", "download", REPO_ID, "--revision", "dev", "--out", str(out)]
+    )
     assert res.exit_code == 0, res.output
     names = {p.name for p in out.iterdir()}
     assert {
@@ -135,7 +120,7 @@ def test_pickle_only_repo_and_mismatched_folder_are_refused(hub, tmp_path):
     api.create_repo("pianoverse-test/pickled", exist_ok=True)
     api.upload_folder(folder_path=pickled, repo_id="pianoverse-test/pickled")
     res = CliRunner().invoke(
-        _app(), ["policy", "download", "pianoverse-test/pickled", "--out", str(tmp_path / "d")]
+        group_app("policy"), ["policy", "download", "pianoverse-test/pickled", "--out", str(tmp_path / "d")]
     )
     assert res.exit_code == 2 and "safetensors only" in res.output
     with pytest.raises(PolicyLoadError, match="safetensors only"):
@@ -145,14 +130,14 @@ def test_pickle_only_repo_and_mismatched_folder_are_refused(hub, tmp_path):
     cfg = (tmp_path / "p" / "config.json").read_text().replace('"dim": 32', '"dim": 64')
     (tmp_path / "p" / "config.json").write_text(cfg)
     res = CliRunner().invoke(
-        _app(), ["policy", "push", str(tmp_path / "p"), "--repo-id", "pianoverse-test/bad"]
+        group_app("policy"), ["policy", "push", str(tmp_path / "p"), "--repo-id", "pianoverse-test/bad"]
     )
     assert res.exit_code == 2 and "model.safetensors" in res.output and "wrong shapes" in res.output
     assert not api.repo_exists("pianoverse-test/bad")
 
 
 def test_presets_are_listed():
-    res = CliRunner().invoke(_app(), ["policy", "presets"])
+    res = CliRunner().invoke(group_app("policy"), ["policy", "presets"])
     assert res.exit_code == 0, res.output
     lines = {line.split()[0]: line.split()[1] for line in res.output.splitlines()}
     assert lines["fmt-base"] == "fmt" and lines["fm_unet"] == "fm_unet" and lines["ddim"] == "ddim_unet"

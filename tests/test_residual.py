@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from safetensors.torch import load_file
+from fixtures.weights import same_tensors, saved_weights
 
 from pianoverse.rl import residual
 from pianoverse.rl.droq import DroQ, DroQConfig
@@ -60,14 +60,6 @@ def _tiny(prior: str = "zero", scale: float = 0.1, **kw) -> SpecialistConfig:
                 residual=ResidualConfig(prior=prior, scale=scale))  # fmt: skip
     base.update(kw)
     return SpecialistConfig(**base)
-
-
-def _weights(run: Path) -> dict[str, torch.Tensor]:
-    return load_file(str(run / "model.safetensors"))
-
-
-def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_compose_clips_and_stays_within_scale():
@@ -178,7 +170,7 @@ def test_resume_reproduces_an_uninterrupted_residual_run_exactly(wave_prior, tmp
     killed = train(cfg, tmp_path / "resumed", progress=False, stop_after_steps=EP)
     assert killed.step == EP
     train(cfg, tmp_path / "resumed", resume=True, progress=False)
-    assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "resumed"))
+    assert same_tensors(saved_weights(tmp_path / "straight"), saved_weights(tmp_path / "resumed"))
 
     def rows(run: str) -> list[dict]:
         return [
@@ -356,4 +348,4 @@ def test_cli_eval_and_hub_round_trip_of_a_residual_specialist(tmp_path):
     assert (
         isinstance(pulled, ResidualSpecialist) and pulled.config == load_specialist(tmp_path / "run").config
     )
-    assert _same(_weights(tmp_path / "run"), _weights(tmp_path / "pulled"))
+    assert same_tensors(saved_weights(tmp_path / "run"), saved_weights(tmp_path / "pulled"))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 import typer
-from safetensors.torch import load_file
+from fixtures.weights import same_tensors, saved_weights
 from typer.testing import CliRunner
 
 from pianoverse.cli.specialist import register
@@ -41,20 +41,12 @@ def _tiny(**kw) -> SpecialistConfig:
     return SpecialistConfig(**base)
 
 
-def _weights(run: Path) -> dict[str, torch.Tensor]:
-    return load_file(str(run / "model.safetensors"))
-
-
-def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-
-
 def test_two_runs_with_one_seed_give_identical_weights(tmp_path):
     train(_tiny(), tmp_path / "a", progress=False)
     train(_tiny(), tmp_path / "b", progress=False)
     train(_tiny(seed=1, steps=EP), tmp_path / "c", progress=False)
-    assert _same(_weights(tmp_path / "a"), _weights(tmp_path / "b"))
-    assert not _same(_weights(tmp_path / "a"), _weights(tmp_path / "c"))
+    assert same_tensors(saved_weights(tmp_path / "a"), saved_weights(tmp_path / "b"))
+    assert not same_tensors(saved_weights(tmp_path / "a"), saved_weights(tmp_path / "c"))
 
 
 def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path):
@@ -66,7 +58,7 @@ def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path):
         train(cfg, tmp_path / "resumed", progress=False)
     res = train(cfg, tmp_path / "resumed", resume=True, progress=False)
     assert res.step == 3 * EP
-    assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "resumed"))
+    assert same_tensors(saved_weights(tmp_path / "straight"), saved_weights(tmp_path / "resumed"))
 
     def ckpt(run: Path) -> dict:
         return torch.load(run / "checkpoints" / "step_0000000150" / "state.pt", weights_only=True)
@@ -76,7 +68,7 @@ def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path):
         return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
 
     a, b = ckpt(tmp_path / "straight"), ckpt(tmp_path / "resumed")
-    assert _same(a["agent"]["critic_opt"]["state"][0], b["agent"]["critic_opt"]["state"][0])
+    assert same_tensors(a["agent"]["critic_opt"]["state"][0], b["agent"]["critic_opt"]["state"][0])
     assert torch.equal(
         a["agent"]["target_critic"]["qs.1.0.weight"], b["agent"]["target_critic"]["qs.1.0.weight"]
     )
@@ -98,15 +90,15 @@ def test_best_keeps_the_weights_of_the_best_evaluation_and_survives_a_resume(tmp
     assert best is not None and best["step"] == top["step"] and best["eval_return"] == top["eval_return"]
     assert best_evaluation(run) is None  # the final model carries no evaluation
     train(_tiny(steps=top["step"]), tmp_path / "short", progress=False)
-    assert _same(_weights(run / "best"), _weights(tmp_path / "short"))
+    assert same_tensors(saved_weights(run / "best"), saved_weights(tmp_path / "short"))
     if top["step"] != curve[-1]["step"]:
-        assert not _same(_weights(run / "best"), _weights(run))
+        assert not same_tensors(saved_weights(run / "best"), saved_weights(run))
     assert load_specialist(run / "best").config == cfg  # a specialist directory of its own
 
     train(cfg, tmp_path / "resumed", progress=False, stop_after_steps=2 * EP)
     train(cfg, tmp_path / "resumed", resume=True, progress=False)
     assert best_evaluation(tmp_path / "resumed" / "best")["step"] == top["step"]
-    assert _same(_weights(tmp_path / "resumed" / "best"), _weights(run / "best"))
+    assert same_tensors(saved_weights(tmp_path / "resumed" / "best"), saved_weights(run / "best"))
 
     train(_tiny(keep_best=False), tmp_path / "nobest", progress=False)
     assert not (tmp_path / "nobest" / "best").exists()
@@ -120,7 +112,8 @@ def test_eval_env_options_apply_to_the_evaluation_env_only(tmp_path):
     assert [r["eval_length"] for r in curve_a] == [EP, EP]
     assert [r["eval_length"] for r in curve_b] == [7, 7]
     assert [r["train_return"] for r in curve_a] == [r["train_return"] for r in curve_b]
-    assert _same(_weights(tmp_path / "a"), _weights(tmp_path / "b"))  # evaluation does not touch the learner
+    # evaluation does not touch the learner
+    assert same_tensors(saved_weights(tmp_path / "a"), saved_weights(tmp_path / "b"))
 
 
 def test_save_load_round_trip_and_outputs(tmp_path):
@@ -135,7 +128,7 @@ def test_save_load_round_trip_and_outputs(tmp_path):
     assert (run / "curve.csv").read_text().splitlines()[0].startswith("step,train_return,eval_return")
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["step"] == 2 * EP and metrics["eval_return"] == curve[-1]["eval_return"]
-    w = _weights(run)
+    w = saved_weights(run)
     assert any(k.startswith("actor.") for k in w) and any(k.startswith("critic.qs.1.") for k in w)
 
     sp = load_specialist(run)
@@ -270,9 +263,9 @@ def test_train_song_task_is_the_picklable_per_song_job(tmp_path):
     task = pickle.loads(pickle.dumps(task))
     m = train_song_task(task)
     assert m["step"] == EP and (tmp_path / "s" / "metrics.json").is_file()
-    before = _weights(tmp_path / "s")
+    before = saved_weights(tmp_path / "s")
     assert train_song_task(task)["step"] == EP  # a retry of a finished song does not retrain it
-    assert _same(before, _weights(tmp_path / "s"))
+    assert same_tensors(before, saved_weights(tmp_path / "s"))
 
 
 def test_cli_train_many_rejects_a_bad_backend_and_bad_field_flags(tmp_path):
@@ -306,7 +299,7 @@ def test_hub_push_pull_round_trip(tmp_path):
         )
         assert r.exit_code == 0, r.output
     assert not (tmp_path / "pulled" / "checkpoints").exists()  # resume state stays local by default
-    assert _same(_weights(tmp_path / "run"), _weights(tmp_path / "pulled"))
+    assert same_tensors(saved_weights(tmp_path / "run"), saved_weights(tmp_path / "pulled"))
     assert load_specialist(tmp_path / "pulled").config == load_specialist(tmp_path / "run").config
 
 

@@ -3,14 +3,13 @@ same command shape as fmt; resume; clear errors for bad recipes; the shipped rec
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shlex
 from pathlib import Path
 
 import pytest
-import typer
 import yaml
+from fixtures.cli import group_app
 from typer.testing import CliRunner
 
 import pianoverse
@@ -19,23 +18,6 @@ from pianoverse.training import RecipeError, build_args, load_recipe
 
 REPO = Path(pianoverse.__file__).resolve().parents[2]
 PRESETS = REPO / "policies" / "presets"
-
-
-def _app() -> typer.Typer:
-    # Load the group module by path, so the test checks this command alone, whatever other groups' state.
-    spec = importlib.util.spec_from_file_location(
-        "pianoverse_cli_train_under_test", Path(pianoverse.__file__).parent / "cli" / "train.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    app = typer.Typer()
-    module.register(app)
-
-    @app.callback()
-    def _main() -> None:
-        """test app"""
-
-    return app
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +53,7 @@ def test_baselines_train_and_resume_from_a_recipe(dataset, tmp_path, monkeypatch
     monkeypatch.setenv("HF_LEROBOT_HOME", str(tmp_path / "lerobot"))
     out = tmp_path / "run"
     recipe = write_recipe(tmp_path / "r.yaml", preset, dataset, out)
-    dry = CliRunner().invoke(_app(), ["train", str(recipe), "--dry-run"])
+    dry = CliRunner().invoke(group_app("train"), ["train", str(recipe), "--dry-run"])
     assert dry.exit_code == 0, dry.output
     flags = shlex.split(dry.output)
     assert (
@@ -87,16 +69,16 @@ def test_baselines_train_and_resume_from_a_recipe(dataset, tmp_path, monkeypatch
         f.split("=")[0] for f in fmt_flags if not f.startswith("--policy.")
     }
 
-    result = CliRunner().invoke(_app(), ["train", str(recipe)])
+    result = CliRunner().invoke(group_app("train"), ["train", str(recipe)])
     assert result.exit_code == 0, result.output
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
     assert json.loads((ckpt / "config.json").read_text())["type"] == policy_type
 
     if policy_type != "fm_unet":
         return  # resume is the same code path for every type; once is enough here (and fmt in test_train_lerobot)
-    again = CliRunner().invoke(_app(), ["train", str(recipe)])
+    again = CliRunner().invoke(group_app("train"), ["train", str(recipe)])
     assert again.exit_code == 2 and "pass --resume" in again.output
-    resumed = CliRunner().invoke(_app(), ["train", str(recipe), "--resume", "--steps=3"])
+    resumed = CliRunner().invoke(group_app("train"), ["train", str(recipe), "--resume", "--steps=3"])
     assert resumed.exit_code == 0, resumed.output
     assert (
         json.loads((out / "checkpoints" / "last" / "training_state" / "training_step.json").read_text())[
@@ -114,7 +96,7 @@ def test_windowed_data_source_trains(dataset, tmp_path, monkeypatch):
     monkeypatch.setenv("HF_LEROBOT_HOME", str(tmp_path / "lerobot"))
     out = tmp_path / "run"
     recipe = write_recipe(tmp_path / "r.yaml", "fm_unet-cpu-small", dataset, out, data_source="windowed")
-    result = CliRunner().invoke(_app(), ["train", str(recipe)])
+    result = CliRunner().invoke(group_app("train"), ["train", str(recipe)])
     assert result.exit_code == 0, result.output
     assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
     assert any((tmp_path / "frame_cache").iterdir())  # the windows really came from WindowedFrames
@@ -151,7 +133,7 @@ def test_bad_recipes_are_clear(tmp_path, dataset):
             load_recipe(write_recipe(tmp_path / "r.yaml", "fmt-cpu-small", dataset, tmp_path / "o")),
             ["steps"],
         )
-    result = CliRunner().invoke(_app(), ["train", str(bad)])
+    result = CliRunner().invoke(group_app("train"), ["train", str(bad)])
     assert result.exit_code == 2 and "error:" in result.output and "Traceback" not in result.output
 
 
