@@ -244,6 +244,21 @@ def test_piano_env_specialist_reports_key_f1(tmp_path):
     res = train(cfg, tmp_path / "piano", progress=False)
     assert res.step == 24
     assert 0.0 <= res.metrics["f1"] <= 1.0 and "precision" in res.metrics and "recall" in res.metrics
+    # every evaluation also sums RP1M's reward terms; weighted by Eq. 3 they add up to the evaluation's return
+    from pianoverse.env.options import COLLISION_WEIGHT, ENERGY_WEIGHT
+
+    weights = {
+        "ot": 1.0,
+        "press": 1.0,
+        "sustain": 1.0,
+        "collision": COLLISION_WEIGHT,
+        "energy": ENERGY_WEIGHT,
+    }
+    terms = {k: v for k, v in res.metrics.items() if k.startswith("eval_r_")}
+    assert sorted(terms) == sorted(f"eval_r_{k}" for k in weights)
+    weighted = sum(w * res.metrics[f"eval_r_{k}"] for k, w in weights.items())
+    assert weighted == pytest.approx(res.metrics["eval_return"], rel=1e-5)
+    assert res.metrics["eval_r_sustain"] > 0  # not all zero: a term the env really reported
     sp = load_specialist(tmp_path / "piano")
     assert (sp.obs_dim, sp.action_dim) == (1144, 39)
     from pianoverse.env import layout

@@ -124,11 +124,19 @@ def eval_command(
     rng = np.random.default_rng(seed)
     m = evaluate(lambda o: actor.act(o, deterministic=not stochastic, rng=rng), env, episodes, seed)
     env.close()
-    table = Table(title=f"{path} on {cfg.song or cfg.env_id} ({episodes} episode(s))")
-    for k in m:
-        table.add_column(k)
-    table.add_row(*(f"{v:.4f}" for v in m.values()))
-    Console().print(table)
+    console = Console()
+    title = f"{path} on {cfg.song or cfg.env_id} ({episodes} episode(s))"
+    terms = {k: v for k, v in m.items() if k.startswith("eval_r_")}  # the reward terms: a table of their own
+    for name, values in (
+        (title, {k: v for k, v in m.items() if k not in terms}),
+        ("reward terms (sums)", terms),
+    ):
+        if values:
+            table = Table(title=name)
+            for k in values:
+                table.add_column(k)
+            table.add_row(*(f"{v:.4f}" for v in values.values()))
+            console.print(table)
 
 
 @specialist_app.command("train-many", context_settings=EXTRA_FLAGS)

@@ -223,8 +223,23 @@ def key_metrics(infos: list[dict[str, Any]]) -> dict[str, float]:
     return {k: float(m[k]) for k in ("precision", "recall", "f1", "sustain_f1", "onset_f1") if k in m}
 
 
+def reward_term_sums(infos: list[dict[str, Any]]) -> dict[str, float]:
+    """Episode sums of the unweighted reward terms the piano env reports (``info["r_ot"]``, ...) as ``eval_r_*``.
+
+    Why: a return can rise while key F1 falls (docs/references.md §8: a residual's gain can be the forearm-contact
+    term alone), so every evaluation row says which term its return came from.
+    """
+    sums: dict[str, float] = {}
+    for info in infos:
+        for k, v in info.items():
+            if k.startswith("r_"):
+                sums[f"eval_{k}"] = sums.get(f"eval_{k}", 0.0) + float(v)
+    return sums
+
+
 def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, seed: int) -> dict[str, float]:
-    """Roll out ``policy`` (flat obs -> env action) for ``episodes``; mean return, length and key P/R/F1."""
+    """Roll out ``policy`` (flat obs -> env action) for ``episodes``; mean return, length, key P/R/F1 and the
+    episode sums of the reward terms (:func:`reward_term_sums`)."""
     rets, lens, mets = [], [], []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
@@ -236,7 +251,7 @@ def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, see
             done = term or trunc
         rets.append(ret)
         lens.append(len(infos))
-        mets.append(key_metrics(infos))
+        mets.append(key_metrics(infos) | reward_term_sums(infos))
     out = {"eval_return": float(np.mean(rets)), "eval_length": float(np.mean(lens))}
     for name in mets[0]:
         out[name] = float(np.mean([m[name] for m in mets]))
