@@ -12,7 +12,10 @@
 #                the residual (in units of its bound), so the residual stays near the prior unless a correction pays
 #   residual_lift_nocollision  residual_lift plus --env.collision_weight=0: a diagnostic, not RP1M's reward. The
 #                hand-hand contact term is where a residual's return grows (seg-1cf87505ceb3 at 112k: +118 of +115,
-#                F1 unchanged), so this run asks what the residual learns when the return is keys only
+#                F1 unchanged), so this run asks what the residual learns when the return is keys only. Measured
+#                (stop 27 on, 5 offsets, F1 at 50k and the median from 25k, against residual_lift side by side):
+#                seg-b8b1b8a7cf3f 0.753/0.694 vs 0.757/0.693, seg-b1af9512e2ff 0.824/0.877 vs 0.895/0.895,
+#                seg-e434cd38c2a0 0.599/0.619 vs 0.556/0.550, seg-027d184bd438 0.681/0.681 vs 0.608/0.640
 #   residual_lift_utd1  residual_lift plus --droq.update_interval=1: one update per env step (RoboPianist's UTD 1)
 #                instead of RP1M's one per 2 steps; twice the updates. Measured (stop 28, seg-b8b1b8a7cf3f, 5 offsets):
 #                F1 at 50k 0.680 against residual_lift's 0.757, median of the evaluations from 25k 0.618 against 0.693
