@@ -4,7 +4,8 @@
 #   residual     the recipe as it is: the IK prior, residual scale 0.1
 #   residual003  --residual.scale=0.03: PianoMime's residual scale (docs/references.md §8)
 #   residual_lift --residual.prior_options.lift_wrong=true: the prior with IKConfig.lift_wrong (a free finger on a
-#                key the goal holds up is lifted; docs/references.md §7)
+#                key the goal holds up is lifted; docs/references.md §7). Measured (12 songs, EVAL_EPISODES=5, 50k):
+#                median F1 0.652 (the prior, at 2.5k) -> 0.595 at 50k, 0.632 over 25k-50k (docs/references.md §8)
 #   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
 #                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
 #                what was explored (docs/references.md §8)
