@@ -17,6 +17,11 @@
 #                (stop 27 on, 5 offsets, F1 at 50k and the median from 25k, against residual_lift side by side):
 #                seg-b8b1b8a7cf3f 0.753/0.694 vs 0.757/0.693, seg-b1af9512e2ff 0.824/0.877 vs 0.895/0.895,
 #                seg-e434cd38c2a0 0.599/0.619 vs 0.556/0.550, seg-027d184bd438 0.681/0.681 vs 0.608/0.640
+#   residual_lift_f1  residual_lift plus --env.key_reward=step_f1: a diagnostic, not RP1M's reward. robopianist's key
+#                term loses half its value on one false press but a missed key of k only up to 0.5/k, and the residual
+#                at 50k gave up recall for precision (docs/references.md §8); this run prices a miss like a false press
+#   residual_lift_rand  residual_lift plus --env.randomize_hand_positions=true: train from robopianist's random hand
+#                offsets, the starts that EVAL_EPISODES>1 evaluates on (the recipe trains from the one fixed start)
 #   residual_lift_utd1  residual_lift plus --droq.update_interval=1: one update per env step (RoboPianist's UTD 1)
 #                instead of RP1M's one per 2 steps; twice the updates. Measured (stop 28, seg-b8b1b8a7cf3f, 5 offsets):
 #                F1 at 50k 0.680 against residual_lift's 0.757, median of the evaluations from 25k 0.618 against 0.693
@@ -62,13 +67,15 @@ for song in $SONGS; do
       residual_lift_narrow) flags=(--residual.prior_options.lift_wrong=true --residual.warmup=prior --droq.log_std_max=-1.6) ;;
       residual_lift_penalty) flags=(--residual.prior_options.lift_wrong=true --residual.penalty=0.5) ;;
       residual_lift_nocollision) flags=(--residual.prior_options.lift_wrong=true --env.collision_weight=0) ;;
+      residual_lift_f1) flags=(--residual.prior_options.lift_wrong=true --env.key_reward=step_f1) ;;
+      residual_lift_rand) flags=(--residual.prior_options.lift_wrong=true --env.randomize_hand_positions=true) ;;
       residual_lift_utd1) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=1) ;;
       residual_lift_utd025) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=4) ;;
       residual_lift_tau05) flags=(--residual.prior_options.lift_wrong=true --droq.tau=0.05) ;;
       residual_lift_actor1e4) flags=(--residual.prior_options.lift_wrong=true --droq.actor_lr=1e-4) ;;
       residual_lift_avg) flags=(--residual.prior_options.lift_wrong=true --droq.policy_average_rate=0.001) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, residual_lift_avg, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_f1, residual_lift_rand, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, residual_lift_avg, plain)" >&2; exit 2 ;;
     esac
     name=$method
     if [ "$EVAL_EPISODES" -gt 1 ]; then

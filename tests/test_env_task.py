@@ -71,6 +71,32 @@ def test_press_sustain_energy_collision_and_total(env) -> None:
     assert reward == pytest.approx(total, rel=1e-12)
 
 
+@pytest.mark.parametrize(
+    ("pressed", "want_f1"),
+    [([39, 50], 0.5), ([39], 2 / 3), ([39, 43], 1.0)],  # a miss and a false press; a miss alone; both keys
+)
+def test_step_f1_key_reward(pressed: list[int], want_f1: float) -> None:
+    """The diagnostic key term: robopianist's closeness half plus 0.5 x the step's key F1 (not its no-false half)."""
+    e = PianoEnv(task="robopianist/CMajorChordProgressionTwoHands", render_mode=None, key_reward="step_f1")
+    try:
+        task, ph = _construct(e, pressed=pressed, goal_keys=[39, 43], goal_sustain=0.0)
+        task.get_reward(ph)
+        closeness = np.mean([_gauss(0.0 if k in pressed else 1.0, 0.05, 0.5) for k in (39, 43)])
+        assert task.reward_terms["press"] == pytest.approx(0.5 * closeness + 0.5 * want_f1, rel=1e-12)
+        # robopianist's own term on the same state: the miss alone costs less there than the miss plus a false key.
+        rp1m = 0.5 * closeness + 0.5 * (50 not in pressed)
+        assert task._compute_key_press_reward(ph) == pytest.approx(rp1m, rel=1e-12)
+    finally:
+        e.close()
+
+
+def test_key_reward_must_be_known() -> None:
+    from pianoverse.env.options import EnvOptions
+
+    with pytest.raises(ValueError, match="key_reward must be one of"):
+        EnvOptions(key_reward="f1")
+
+
 def test_ot_term_against_brute_force(env) -> None:
     task, ph = _construct(env, pressed=[], goal_keys=[20, 44, 67], goal_sustain=0.0)
     task.get_reward(ph)

@@ -335,6 +335,17 @@ def test_cli_eval_and_hub_round_trip_of_a_residual_specialist(tmp_path):
     r = runner.invoke(app, ["specialist", "eval", str(tmp_path / "run"), "--episodes", "2"])
     assert r.exit_code == 0, r.output
     assert "eval_return" in r.output
+    # --prior: a row for the prior alone. Its prior is the zero action, and MountainCar pays -0.1 a^2 a step (the
+    # goal is out of a 40-step episode's reach), so the prior's return is exactly 0.
+    r = runner.invoke(app, ["specialist", "eval", str(tmp_path / "run"), "--prior"])
+    assert r.exit_code == 0, r.output
+    rows = {
+        line.split("│")[1].strip(): line.split("│")[2].strip()
+        for line in r.output.splitlines()
+        if "│" in line
+    }
+    assert set(rows) >= {"specialist", "prior (zero residual)"}, r.output
+    assert rows["prior (zero residual)"] == "0.0000", r.output
     with local_hub(tmp_path / "hub") as endpoint, use_endpoint(endpoint):
         r = runner.invoke(
             app, ["specialist", "push", str(tmp_path / "run"), "--repo-id", "pianoverse-test/res"]

@@ -228,6 +228,8 @@ def test_cli_train_resume_and_eval(tmp_path):
     r = runner.invoke(_cli(), ["specialist", "eval", str(out), "--episodes", "2"])
     assert r.exit_code == 0, r.output
     assert "eval_return" in r.output
+    r = runner.invoke(_cli(), ["specialist", "eval", str(out), "--prior"])
+    assert r.exit_code == 2 and "is a plain specialist" in r.output and "Traceback" not in r.output
     r = runner.invoke(
         _cli(), ["specialist", "train", "--recipe", str(tmp_path / "nope.yaml"), "--out", str(out)]
     )

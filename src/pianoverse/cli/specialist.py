@@ -104,8 +104,19 @@ def eval_command(
     stochastic: Annotated[
         bool, typer.Option("--stochastic", help="Sample actions instead of the mean action.")
     ] = False,
+    prior: Annotated[
+        bool,
+        typer.Option(
+            "--prior",
+            help="A residual specialist: also roll out its prior alone (zero residual), same seeds.",
+        ),
+    ] = False,
 ) -> None:
-    """Roll out a trained specialist (mean action) and print return and key precision / recall / F1."""
+    """Roll out a trained specialist (mean action) and print return and key precision / recall / F1.
+
+    ``--prior`` puts a residual specialist's IK prior beside it, term by term: whether a residual's return gain
+    is key presses or another reward term shows there.
+    """
     import dataclasses
 
     import numpy as np
@@ -118,24 +129,33 @@ def eval_command(
         sp = load_specialist(path)
     except (FileNotFoundError, ConfigError, ValueError) as e:
         fail(str(e), USAGE)
+    if prior and sp.config.residual is None:
+        fail(f"--prior: {path} is a plain specialist; only a residual specialist has a prior", USAGE)
     cfg = dataclasses.replace(sp.config, song=song) if song else sp.config
     env = make_env(cfg)  # a residual specialist's env wraps its prior: there the residual actor acts alone
     actor = getattr(sp, "residual", sp)
     rng = np.random.default_rng(seed)
-    m = evaluate(lambda o: actor.act(o, deterministic=not stochastic, rng=rng), env, episodes, seed)
+    rows = {
+        "specialist": evaluate(
+            lambda o: actor.act(o, deterministic=not stochastic, rng=rng), env, episodes, seed
+        )
+    }
+    if prior:
+        zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        rows["prior (zero residual)"] = evaluate(lambda o: zero, env, episodes, seed)
     env.close()
     console = Console()
     title = f"{path} on {cfg.song or cfg.env_id} ({episodes} episode(s))"
-    terms = {k: v for k, v in m.items() if k.startswith("eval_r_")}  # the reward terms: a table of their own
-    for name, values in (
-        (title, {k: v for k, v in m.items() if k not in terms}),
-        ("reward terms (sums)", terms),
-    ):
-        if values:
+    first = rows["specialist"]
+    terms = [k for k in first if k.startswith("eval_r_")]  # the reward terms: a table of their own
+    for name, keys in ((title, [k for k in first if k not in terms]), ("reward terms (sums)", terms)):
+        if keys:
             table = Table(title=name)
-            for k in values:
+            for k in ["policy", *keys] if prior else keys:
                 table.add_column(k)
-            table.add_row(*(f"{v:.4f}" for v in values.values()))
+            for label, m in rows.items():
+                cells = [f"{m[k]:.4f}" for k in keys]
+                table.add_row(*([label, *cells] if prior else cells))
             console.print(table)
 
 

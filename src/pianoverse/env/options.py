@@ -25,6 +25,9 @@ ENERGY_WEIGHT = 5e-3
 # pianoverse's own choice: an episode counts as a success when its per-step key F1 reaches this value. RP1M uses
 # F1 > 0.75 as its bar for a good specialist (79% of RP1M agents pass it) [RP1M-paper §4.3].
 SUCCESS_F1 = 0.75
+# r_press variants: "rp1m" is robopianist's key term (RP1M's reward); "step_f1" is pianoverse's diagnostic that
+# replaces its no-false-press half by the step's key F1, so a missed goal key costs about what a false press does.
+KEY_REWARDS = ("rp1m", "step_f1")
 
 
 @dataclass
@@ -49,6 +52,7 @@ class EnvOptions:
     # Reward.
     collision_weight: float = COLLISION_WEIGHT
     energy_weight: float = ENERGY_WEIGHT
+    key_reward: str = "rp1m"  # one of KEY_REWARDS; see PianoverseTask._press_term
     # Episode: the song (segment) ends the episode; this caps it (gymnasium truncation).
     max_episode_steps: int = RP1M_EPISODE_STEPS
     success_f1: float = SUCCESS_F1
@@ -66,6 +70,8 @@ class EnvOptions:
             raise ValueError(f"max_episode_steps must be positive, got {self.max_episode_steps}")
         if self.initial_buffer_time < 0:
             raise ValueError(f"initial_buffer_time must be >= 0, got {self.initial_buffer_time}")
+        if self.key_reward not in KEY_REWARDS:
+            raise ValueError(f"key_reward must be one of {KEY_REWARDS}, got {self.key_reward!r}")
         ratio = self.control_timestep / self.physics_timestep
         if abs(ratio - round(ratio)) > 1e-6:
             raise ValueError(
