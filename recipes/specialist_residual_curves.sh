@@ -19,9 +19,12 @@
 #                seg-e434cd38c2a0 0.599/0.619 vs 0.556/0.550, seg-027d184bd438 0.681/0.681 vs 0.608/0.640
 #   residual_lift_f1  residual_lift plus --env.key_reward=step_f1: a diagnostic, not RP1M's reward. robopianist's key
 #                term loses half its value on one false press but a missed key of k only up to 0.5/k, and the residual
-#                at 50k gave up recall for precision (docs/references.md §8); this run prices a miss like a false press
+#                at 50k gave up recall for precision (docs/references.md §8); this run prices a miss like a false press.
+#                Measured (4 songs that lost ~0.1, 5 offsets, 50k): median F1 0.583 at 50k (0.620 from 25k) against
+#                residual_lift's 0.550 (0.587) and the priors' 0.652: higher on 3 of 4, every run below its prior
 #   residual_lift_rand  residual_lift plus --env.randomize_hand_positions=true: train from robopianist's random hand
-#                offsets, the starts that EVAL_EPISODES>1 evaluates on (the recipe trains from the one fixed start)
+#                offsets, the starts that EVAL_EPISODES>1 evaluates on (the recipe trains from the one fixed start).
+#                Measured (as residual_lift_f1): 0.526 at 50k (0.577 from 25k) against residual_lift's 0.550 (0.587)
 #   residual_lift_utd1  residual_lift plus --droq.update_interval=1: one update per env step (RoboPianist's UTD 1)
 #                instead of RP1M's one per 2 steps; twice the updates. Measured (stop 28, seg-b8b1b8a7cf3f, 5 offsets):
 #                F1 at 50k 0.680 against residual_lift's 0.757, median of the evaluations from 25k 0.618 against 0.693
