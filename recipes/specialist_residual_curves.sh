@@ -20,7 +20,7 @@
 #   residual_lift_f1  residual_lift plus --env.key_reward=step_f1: a diagnostic, not RP1M's reward. robopianist's key
 #                term loses half its value on one false press but a missed key of k only up to 0.5/k, and the residual
 #                at 50k gave up recall for precision (docs/references.md §8); this run prices a miss like a false press.
-#                Measured (4 songs that lost ~0.1, 5 offsets, 50k): median F1 0.583 at 50k (0.620 from 25k) against
+#                Measured (4 songs that lost ~0.1, 5 offsets, 50k): median F1 0.582 at 50k (0.620 from 25k) against
 #                residual_lift's 0.550 (0.587) and the priors' 0.652: higher on 3 of 4, every run below its prior
 #   residual_lift_rand  residual_lift plus --env.randomize_hand_positions=true: train from robopianist's random hand
 #                offsets, the starts that EVAL_EPISODES>1 evaluates on (the recipe trains from the one fixed start).
