@@ -7,7 +7,8 @@
 #                key the goal holds up is lifted; docs/references.md §7). Measured (12 songs, EVAL_EPISODES=5, 50k):
 #                median F1 0.652 (the prior, at 2.5k) -> 0.595 at 50k, 0.632 over 25k-50k (docs/references.md §8).
 #                At STEPS=200000: seg-e601d6377f0d 0.681 -> 0.827 (median over 150k-200k 0.844), seg-66a8e272c393
-#                0.698 -> 0.672 (0.711), 124 min of one core each; seg-b8b1b8a7cf3f 0.653 -> 0.756 (0.778), 181 min
+#                0.698 -> 0.672 (0.711), 124 min of one core each; seg-b8b1b8a7cf3f 0.653 -> 0.756 (0.778), 181 min;
+#                seg-2958ea084375 0.651 -> 0.625 (0.625), 121 min; seg-e434cd38c2a0 0.653 -> 0.628 (0.603), 143 min
 #   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
 #                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
 #                what was explored (docs/references.md §8)
