@@ -11,7 +11,9 @@
 #                seg-2958ea084375 0.651 -> 0.625 (0.625), 121 min; seg-e434cd38c2a0 0.653 -> 0.628 (0.603), 143 min
 #   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
 #                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
-#                what was explored (docs/references.md §8)
+#                what was explored (docs/references.md §8). Measured (stop 34, 5 offsets, 50k; median from 25k):
+#                seg-66a8e272c393 0.698 -> 0.640 (0.640), seg-2958ea084375 0.651 -> 0.593 (0.636); on the 11-offset grid
+#                (benchmarks/residual_offsets.py) +0.012 and -0.032 against the prior
 #   residual_lift_penalty  residual_lift plus --residual.penalty=0.5: each reward loses 0.5 x the mean square of
 #                the residual (in units of its bound), so the residual stays near the prior unless a correction pays
 #   residual_lift_nocollision  residual_lift plus --env.collision_weight=0: a diagnostic, not RP1M's reward. The
@@ -25,9 +27,17 @@
 #                at 50k gave up recall for precision (docs/references.md §8); this run prices a miss like a false press.
 #                Measured (4 songs that lost ~0.1, 5 offsets, 50k): median F1 0.582 at 50k (0.620 from 25k) against
 #                residual_lift's 0.550 (0.587) and the priors' 0.652: higher on 3 of 4, every run below its prior
+#   residual_lift_keys  residual_lift plus --env.key_reward=f1 --env.ot_weight=0 --env.collision_weight=0: a keys-only
+#                reward, not RP1M's: each step pays its key F1 (+ sustain + energy) and nothing for fingertips near
+#                keys, key travel short of a press or contact-free forearms, shaping a learner on a prior that already
+#                reaches the keys does not need. Measured (stop 34, 5 offsets, 50k; median from 25k): seg-66a8e272c393
+#                0.698 -> 0.695 (0.630), seg-2958ea084375 0.651 -> 0.605 (0.580); on the 11-offset grid +0.081 (above
+#                the prior on 11 of 11) and -0.011 (docs/references.md §8)
 #   residual_lift_rand  residual_lift plus --env.randomize_hand_positions=true: train from robopianist's random hand
 #                offsets, the starts that EVAL_EPISODES>1 evaluates on (the recipe trains from the one fixed start).
 #                Measured (as residual_lift_f1): 0.526 at 50k (0.577 from 25k) against residual_lift's 0.550 (0.587)
+#                Stop 34, the 11-offset grid at 50k: seg-66a8e272c393 -0.092, seg-2958ea084375 -0.081 against the prior
+#                (-0.070 and -0.187 at offsets >= 4 cm): training from random starts did not remove the far losses
 #   residual_lift_utd1  residual_lift plus --droq.update_interval=1: one update per env step (RoboPianist's UTD 1)
 #                instead of RP1M's one per 2 steps; twice the updates. Measured (stop 28, seg-b8b1b8a7cf3f, 5 offsets):
 #                F1 at 50k 0.680 against residual_lift's 0.757, median of the evaluations from 25k 0.618 against 0.693
@@ -53,6 +63,8 @@
 #   STEPS=50000 WALL=3500 SONGS="robopianist/CMajorScaleTwoHands seg-a9a46f03a363" recipes/specialist_residual_curves.sh
 #   .venv/bin/python benchmarks/specialist_curves.py runs/curves --png runs/curves/curves.png
 #   .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 200000 --table-only --markdown   # the issue's table
+#   .venv/bin/python benchmarks/residual_offsets.py runs/curves/residual_lift_eval5__* --markdown   # each run's model
+#     against its prior from 11 fixed hand offsets (-5..5 cm), one deterministic episode each: a paired comparison
 # METHODS picks the columns, e.g. the residual alone (stop 21's 50k figures, one core per song):
 #   METHODS=residual STEPS=50000 SONGS="robopianist/TwinkleTwinkleRousseau seg-b1af9512e2ff" recipes/specialist_residual_curves.sh
 set -euo pipefail
@@ -74,6 +86,7 @@ for song in $SONGS; do
       residual_lift_penalty) flags=(--residual.prior_options.lift_wrong=true --residual.penalty=0.5) ;;
       residual_lift_nocollision) flags=(--residual.prior_options.lift_wrong=true --env.collision_weight=0) ;;
       residual_lift_f1) flags=(--residual.prior_options.lift_wrong=true --env.key_reward=step_f1) ;;
+      residual_lift_keys) flags=(--residual.prior_options.lift_wrong=true --env.key_reward=f1 --env.ot_weight=0 --env.collision_weight=0) ;;
       residual_lift_rand) flags=(--residual.prior_options.lift_wrong=true --env.randomize_hand_positions=true) ;;
       residual_lift_utd1) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=1) ;;
       residual_lift_utd025) flags=(--residual.prior_options.lift_wrong=true --droq.update_interval=4) ;;
@@ -81,7 +94,7 @@ for song in $SONGS; do
       residual_lift_actor1e4) flags=(--residual.prior_options.lift_wrong=true --droq.actor_lr=1e-4) ;;
       residual_lift_avg) flags=(--residual.prior_options.lift_wrong=true --droq.policy_average_rate=0.001) ;;
       plain) flags=(--residual=null --droq.replay_size=50000) ;;
-      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_f1, residual_lift_rand, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, residual_lift_avg, plain)" >&2; exit 2 ;;
+      *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_f1, residual_lift_keys, residual_lift_rand, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, residual_lift_avg, plain)" >&2; exit 2 ;;
     esac
     name=$method
     if [ "$EVAL_EPISODES" -gt 1 ]; then

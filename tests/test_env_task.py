@@ -94,7 +94,31 @@ def test_key_reward_must_be_known() -> None:
     from pianoverse.env.options import EnvOptions
 
     with pytest.raises(ValueError, match="key_reward must be one of"):
-        EnvOptions(key_reward="f1")
+        EnvOptions(key_reward="f2")
+
+
+@pytest.mark.parametrize(
+    ("pressed", "want_f1"),
+    [([39, 50], 0.5), ([39], 2 / 3), ([39, 43], 1.0), ([50], 0.0)],
+)
+def test_f1_key_reward_and_ot_weight(pressed: list[int], want_f1: float) -> None:
+    """key_reward="f1": r_press is the step's key F1 alone (a near press earns nothing); ot_weight scales r_OT."""
+    e = PianoEnv(
+        task="robopianist/CMajorChordProgressionTwoHands",
+        render_mode=None,
+        key_reward="f1",
+        ot_weight=0.0,
+        collision_weight=0.0,
+    )
+    try:
+        task, ph = _construct(e, pressed=pressed, goal_keys=[39, 43], goal_sustain=0.0)
+        reward = task.get_reward(ph)
+        terms = task.reward_terms
+        assert terms["press"] == pytest.approx(want_f1, rel=1e-12)
+        assert terms["ot"] > 0  # still computed and reported, weighted 0 in the total
+        assert reward == pytest.approx(terms["press"] + terms["sustain"] + 5e-3 * terms["energy"], rel=1e-12)
+    finally:
+        e.close()
 
 
 def test_ot_term_against_brute_force(env) -> None:

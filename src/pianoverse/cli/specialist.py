@@ -111,6 +111,15 @@ def eval_command(
             help="A residual specialist: also roll out its prior alone (zero residual), same seeds.",
         ),
     ] = False,
+    offsets: Annotated[
+        int,
+        typer.Option(
+            "--offsets",
+            help="Evaluate from N fixed hand offsets evenly over robopianist's +-5 cm (one deterministic episode "
+            "each, the training env otherwise) instead of --episodes seeds; 0 = off.",
+            min=0,
+        ),
+    ] = 0,
 ) -> None:
     """Roll out a trained specialist (mean action) and print return and key precision / recall / F1.
 
@@ -132,6 +141,11 @@ def eval_command(
     if prior and sp.config.residual is None:
         fail(f"--prior: {path} is a plain specialist; only a residual specialist has a prior", USAGE)
     cfg = dataclasses.replace(sp.config, song=song) if song else sp.config
+    if offsets:
+        if stochastic:
+            fail("--offsets plays the mean action from each offset; drop --stochastic", USAGE)
+        _offsets_table(sp, cfg, offsets, prior, path)
+        return
     env = make_env(cfg)  # a residual specialist's env wraps its prior: there the residual actor acts alone
     actor = getattr(sp, "residual", sp)
     rng = np.random.default_rng(seed)
@@ -157,6 +171,41 @@ def eval_command(
                 cells = [f"{m[k]:.4f}" for k in keys]
                 table.add_row(*([label, *cells] if prior else cells))
             console.print(table)
+
+
+def _offsets_table(sp, cfg, n: int, prior: bool, path: Path) -> None:
+    """``specialist eval --offsets N``: per-offset F1 (and the prior's), then the grid's summary."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from pianoverse.rl.offset_eval import evaluate_offsets, offset_grid, summarise
+
+    try:
+        rows = evaluate_offsets(sp, offset_grid(n), prior=prior, config=cfg)
+    except ValueError as e:
+        fail(f"{path}: {e}", USAGE)
+    table = Table(title=f"{path} on {cfg.song or cfg.env_id}: {n} hand offsets")
+    policies = ["specialist", "prior"] if prior else ["specialist"]
+    table.add_column("offset (m)")
+    for p in policies:
+        table.add_column(f"{p} F1 (P / R)")
+    if prior:
+        table.add_column("difference")
+    for off in sorted({r["offset"] for r in rows}):
+        by = {r["policy"]: r for r in rows if r["offset"] == off}
+        cells = [f"{by[p]['f1']:.3f} ({by[p]['precision']:.2f} / {by[p]['recall']:.2f})" for p in policies]
+        diff = [f"{by['specialist']['f1'] - by['prior']['f1']:+.3f}"] if prior else []
+        table.add_row(f"{off:+.4f}", *cells, *diff)
+    console = Console()
+    console.print(table)
+    s = summarise(rows)
+    line = f"F1 mean {s['specialist_mean']:.3f}, median {s['specialist_median']:.3f}"
+    if prior:
+        line += (
+            f"; prior mean {s['prior_mean']:.3f}, median {s['prior_median']:.3f}; difference "
+            f"{s['diff_mean']:+.3f} +- {s['diff_se']:.3f} (SE), above the prior on {int(s['above_prior'])} of {n}"
+        )
+    console.print(line)
 
 
 @specialist_app.command("train-many", context_settings=EXTRA_FLAGS)

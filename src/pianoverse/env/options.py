@@ -6,6 +6,7 @@ dataclass is flat, typed and made of plain values only.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -20,14 +21,20 @@ RP1M_EPISODE_STEPS = 550
 # RP1M DroQ slows every song by 25% [RP1M-paper App. B.2, Table 4].
 RP1M_STRETCH = 1.25
 # The reward weights of RP1M Eq. 3 [RP1M-paper App. B.1]: r = r_OT + r_press + r_sustain + a1 r_coll + a2 r_energy.
+OT_WEIGHT = 1.0
 COLLISION_WEIGHT = 0.5
 ENERGY_WEIGHT = 5e-3
 # pianoverse's own choice: an episode counts as a success when its per-step key F1 reaches this value. RP1M uses
 # F1 > 0.75 as its bar for a good specialist (79% of RP1M agents pass it) [RP1M-paper §4.3].
 SUCCESS_F1 = 0.75
 # r_press variants: "rp1m" is robopianist's key term (RP1M's reward); "step_f1" is pianoverse's diagnostic that
-# replaces its no-false-press half by the step's key F1, so a missed goal key costs about what a false press does.
-KEY_REWARDS = ("rp1m", "step_f1")
+# replaces its no-false-press half by the step's key F1, so a missed goal key costs about what a false press does;
+# "f1" is the step's key F1 alone, without robopianist's closeness half (a key at 90 % travel earns 98 % of that
+# half yet is not down): a reward for a learner on a prior that already reaches the keys (the residual).
+KEY_REWARDS = ("rp1m", "step_f1", "f1")
+# robopianist's randomize_hand_positions shifts both hands along the keyboard by U(-0.05, 0.05) m
+# [RP-code robopianist/suite/tasks/piano_with_shadow_hands.py _POSITION_OFFSET].
+HAND_OFFSET_RANGE = 0.05
 
 
 @dataclass
@@ -45,11 +52,15 @@ class EnvOptions:
     initial_buffer_time: float = 0.0  # seconds of silence added before the first note
     wrong_press_termination: bool = False
     randomize_hand_positions: bool = False
+    # m along the keyboard, both hands, added to robopianist's random offset (which is uniform in +-HAND_OFFSET_RANGE):
+    # a fixed start away from the trained one, for evaluating a specialist over a grid of offsets.
+    hand_offset: float = 0.0
     disable_hand_collisions: bool = False
     change_color_on_activation: bool = True  # pressed keys turn green in renders
     control_timestep: float = CONTROL_TIMESTEP
     physics_timestep: float = PHYSICS_TIMESTEP
     # Reward.
+    ot_weight: float = OT_WEIGHT
     collision_weight: float = COLLISION_WEIGHT
     energy_weight: float = ENERGY_WEIGHT
     key_reward: str = "rp1m"  # one of KEY_REWARDS; see PianoverseTask._press_term
@@ -72,6 +83,10 @@ class EnvOptions:
             raise ValueError(f"initial_buffer_time must be >= 0, got {self.initial_buffer_time}")
         if self.key_reward not in KEY_REWARDS:
             raise ValueError(f"key_reward must be one of {KEY_REWARDS}, got {self.key_reward!r}")
+        if isinstance(self.hand_offset, bool) or not isinstance(self.hand_offset, int | float):
+            raise ValueError(f"hand_offset must be a number (m), got {self.hand_offset!r}")
+        if not math.isfinite(self.hand_offset):
+            raise ValueError(f"hand_offset must be finite, got {self.hand_offset}")
         ratio = self.control_timestep / self.physics_timestep
         if abs(ratio - round(ratio)) > 1e-6:
             raise ValueError(

@@ -9,7 +9,8 @@ Reward [RP1M-paper Eq. 3, App. B.1], each term reported separately in :attr:`Pia
     r = r_OT + r_press + r_sustain + 0.5 * r_collision + 5e-3 * r_energy
 
 * ``r_press`` and ``r_sustain`` are robopianist's own ``_compute_key_press_reward`` / ``_compute_sustain_reward``
-  (``EnvOptions.key_reward="step_f1"`` swaps half of ``r_press`` for the step's key F1: a diagnostic, not RP1M's).
+  (``EnvOptions.key_reward="step_f1"`` swaps half of ``r_press`` for the step's key F1, ``"f1"`` all of it: not
+  RP1M's reward; ``ot_weight`` and ``collision_weight`` scale their terms, 1 and 0.5 in RP1M's).
 * ``r_collision = 1 - 1[forearm collision]`` (0 or 1), from the same contact test robopianist's forearm reward
   uses; robopianist's own forearm term already *is* ``0.5 * r_collision`` (it returns 0.5 or 0).
 * ``r_energy = -sum |actuator force| * |actuator velocity|`` over both hands. Robopianist's
@@ -61,7 +62,7 @@ class PianoverseTask(PianoWithShadowHands):
     def __init__(self, midi: midi_file.MidiFile, options: EnvOptions | None = None) -> None:
         self._options = options or EnvOptions()
         o = self._options
-        self._weights = {"ot": 1.0, "press": 1.0, "sustain": 1.0, "collision": o.collision_weight}
+        self._weights = {"ot": o.ot_weight, "press": 1.0, "sustain": 1.0, "collision": o.collision_weight}
         self._weights["energy"] = o.energy_weight
         self._raw_terms: dict[str, float] = dict.fromkeys(REWARD_TERMS, 0.0)
         self._assignment = ot.assign(np.zeros((ot.N_FINGERS, 3)), np.zeros((0, 3)), np.zeros(0, dtype=int))
@@ -113,7 +114,16 @@ class PianoverseTask(PianoWithShadowHands):
         raw = float(self._compute_key_press_reward(physics))
         if self._options.key_reward == "step_f1":
             raw = self._with_step_f1(raw)
+        elif self._options.key_reward == "f1":
+            raw = self._step_key_f1()
         return self._store("press", raw)
+
+    def _step_key_f1(self) -> float:
+        """This step's key F1 (2TP / (2TP + FP + FN), 1 on a silent step played silent): a key counts only when
+        robopianist counts it down, so a near press earns nothing, unlike the closeness half of its key term."""
+        goal = self._goal_current[:-1] > 0
+        played = np.asarray(self.piano.activation, dtype=bool)
+        return float(metrics.per_step_prf(goal[None], played[None])[2][0])
 
     def _with_step_f1(self, rp1m_press: float) -> float:
         """robopianist's key term with its no-false-press half replaced by 0.5 x this step's key F1.
@@ -126,8 +136,7 @@ class PianoverseTask(PianoWithShadowHands):
         goal = self._goal_current[:-1] > 0
         played = np.asarray(self.piano.activation, dtype=bool)
         no_false_half = 0.5 * (1.0 - float(played[~goal].any()))
-        _, _, f1 = metrics.per_step_prf(goal[None], played[None])
-        return rp1m_press - no_false_half + 0.5 * float(f1[0])
+        return rp1m_press - no_false_half + 0.5 * self._step_key_f1()
 
     def _sustain_term(self, physics: mjcf.Physics) -> float:
         return self._store("sustain", float(self._compute_sustain_reward(physics)))
@@ -211,6 +220,13 @@ class PianoverseTask(PianoWithShadowHands):
         buffer = round(self._initial_buffer_time / self.control_timestep) * self.control_timestep
         notes = [(n.start_time + buffer, n.pitch - MIN_MIDI_PITCH_PIANO) for n in self._midi.seq.notes]
         return np.asarray(sorted(notes), dtype=np.float64).reshape(-1, 2)
+
+    def _randomize_initial_hand_positions(self, physics: mjcf.Physics, random_state) -> None:
+        """robopianist's random offset (if on), then ``EnvOptions.hand_offset``, both along the keyboard (y)."""
+        super()._randomize_initial_hand_positions(physics, random_state)
+        if self._options.hand_offset:
+            for hand in (self.right_hand, self.left_hand):
+                hand.shift_pose(physics, (0.0, self._options.hand_offset, 0.0))
 
     def _restore_hand_poses(self, physics: mjcf.Physics) -> None:
         """Undo the last episode's ``randomize_hand_positions`` offset before drawing a new one.

@@ -1,0 +1,139 @@
+"""Residual specialists against their priors over a fixed grid of hand offsets (``EnvOptions.hand_offset``).
+
+The 5-offset protocol of the learning curves draws its starts from robopianist's U(-5, 5) cm; five draws leave a
+paired residual-minus-prior difference with a standard error of 0.02-0.04 F1, and which offsets were drawn can
+decide its sign (``pianoverse.rl.offset_eval``). This evaluates each run's saved model (its last checkpoint, or ``best/``
+with ``--best``) and its prior from the same evenly spaced offsets, one deterministic episode each, and prints per
+run: the mean F1 of both over the grid, the paired difference with its standard error, on how many offsets the
+residual is above its prior, and the difference near the trained start (|offset| <= 1 cm) and far from it
+(|offset| >= 4 cm).
+
+    .venv/bin/python benchmarks/residual_offsets.py runs/curves/residual_lift_eval5__seg-* --workers 2 --markdown
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+NEAR, FAR = 0.01, 0.04  # m: "near the trained start" and "far from it"
+
+
+def _run(task: tuple[str, int]) -> dict:
+    import torch
+
+    from pianoverse.rl.offset_eval import evaluate_offsets, offset_grid, summarise
+    from pianoverse.rl.specialist import load_specialist
+
+    torch.set_num_threads(1)
+    path, n = task
+    sp = load_specialist(path)
+    if getattr(sp, "residual", None) is None:
+        raise SystemExit(
+            f"{path}: a plain specialist; this benchmark compares residual specialists with their prior"
+        )
+    rows = evaluate_offsets(sp, offset_grid(n), prior=True)
+    out = {"run": path, "song": sp.config.song, "step": _step(Path(path)), **summarise(rows)}
+    for name, keep in (("near", lambda o: abs(o) <= NEAR + 1e-9), ("far", lambda o: abs(o) >= FAR - 1e-9)):
+        by = {(r["offset"], r["policy"]): r["f1"] for r in rows if keep(r["offset"])}
+        offs = sorted({o for o, _ in by})
+        out[f"diff_{name}"] = statistics.fmean(by[o, "specialist"] - by[o, "prior"] for o in offs)
+    return out
+
+
+def _step(path: Path) -> str:
+    """The env step of the saved model: best/'s evaluation, a finished run's metrics, else its last checkpoint."""
+    from pianoverse.rl.specialist import METRICS_FILE, best_evaluation
+
+    if path.name == "best":
+        return str((best_evaluation(path) or {}).get("step", "?"))
+    if (path / METRICS_FILE).is_file():
+        return str(json.loads((path / METRICS_FILE).read_text()).get("step", "?"))
+    latest = path / "checkpoints" / "LATEST"
+    return str(int(latest.read_text().strip().rsplit("_", 1)[-1])) if latest.is_file() else "?"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument(
+        "runs", nargs="+", help="residual specialist directories (config.json + model.safetensors)"
+    )
+    ap.add_argument(
+        "--offsets", type=int, default=11, help="grid points over +-5 cm (default 11: 1 cm apart)"
+    )
+    ap.add_argument("--best", action="store_true", help="evaluate each run's best/ weights instead")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--markdown", action="store_true")
+    args = ap.parse_args()
+    runs = []
+    for r in args.runs:
+        p = Path(r) / "best" if args.best else Path(r)
+        if not (p / "model.safetensors").is_file():
+            raise SystemExit(f"{p}: no model.safetensors (not a specialist directory)")
+        runs.append(str(p))
+    tasks = [(r, args.offsets) for r in runs]
+    if args.workers > 1:
+        with ProcessPoolExecutor(args.workers) as pool:
+            results = list(pool.map(_run, tasks))
+    else:
+        results = [_run(t) for t in tasks]
+    head = [
+        "run",
+        "step",
+        "prior F1",
+        "residual F1",
+        "difference (SE)",
+        "above prior",
+        "near (<=1 cm)",
+        "far (>=4 cm)",
+    ]
+    lines = []
+    for r in results:
+        lines.append(
+            [
+                Path(r["run"]).name if not args.best else Path(r["run"]).parent.name,
+                r["step"],
+                f"{r['prior_mean']:.3f}",
+                f"{r['specialist_mean']:.3f}",
+                f"{r['diff_mean']:+.3f} ({r['diff_se']:.3f})",
+                f"{int(r['above_prior'])} of {int(r['offsets'])}",
+                f"{r['diff_near']:+.3f}",
+                f"{r['diff_far']:+.3f}",
+            ]
+        )
+    if len(results) > 1:
+        med = lambda k: statistics.median(r[k] for r in results)  # noqa: E731
+        lines.append(
+            [
+                "median",
+                "",
+                f"{med('prior_mean'):.3f}",
+                f"{med('specialist_mean'):.3f}",
+                f"{med('diff_mean'):+.3f}",
+                "",
+                f"{med('diff_near'):+.3f}",
+                f"{med('diff_far'):+.3f}",
+            ]
+        )
+    print(f"{args.offsets} hand offsets over +-5 cm, one deterministic episode each; F1 = mean over the grid")
+    if args.markdown:
+        print("| " + " | ".join(head) + " |")
+        print("|" + "---|" * len(head))
+        for row in lines:
+            print("| " + " | ".join(row) + " |")
+    else:
+        widths = [max(len(str(x)) for x in col) for col in zip(head, *lines, strict=True)]
+        for row in [head, *lines]:
+            print("  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=True)))
+
+
+if __name__ == "__main__":
+    main()
