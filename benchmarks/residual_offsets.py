@@ -30,7 +30,8 @@ NEAR, FAR = 0.01, 0.04  # m: "near the trained start" and "far from it"
 def _run(task: tuple[str, int]) -> dict:
     import torch
 
-    from pianoverse.rl.offset_eval import evaluate_offsets, offset_grid, summarise
+    from pianoverse.env.options import offset_grid
+    from pianoverse.rl.offset_eval import evaluate_offsets, summarise
     from pianoverse.rl.specialist import load_specialist
 
     torch.set_num_threads(1)

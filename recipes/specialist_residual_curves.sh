@@ -58,6 +58,9 @@
 # randomize_hand_positions (--eval_episodes=N --eval_env.randomize_hand_positions=true) instead of the papers' one
 # deterministic episode, which is one sample of a chaotic simulation (benchmarks/eval_noise.py: F1 SD 0.02-0.07 per
 # song); such runs go to <method>_eval<N>__<song>.
+# EVAL_OFFSETS=N (N > 0, over EVAL_EPISODES) scores each point as the mean over N fixed hand offsets evenly over
+# +-5 cm (--eval_offsets=N: the same starts for every run and checkpoint, benchmarks/residual_offsets.py's grid);
+# such runs go to <method>_grid<N>__<song>.
 # Every run is resumable: rerun this script to continue (each call gets a fresh --max-wall-time budget), or raise
 # STEPS (a run resumes only with the config it started with).
 #   STEPS=50000 WALL=3500 SONGS="robopianist/CMajorScaleTwoHands seg-a9a46f03a363" recipes/specialist_residual_curves.sh
@@ -74,6 +77,7 @@ SONGS=${SONGS:-"robopianist/CMajorScaleTwoHands seg-a9a46f03a363"}   # seg-a9a46
 OUT=${OUT:-runs/curves}
 METHODS=${METHODS:-"plain residual"}
 EVAL_EPISODES=${EVAL_EPISODES:-1}
+EVAL_OFFSETS=${EVAL_OFFSETS:-0}
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1 WANDB_MODE=disabled
 mkdir -p "$OUT"
 for song in $SONGS; do
@@ -97,7 +101,10 @@ for song in $SONGS; do
       *) echo "unknown method $method (residual, residual003, residual_lift, residual_lift_narrow, residual_lift_penalty, residual_lift_nocollision, residual_lift_f1, residual_lift_keys, residual_lift_rand, residual_lift_utd1, residual_lift_utd025, residual_lift_tau05, residual_lift_actor1e4, residual_lift_avg, plain)" >&2; exit 2 ;;
     esac
     name=$method
-    if [ "$EVAL_EPISODES" -gt 1 ]; then
+    if [ "$EVAL_OFFSETS" -gt 0 ]; then
+      flags+=(--eval_offsets="$EVAL_OFFSETS")
+      name=${method}_grid$EVAL_OFFSETS
+    elif [ "$EVAL_EPISODES" -gt 1 ]; then
       flags+=(--eval_episodes="$EVAL_EPISODES" --eval_env.randomize_hand_positions=true)
       name=${method}_eval$EVAL_EPISODES
     fi

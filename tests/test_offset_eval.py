@@ -9,11 +9,19 @@ from typer.testing import CliRunner
 
 from pianoverse.env import layout
 from pianoverse.env.gym_env import PianoEnv
-from pianoverse.env.options import EnvOptions
+from pianoverse.env.options import EnvOptions, offset_grid
 from pianoverse.rl.droq import DroQConfig
-from pianoverse.rl.offset_eval import evaluate_offsets, offset_grid, summarise
+from pianoverse.rl.offset_eval import evaluate_offsets, summarise
 from pianoverse.rl.residual import ResidualConfig
-from pianoverse.rl.specialist import SpecialistConfig, evaluate, load_specialist, make_env, train
+from pianoverse.rl.specialist import (
+    ConfigError,
+    SpecialistConfig,
+    config_from_dict,
+    evaluate,
+    load_specialist,
+    make_env,
+    train,
+)
 
 TASK = "robopianist/CMajorChordProgressionTwoHands"
 TIPS = layout.AGENT_POS["fingertip_positions"].slice
@@ -63,18 +71,18 @@ def test_summarise_pairs_each_offset_with_its_prior() -> None:
     assert s["diff_se"] == pytest.approx(np.std([0.2, -0.2], ddof=1) / np.sqrt(2))
 
 
-def _piano_run(tmp_path):
+def _piano_run(tmp_path, **kw):
     droq = DroQConfig(hidden_dims=(16, 16), batch_size=8, warmup_steps=100, replay_size=200)
     cfg = SpecialistConfig(
         song="robopianist/CMajorScaleTwoHands", steps=24, eval_interval=24, checkpoint_interval=24, droq=droq,
-        env={"max_episode_steps": 24}, residual=ResidualConfig(prior="ik", scale=0.1),
+        env={"max_episode_steps": 24}, residual=ResidualConfig(prior="ik", scale=0.1), **kw,
     )  # fmt: skip
-    train(cfg, tmp_path / "run", progress=False)  # 24 steps < warm-up: the residual is still zero
-    return cfg, load_specialist(tmp_path / "run")
+    res = train(cfg, tmp_path / "run", progress=False)  # 24 steps < warm-up: the residual is still zero
+    return cfg, load_specialist(tmp_path / "run"), res
 
 
 def test_offset_grid_evaluation_and_cli(tmp_path) -> None:
-    cfg, sp = _piano_run(tmp_path)
+    cfg, sp, _ = _piano_run(tmp_path)
     rows = evaluate_offsets(sp, [-0.05, 0.0, 0.05])
     by = {(r["offset"], r["policy"]): r for r in rows}
     assert len(rows) == 6
@@ -99,3 +107,16 @@ def test_offset_grid_evaluation_and_cli(tmp_path) -> None:
         app, ["specialist", "eval", str(tmp_path / "run"), "--offsets", "3", "--stochastic"]
     )
     assert r.exit_code == 2 and "drop --stochastic" in r.output, r.output
+
+
+def test_training_can_evaluate_on_the_offset_grid(tmp_path) -> None:
+    """eval_offsets=N: each curve point is the mean over the grid's N starts, as evaluate_offsets scores them."""
+    cfg, sp, res = _piano_run(tmp_path, eval_offsets=3)
+    rows = evaluate_offsets(sp, offset_grid(3), prior=False)
+    assert len({r["eval_r_ot"] for r in rows}) == 3  # three different starts
+    for key in ("eval_return", "f1", "eval_r_ot"):
+        assert res.metrics[key] == pytest.approx(np.mean([r[key] for r in rows]), rel=1e-12)
+    with pytest.raises(ConfigError, match="drop randomize_hand_positions"):
+        config_from_dict({**cfg.to_dict(), "eval_env": {"randomize_hand_positions": True}})
+    with pytest.raises(ConfigError, match="eval_offsets must be >= 0"):
+        config_from_dict({**cfg.to_dict(), "eval_offsets": -1})

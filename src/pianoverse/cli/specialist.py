@@ -178,7 +178,8 @@ def _offsets_table(sp, cfg, n: int, prior: bool, path: Path) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from pianoverse.rl.offset_eval import evaluate_offsets, offset_grid, summarise
+    from pianoverse.env.options import offset_grid
+    from pianoverse.rl.offset_eval import evaluate_offsets, summarise
 
     try:
         rows = evaluate_offsets(sp, offset_grid(n), prior=prior, config=cfg)

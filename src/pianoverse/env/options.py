@@ -10,6 +10,8 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+import numpy as np
+
 from pianoverse.env import layout
 
 # RoboPianist timing [RP-code robopianist/suite/tasks/base.py]: 10 physics substeps per 20 Hz control step.
@@ -35,6 +37,13 @@ KEY_REWARDS = ("rp1m", "step_f1", "f1")
 # robopianist's randomize_hand_positions shifts both hands along the keyboard by U(-0.05, 0.05) m
 # [RP-code robopianist/suite/tasks/piano_with_shadow_hands.py _POSITION_OFFSET].
 HAND_OFFSET_RANGE = 0.05
+
+
+def offset_grid(n: int, half_range: float = HAND_OFFSET_RANGE) -> list[float]:
+    """``n`` hand offsets (m) evenly over [-half_range, half_range]; n = 1 is the trained start (0)."""
+    if n < 1:
+        raise ValueError(f"the offset grid needs at least 1 point, got {n}")
+    return [0.0] if n == 1 else [round(float(x), 6) for x in np.linspace(-half_range, half_range, n)]
 
 
 @dataclass

@@ -17,15 +17,7 @@ from typing import Any
 import numpy as np
 
 from pianoverse.env.factory import ENV_ID
-from pianoverse.env.options import HAND_OFFSET_RANGE
 from pianoverse.rl.specialist import SpecialistConfig, evaluate, make_env
-
-
-def offset_grid(n: int, half_range: float = HAND_OFFSET_RANGE) -> list[float]:
-    """``n`` evenly spaced offsets (m) over [-half_range, half_range]; n = 1 is the trained start (0)."""
-    if n < 1:
-        raise ValueError(f"the offset grid needs at least 1 point, got {n}")
-    return [0.0] if n == 1 else [round(float(x), 6) for x in np.linspace(-half_range, half_range, n)]
 
 
 def evaluate_offsets(

@@ -88,6 +88,10 @@ class SpecialistConfig:
     # {randomize_hand_positions: true} with eval_episodes 5 averages robopianist's own starting offsets.
     # {} = the papers' protocol: one deterministic episode.
     eval_env: dict[str, Any] = field(default_factory=dict)
+    # N > 0: each evaluation is the mean over N fixed hand offsets evenly over robopianist's +-5 cm (one
+    # deterministic episode each, EnvOptions.hand_offset), instead of `eval_episodes` seeds: every run and
+    # checkpoint is scored on the same starts (pianoverse.rl.offset_eval says why). 0 = off.
+    eval_offsets: int = 0
     checkpoint_interval: int = 100_000  # a checkpoint at the first episode end after this many steps
     keep_checkpoints: int = 1
     max_wall_time_s: float = (
@@ -133,6 +137,12 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Specialist
                 EnvOptions.from_dict(cfg.env_options(evaluation))
             except (TypeError, ValueError) as e:
                 raise ConfigError(f"{source}: {name}: {e}") from None
+    if cfg.eval_offsets < 0:
+        raise ConfigError(f"{source}: eval_offsets must be >= 0, got {cfg.eval_offsets}")
+    if cfg.eval_offsets and cfg.env_id != ENV_ID:
+        raise ConfigError(f"{source}: eval_offsets needs the piano env ({ENV_ID}), not {cfg.env_id}")
+    if cfg.eval_offsets and cfg.env_options(evaluation=True).get("randomize_hand_positions"):
+        raise ConfigError(f"{source}: eval_offsets sets each evaluation start; drop randomize_hand_positions")
     if cfg.bootstrap_terminal and cfg.env.get("wrong_press_termination"):
         raise ConfigError(
             f"{source}: wrong_press_termination makes `terminated` a failure; set bootstrap_terminal: false"
@@ -256,6 +266,24 @@ def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, see
     for name in mets[0]:
         out[name] = float(np.mean([m[name] for m in mets]))
     return out
+
+
+def evaluate_on_offsets(policy: Callable[[np.ndarray], np.ndarray], envs: Sequence[Any]) -> dict[str, float]:
+    """:func:`evaluate` once from each env of ``envs`` (one per hand offset, see :func:`offset_eval_envs`),
+    averaged over them: the grid's mean F1, return and reward terms."""
+    rows = [evaluate(policy, env, 1, 0) for env in envs]
+    return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+
+
+def offset_eval_envs(cfg: SpecialistConfig) -> list[Any]:
+    """One evaluation env per offset of ``offset_grid(cfg.eval_offsets)`` (``hand_offset`` set in each)."""
+    from pianoverse.env.options import offset_grid
+
+    base = cfg.env_options(evaluation=True)
+    return [
+        make_env(dataclasses.replace(cfg, env={**base, "hand_offset": off}, eval_env={}))
+        for off in offset_grid(cfg.eval_offsets)
+    ]
 
 
 # --- files --------------------------------------------------------------------------------------------------
@@ -443,6 +471,7 @@ def train(
     # On resume, best/ may hold an evaluation made after the checkpoint; the replayed run repeats it exactly.
     best = best_evaluation(out / BEST_DIR) if ckpt is not None else None
     eval_env = None
+    eval_envs: list[Any] = []
     t0 = time.monotonic()
     start_step = step
     target = cfg.steps if stop_after_steps is None else min(cfg.steps, stop_after_steps)
@@ -473,8 +502,12 @@ def train(
                     for _ in range(cfg.droq.updates_per_interval):
                         agent.update(replay.sample(cfg.droq.batch_size, rng))
                 if step % cfg.eval_interval == 0 or step == cfg.steps:
-                    eval_env = eval_env or make_env(cfg, evaluation=True)
-                    last_eval = evaluate(policy, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET + cfg.seed)
+                    if cfg.eval_offsets:
+                        eval_envs = eval_envs or offset_eval_envs(cfg)
+                        last_eval = evaluate_on_offsets(policy, eval_envs)
+                    else:
+                        eval_env = eval_env or make_env(cfg, evaluation=True)
+                        last_eval = evaluate(policy, eval_env, cfg.eval_episodes, EVAL_SEED_OFFSET + cfg.seed)
                     row = {"step": step, "train_return": _mean(pending_returns), **last_eval}
                     row |= {"temperature": agent.alpha.item(), "wall_s": wall_before + time.monotonic() - t0}
                     curve.append(row)
@@ -513,8 +546,9 @@ def train(
             if out_of_time:
                 break
     env.close()
-    if eval_env is not None:
-        eval_env.close()
+    for e in [eval_env, *eval_envs]:
+        if e is not None:
+            e.close()
 
     metrics = {
         "song": cfg.song,
