@@ -44,22 +44,20 @@ def _run(task: tuple[str, int]) -> dict:
     rows = evaluate_offsets(sp, offset_grid(n), prior=True)
     out = {"run": path, "song": sp.config.song, "step": _step(Path(path)), **summarise(rows)}
     for name, keep in (("near", lambda o: abs(o) <= NEAR + 1e-9), ("far", lambda o: abs(o) >= FAR - 1e-9)):
-        by = {(r["offset"], r["policy"]): r["f1"] for r in rows if keep(r["offset"])}
-        offs = sorted({o for o, _ in by})
-        out[f"diff_{name}"] = statistics.fmean(by[o, "specialist"] - by[o, "prior"] for o in offs)
+        out[f"diff_{name}"] = summarise([r for r in rows if keep(r["offset"])])["diff_mean"]
     return out
 
 
 def _step(path: Path) -> str:
     """The env step of the saved model: best/'s evaluation, a finished run's metrics, else its last checkpoint."""
-    from pianoverse.rl.specialist import METRICS_FILE, best_evaluation
+    from pianoverse.rl.specialist import METRICS_FILE, best_evaluation, latest_checkpoint
 
     if path.name == "best":
         return str((best_evaluation(path) or {}).get("step", "?"))
     if (path / METRICS_FILE).is_file():
         return str(json.loads((path / METRICS_FILE).read_text()).get("step", "?"))
-    latest = path / "checkpoints" / "LATEST"
-    return str(int(latest.read_text().strip().rsplit("_", 1)[-1])) if latest.is_file() else "?"
+    ckpt = latest_checkpoint(path)  # checkpoints/step_<step>
+    return str(int(ckpt.name.rsplit("_", 1)[-1])) if ckpt is not None else "?"
 
 
 def main() -> None:

@@ -111,21 +111,21 @@ class PianoverseTask(PianoWithShadowHands):
         return self._store("ot", ot.ot_reward(self._assignment))
 
     def _press_term(self, physics: mjcf.Physics) -> float:
-        raw = float(self._compute_key_press_reward(physics))
-        if self._options.key_reward == "step_f1":
-            raw = self._with_step_f1(raw)
-        elif self._options.key_reward == "f1":
-            raw = self._step_key_f1()
-        return self._store("press", raw)
-
-    def _step_key_f1(self) -> float:
-        """This step's key F1 (2TP / (2TP + FP + FN), 1 on a silent step played silent): a key counts only when
-        robopianist counts it down, so a near press earns nothing, unlike the closeness half of its key term."""
+        if self._options.key_reward == "rp1m":
+            return self._store("press", float(self._compute_key_press_reward(physics)))
         goal = self._goal_current[:-1] > 0
         played = np.asarray(self.piano.activation, dtype=bool)
-        return float(metrics.per_step_prf(goal[None], played[None])[2][0])
+        f1 = float(metrics.per_step_prf(goal[None], played[None])[2][0])
+        if self._options.key_reward == "f1":
+            # the step's key F1 alone: a key counts only when robopianist counts it down, so a near press earns
+            # nothing, unlike the closeness half of robopianist's key term
+            return self._store("press", f1)
+        return self._store(
+            "press", self._with_step_f1(float(self._compute_key_press_reward(physics)), goal, played, f1)
+        )
 
-    def _with_step_f1(self, rp1m_press: float) -> float:
+    @staticmethod
+    def _with_step_f1(rp1m_press: float, goal: np.ndarray, played: np.ndarray, f1: float) -> float:
         """robopianist's key term with its no-false-press half replaced by 0.5 x this step's key F1.
 
         robopianist pays half its key term for *no* wrong key down, lost whole on one false press, and the other half
@@ -133,10 +133,8 @@ class PianoverseTask(PianoWithShadowHands):
         skip a risky key than to risk its neighbour (docs/references.md §8). The F1 half (2TP / (2TP + FP + FN), 1 on
         a silent step played silent) prices a miss and a false press alike, as the evaluation's F1 does.
         """
-        goal = self._goal_current[:-1] > 0
-        played = np.asarray(self.piano.activation, dtype=bool)
         no_false_half = 0.5 * (1.0 - float(played[~goal].any()))
-        return rp1m_press - no_false_half + 0.5 * self._step_key_f1()
+        return rp1m_press - no_false_half + 0.5 * f1
 
     def _sustain_term(self, physics: mjcf.Physics) -> float:
         return self._store("sustain", float(self._compute_sustain_reward(physics)))

@@ -10,14 +10,13 @@ from, or across the whole range robopianist randomises over.
 
 from __future__ import annotations
 
-import dataclasses
 import statistics
 from typing import Any
 
 import numpy as np
 
 from pianoverse.env.factory import ENV_ID
-from pianoverse.rl.specialist import SpecialistConfig, evaluate, make_env
+from pianoverse.rl.specialist import SpecialistConfig, evaluate, offset_env
 
 
 def evaluate_offsets(
@@ -36,8 +35,7 @@ def evaluate_offsets(
     actor = residual if residual is not None else specialist  # a residual's env wraps its prior
     rows: list[dict[str, float]] = []
     for off in offsets:
-        env_options = {**cfg.env, "randomize_hand_positions": False, "hand_offset": float(off)}
-        env = make_env(dataclasses.replace(cfg, env=env_options))
+        env = offset_env(cfg, off)
         try:
             policies = {"specialist": lambda o: actor.act(o, deterministic=True)}
             if prior:

@@ -42,6 +42,7 @@ from pianoverse import config
 from pianoverse.atomic import atomic_write_json, atomic_write_text
 from pianoverse.config import apply_overrides, from_dict, parse_overrides, read_mapping
 from pianoverse.env.factory import ENV_ID
+from pianoverse.env.options import offset_grid
 from pianoverse.rl.droq import DroQ, DroQConfig
 from pianoverse.rl.observation import OBS_KEYS, flatten_obs, obs_dim_of  # noqa: F401 (re-exported)
 from pianoverse.rl.replay import ReplayBuffer
@@ -269,21 +270,17 @@ def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, see
 
 
 def evaluate_on_offsets(policy: Callable[[np.ndarray], np.ndarray], envs: Sequence[Any]) -> dict[str, float]:
-    """:func:`evaluate` once from each env of ``envs`` (one per hand offset, see :func:`offset_eval_envs`),
-    averaged over them: the grid's mean F1, return and reward terms."""
+    """:func:`evaluate` once from each env of ``envs`` (one per hand offset, see :func:`offset_env`), averaged
+    over them: the grid's mean F1, return and reward terms."""
     rows = [evaluate(policy, env, 1, 0) for env in envs]
     return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
 
 
-def offset_eval_envs(cfg: SpecialistConfig) -> list[Any]:
-    """One evaluation env per offset of ``offset_grid(cfg.eval_offsets)`` (``hand_offset`` set in each)."""
-    from pianoverse.env.options import offset_grid
-
-    base = cfg.env_options(evaluation=True)
-    return [
-        make_env(dataclasses.replace(cfg, env={**base, "hand_offset": off}, eval_env={}))
-        for off in offset_grid(cfg.eval_offsets)
-    ]
+def offset_env(cfg: SpecialistConfig, offset: float, evaluation: bool = False):
+    """The run's env (``evaluation``: its evaluation env) started from the fixed hand offset ``offset`` (m),
+    robopianist's random offset off: what the offset grid plays (``eval_offsets``, ``rl.offset_eval``)."""
+    options = {**cfg.env_options(evaluation), "randomize_hand_positions": False, "hand_offset": float(offset)}
+    return make_env(dataclasses.replace(cfg, env=options, eval_env={}))
 
 
 # --- files --------------------------------------------------------------------------------------------------
@@ -503,7 +500,9 @@ def train(
                         agent.update(replay.sample(cfg.droq.batch_size, rng))
                 if step % cfg.eval_interval == 0 or step == cfg.steps:
                     if cfg.eval_offsets:
-                        eval_envs = eval_envs or offset_eval_envs(cfg)
+                        eval_envs = eval_envs or [
+                            offset_env(cfg, off, evaluation=True) for off in offset_grid(cfg.eval_offsets)
+                        ]
                         last_eval = evaluate_on_offsets(policy, eval_envs)
                     else:
                         eval_env = eval_env or make_env(cfg, evaluation=True)
