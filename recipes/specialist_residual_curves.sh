@@ -8,7 +8,8 @@
 #                median F1 0.652 (the prior, at 2.5k) -> 0.595 at 50k, 0.632 over 25k-50k (docs/references.md §8).
 #                At STEPS=200000: seg-e601d6377f0d 0.681 -> 0.827 (median over 150k-200k 0.844), seg-66a8e272c393
 #                0.698 -> 0.672 (0.711), 124 min of one core each; seg-b8b1b8a7cf3f 0.653 -> 0.756 (0.778), 181 min;
-#                seg-2958ea084375 0.651 -> 0.625 (0.625), 121 min; seg-e434cd38c2a0 0.653 -> 0.628 (0.603), 143 min
+#                seg-2958ea084375 0.651 -> 0.625 (0.625), 121 min; seg-e434cd38c2a0 0.653 -> 0.628 (0.603), 143 min;
+#                seg-027d184bd438 0.629 -> 0.748 (0.736), 138 min (stop 35; grid +0.147, 11 of 11 offsets above)
 #   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
 #                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
 #                what was explored (docs/references.md §8). Measured (stop 34, 5 offsets, 50k; median from 25k):
