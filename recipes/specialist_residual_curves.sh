@@ -10,6 +10,8 @@
 #                0.698 -> 0.672 (0.711), 124 min of one core each; seg-b8b1b8a7cf3f 0.653 -> 0.756 (0.778), 181 min;
 #                seg-2958ea084375 0.651 -> 0.625 (0.625), 121 min; seg-e434cd38c2a0 0.653 -> 0.628 (0.603), 143 min;
 #                seg-027d184bd438 0.629 -> 0.748 (0.736), 138 min (stop 35; grid +0.147, 11 of 11 offsets above)
+#                seg-1b39e3d6d860 0.424 -> 0.516 (0.496), seg-1cf87505ceb3 0.617 -> 0.623 (0.659), 123 / 134 min (stop 36;
+#                grid +0.040, +0.028). Seeds (SEED=0/1/2, seg-66a8e272c393, 50k, grid): -0.037, +0.089, +0.079
 #   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
 #                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
 #                what was explored (docs/references.md §8). Measured (stop 34, 5 offsets, 50k; median from 25k):
@@ -62,6 +64,9 @@
 # EVAL_OFFSETS=N (N > 0, over EVAL_EPISODES) scores each point as the mean over N fixed hand offsets evenly over
 # +-5 cm (--eval_offsets=N: the same starts for every run and checkpoint, benchmarks/residual_offsets.py's grid);
 # such runs go to <method>_grid<N>__<song>.
+# SEED=N (N != 0) runs with --seed=N (the networks, the warm-up and every training reset; the evaluations' random
+# offsets are seeds 1000003+N.., four of five shared with seed 0, so compare seeds on the fixed grid of
+# benchmarks/residual_offsets.py); such runs go to <name>_seed<N>__<song>.
 # Every run is resumable: rerun this script to continue (each call gets a fresh --max-wall-time budget), or raise
 # STEPS (a run resumes only with the config it started with).
 #   STEPS=50000 WALL=3500 SONGS="robopianist/CMajorScaleTwoHands seg-a9a46f03a363" recipes/specialist_residual_curves.sh
@@ -79,6 +84,7 @@ OUT=${OUT:-runs/curves}
 METHODS=${METHODS:-"plain residual"}
 EVAL_EPISODES=${EVAL_EPISODES:-1}
 EVAL_OFFSETS=${EVAL_OFFSETS:-0}
+SEED=${SEED:-0}
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1 WANDB_MODE=disabled
 mkdir -p "$OUT"
 for song in $SONGS; do
@@ -108,6 +114,10 @@ for song in $SONGS; do
     elif [ "$EVAL_EPISODES" -gt 1 ]; then
       flags+=(--eval_episodes="$EVAL_EPISODES" --eval_env.randomize_hand_positions=true)
       name=${method}_eval$EVAL_EPISODES
+    fi
+    if [ "$SEED" -ne 0 ]; then
+      flags+=(--seed "$SEED")
+      name=${name}_seed$SEED
     fi
     dir="$OUT/${name}__${song//\//_}"
     resume=()
