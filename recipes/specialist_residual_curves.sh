@@ -64,9 +64,9 @@
 # EVAL_OFFSETS=N (N > 0, over EVAL_EPISODES) scores each point as the mean over N fixed hand offsets evenly over
 # +-5 cm (--eval_offsets=N: the same starts for every run and checkpoint, benchmarks/residual_offsets.py's grid);
 # such runs go to <method>_grid<N>__<song>.
-# SEED=N (N != 0) runs with --seed=N (the networks, the warm-up and every training reset; the evaluations' random
-# offsets are seeds 1000003+N.., four of five shared with seed 0, so compare seeds on the fixed grid of
-# benchmarks/residual_offsets.py); such runs go to <name>_seed<N>__<song>.
+# SEED=N (N != 0) runs with --seed N (the networks, the warm-up and every training reset; the evaluations' random
+# offsets come from reset seeds 1000003+N .. 1000003+N+EVAL_EPISODES-1, so two seeds' curves are scored on different
+# starts: compare seeds on the fixed grid of benchmarks/residual_offsets.py); such runs go to <name>_seed<N>__<song>.
 # Every run is resumable: rerun this script to continue (each call gets a fresh --max-wall-time budget), or raise
 # STEPS (a run resumes only with the config it started with).
 #   STEPS=50000 WALL=3500 SONGS="robopianist/CMajorScaleTwoHands seg-a9a46f03a363" recipes/specialist_residual_curves.sh
