@@ -12,6 +12,8 @@
 #                seg-027d184bd438 0.629 -> 0.748 (0.736), 138 min (stop 35; grid +0.147, 11 of 11 offsets above)
 #                seg-1b39e3d6d860 0.424 -> 0.516 (0.496), seg-1cf87505ceb3 0.617 -> 0.623 (0.659), 123 / 134 min (stop 36;
 #                grid +0.040, +0.028). Seeds (SEED=0/1/2, seg-66a8e272c393, 50k, grid): -0.037, +0.089, +0.079
+#                seg-bc67734a3af5 0.607 -> 0.555 (0.573), seg-e89b9826c040 0.514 -> 0.455 (0.453), 139 / 143 min (stop 37;
+#                grid -0.069, -0.018)
 #   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
 #                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
 #                what was explored (docs/references.md §8). Measured (stop 34, 5 offsets, 50k; median from 25k):
