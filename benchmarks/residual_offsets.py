@@ -6,9 +6,10 @@ decide its sign (``pianoverse.rl.offset_eval``). This evaluates each run's saved
 with ``--best``) and its prior from the same evenly spaced offsets, one deterministic episode each, and prints per
 run: the mean F1 of both over the grid, the paired difference with its standard error, on how many offsets the
 residual is above its prior, and the difference near the trained start (|offset| <= 1 cm) and far from it
-(|offset| >= 4 cm).
+(|offset| >= 4 cm). Each result is also kept beside the model it scored (``offsets_<n>.json``, with the model's env
+step and the per-offset rows), where ``benchmarks/specialist_curves.py --grid N`` reads it back.
 
-    .venv/bin/python benchmarks/residual_offsets.py runs/curves/residual_lift_eval5__seg-* --workers 2 --markdown
+    .venv/bin/python benchmarks/residual_offsets.py runs/curves/residual_lift_eval5__seg-*/ --workers 2 --markdown
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def _run(task: tuple[str, int]) -> dict:
     import torch
 
     from pianoverse.env.options import offset_grid
-    from pianoverse.rl.offset_eval import evaluate_offsets, summarise
+    from pianoverse.rl.offset_eval import evaluate_offsets, save_grid, summarise
     from pianoverse.rl.specialist import load_specialist
 
     torch.set_num_threads(1)
@@ -45,6 +46,7 @@ def _run(task: tuple[str, int]) -> dict:
     out = {"run": path, "song": sp.config.song, "step": _step(Path(path)), **summarise(rows)}
     for name, keep in (("near", lambda o: abs(o) <= NEAR + 1e-9), ("far", lambda o: abs(o) >= FAR - 1e-9)):
         out[f"diff_{name}"] = summarise([r for r in rows if keep(r["offset"])])["diff_mean"]
+    save_grid(path, n, {**out, "rows": rows})
     return out
 
 

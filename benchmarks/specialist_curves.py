@@ -3,11 +3,15 @@
     .venv/bin/python benchmarks/specialist_curves.py runs/curves [--png runs/curves/curves.png] [--no-step0]
     .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 200000 --table-only [--markdown]
     .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 --best 50000 --table-only --markdown
+    .venv/bin/python benchmarks/specialist_curves.py runs/curves --methods residual_lift_eval5 --no-step0 \
+        --at 2500 50000 200000 --window 150000 200000 --grid 11 --table-only --markdown
 
 ``--at`` adds the issue's table: one row per song, each method's F1 / onset F1 at the named steps (a step the run has
 not reached is "-"), the wall time to the last of them, and a median row over the songs that reached each step;
 ``--best STEP`` adds each method's best evaluation up to STEP (what its ``best/`` directory held then), and
-``--window FROM TO`` the median F1 of its evaluations between those steps.
+``--window FROM TO`` the median F1 of its evaluations between those steps, and ``--grid N`` its residual-minus-prior
+difference over the fixed grid of N hand offsets, as ``benchmarks/residual_offsets.py`` last saved it for the run's
+model (with the step of that model). ``--methods`` keeps only the runs with those labels.
 
 Reads every run directory under the root (one named ``<method>__<song>``, as
 ``recipes/specialist_residual_curves.sh`` writes them, is labelled ``<method>``; any other specialist run dir works,
@@ -35,6 +39,7 @@ from rich.table import Table  # noqa: E402
 
 from pianoverse.control.ik import IKConfig  # noqa: E402
 from pianoverse.rl.droq import DroQ  # noqa: E402
+from pianoverse.rl.offset_eval import load_grid  # noqa: E402
 from pianoverse.rl.residual import ResidualConfig, zero_residual_start  # noqa: E402
 from pianoverse.rl.specialist import (  # noqa: E402
     EVAL_SEED_OFFSET,
@@ -98,7 +103,7 @@ def step0(cfg: SpecialistConfig) -> dict[str, float]:
         env.close()
 
 
-def load_run(run: Path, with_step0: bool) -> dict:
+def load_run(run: Path, with_step0: bool, grid: int | None = None) -> dict:
     cfg = config_from_dict(json.loads((run / "config.json").read_text()), str(run / "config.json"))
     curve = json.loads((run / "curve.json").read_text()) if (run / "curve.json").is_file() else []
     if with_step0:
@@ -107,7 +112,8 @@ def load_run(run: Path, with_step0: bool) -> dict:
             cached.write_text(json.dumps(step0(cfg)))
         curve = [{"step": 0, "wall_s": 0.0, **json.loads(cached.read_text())}, *curve]
     done = json.loads((run / "metrics.json").read_text()) if (run / "metrics.json").is_file() else {}
-    return {"dir": run, "cfg": cfg, "method": method_label(run, cfg), "curve": curve, "metrics": done}
+    out = {"dir": run, "cfg": cfg, "method": method_label(run, cfg), "curve": curve, "metrics": done}
+    return {**out, "grid": load_grid(run, grid) if grid else None}
 
 
 def _fmt(x: float | None) -> str:
@@ -131,18 +137,35 @@ def window_median(curve: list[dict], low: int, high: int) -> float | None:
     return float(np.median(got)) if got else None
 
 
+def grid_cell(result: dict | None) -> tuple[str, float | None]:
+    """A saved grid result as ``prior → residual, difference (SE), above prior @ step``, and the difference (the
+    value the median row takes); ``-`` for a run whose model has no saved grid."""
+    if result is None:
+        return "-", None
+    step = str(result.get("step", "?"))
+    at = f"{int(step) / 1000:g}k" if step.isdigit() else step
+    text = (
+        f"{result['prior_mean']:.3f} → {result['specialist_mean']:.3f}, {result['diff_mean']:+.3f} "
+        f"({result['diff_se']:.3f}), {int(result['above_prior'])} of {int(result['offsets'])} @ {at}"
+    )
+    return text, result["diff_mean"]
+
+
 def table_at(
     runs: list[dict],
     steps: list[int],
     best_to: int | None = None,
     window: tuple[int, int] | None = None,
+    grid: int | None = None,
 ) -> tuple[list[str], list[list[str]]]:
     """The side-by-side table: per song, each method's (F1, onset F1) at each step, then the median per column.
 
     A song with several runs of one method keeps the run that reached furthest; the median of a column counts only
     the songs that reached its step, and says how many (``n=``). ``best_to`` adds a column per method: the best
     evaluation up to that step and where it was (``0.823 @ 40k``), for the runs that reached it; ``window`` one
-    more: the median F1 of the evaluations in that range of steps (:func:`window_median`).
+    more: the median F1 of the evaluations in that range of steps (:func:`window_median`); ``grid`` one more: the
+    run's saved result on the fixed grid of that many offsets (``run["grid"]``, :func:`grid_cell`), whose median
+    row is the median residual-minus-prior difference.
     """
 
     def furthest(r: dict) -> int:
@@ -161,6 +184,8 @@ def table_at(
             header.append(f"{m} best ≤ {best_to / 1000:g}k")
         if window is not None:
             header.append(f"{m} median {window[0] / 1000:g}k–{window[1] / 1000:g}k")
+        if grid is not None:
+            header.append(f"{m} grid {grid}: prior → residual, diff (SE), above")
         header.append(f"{m} wall min")
     rows, scores = [], []  # scores: per song, the F1 / onset values behind the cells (None = not reached)
     for song in dict.fromkeys(r["cfg"].song for r in runs):
@@ -181,14 +206,19 @@ def table_at(
                 med = window_median(run["curve"], *window) if run else None
                 values.append(med)
                 cells.append(_fmt(med))
+            if grid is not None:
+                text, diff = grid_cell(run.get("grid") if run else None)
+                values.append(diff)
+                cells.append(text)
             cells.append("-" if wall is None else f"{wall / 60:.1f}")
         rows.append(cells)
         scores.append(values)
     median = ["median"]
-    per_method = 2 * len(steps) + (best_to is not None) + (window is not None)
+    per_method = 2 * len(steps) + (best_to is not None) + (window is not None) + (grid is not None)
     for i, column in enumerate(zip(*scores, strict=True)):
         got = [v for v in column if v is not None]
-        median.append(f"{float(np.median(got)):.3f} (n={len(got)})" if got else "")
+        signed = grid is not None and (i + 1) % per_method == 0  # the grid column: a difference
+        median.append(f"{float(np.median(got)):{'+' if signed else ''}.3f} (n={len(got)})" if got else "")
         if (i + 1) % per_method == 0:
             median.append("")  # the wall-time column has no median
     return header, [*rows, median]
@@ -205,20 +235,34 @@ def main() -> None:
                     help="with --at: add each method's best evaluation up to this env step")  # fmt: skip
     ap.add_argument("--window", type=int, nargs=2, default=None, metavar=("FROM", "TO"),
                     help="with --at: add each method's median F1 of the evaluations from FROM to TO steps")  # fmt: skip
+    ap.add_argument("--grid", type=int, default=None, metavar="N",
+                    help="with --at: add each run's saved result on the N-offset grid (benchmarks/residual_offsets.py)")  # fmt: skip
+    ap.add_argument("--methods", nargs="+", default=None, metavar="LABEL",
+                    help="keep only the runs with these labels (a curves-script run dir's method name)")  # fmt: skip
     ap.add_argument("--table-only", action="store_true", help="with --at: print only that table")
     ap.add_argument("--markdown", action="store_true", help="with --at: print that table as Markdown")
     args = ap.parse_args()
-    if (args.table_only or args.markdown or args.best is not None or args.window) and not args.at:
-        ap.error("--table-only, --markdown, --best and --window need --at")
-    runs = [
-        load_run(d, not args.no_step0) for d in sorted(args.root.iterdir()) if (d / "config.json").is_file()
-    ]
+    if (
+        args.table_only or args.markdown or args.best is not None or args.window or args.grid
+    ) and not args.at:
+        ap.error("--table-only, --markdown, --best, --window and --grid need --at")
+    try:
+        runs = [
+            load_run(d, not args.no_step0, args.grid)
+            for d in sorted(args.root.iterdir())
+            if (d / "config.json").is_file()
+        ]
+    except ValueError as err:  # a broken saved grid result names its file
+        raise SystemExit(str(err)) from None
+    if args.methods:
+        runs = [r for r in runs if r["method"] in args.methods]
     if not runs:
-        raise SystemExit(f"{args.root}: no run directories (with config.json) found")
+        which = f" labelled {', '.join(args.methods)}" if args.methods else ""
+        raise SystemExit(f"{args.root}: no run directories (with config.json){which} found")
     console = Console(width=240)
     songs = list(dict.fromkeys(r["cfg"].song for r in runs))
     if args.at:
-        header, rows = table_at(runs, sorted(set(args.at)), args.best, args.window)
+        header, rows = table_at(runs, sorted(set(args.at)), args.best, args.window, args.grid)
         if args.markdown:
             print("\n".join("| " + " | ".join(r) + " |" for r in [header, ["---"] * len(header), *rows]))
         else:

@@ -4,16 +4,10 @@
 #   residual     the recipe as it is: the IK prior, residual scale 0.1
 #   residual003  --residual.scale=0.03: PianoMime's residual scale (docs/references.md §8)
 #   residual_lift --residual.prior_options.lift_wrong=true: the prior with IKConfig.lift_wrong (a free finger on a
-#                key the goal holds up is lifted; docs/references.md §7). Measured (12 songs, EVAL_EPISODES=5, 50k):
-#                median F1 0.652 (the prior, at 2.5k) -> 0.595 at 50k, 0.632 over 25k-50k (docs/references.md §8).
-#                At STEPS=200000: seg-e601d6377f0d 0.681 -> 0.827 (median over 150k-200k 0.844), seg-66a8e272c393
-#                0.698 -> 0.672 (0.711), 124 min of one core each; seg-b8b1b8a7cf3f 0.653 -> 0.756 (0.778), 181 min;
-#                seg-2958ea084375 0.651 -> 0.625 (0.625), 121 min; seg-e434cd38c2a0 0.653 -> 0.628 (0.603), 143 min;
-#                seg-027d184bd438 0.629 -> 0.748 (0.736), 138 min (stop 35; grid +0.147, 11 of 11 offsets above)
-#                seg-1b39e3d6d860 0.424 -> 0.516 (0.496), seg-1cf87505ceb3 0.617 -> 0.623 (0.659), 123 / 134 min (stop 36;
-#                grid +0.040, +0.028). Seeds (SEED=0/1/2, seg-66a8e272c393, 50k, grid): -0.037, +0.089, +0.079
-#                seg-bc67734a3af5 0.607 -> 0.555 (0.573), seg-e89b9826c040 0.514 -> 0.455 (0.453), 139 / 143 min (stop 37;
-#                grid -0.069, -0.018)
+#                key the goal holds up is lifted; docs/references.md §7). The main method: its 12 songs at
+#                STEPS=200000 (EVAL_EPISODES=5) are docs/references.md §8's table, printed from the runs by
+#                benchmarks/specialist_curves.py --methods residual_lift_eval5 --grid 11 (after
+#                benchmarks/residual_offsets.py); the figures live there, not here. Seeds: SEED=1, SEED=2 (§8)
 #   residual_lift_narrow  residual_lift plus --residual.warmup=prior --droq.log_std_max=-1.6: the residual's
 #                exploration std stays at most 0.2 (before the tanh), so the mean action that is evaluated is
 #                what was explored (docs/references.md §8). Measured (stop 34, 5 offsets, 50k; median from 25k):

@@ -157,3 +157,42 @@ def test_step0_is_the_residual_runs_prior_evaluation() -> None:
     assert step0(cfg) == expected
     averaged = dataclasses.replace(cfg, droq=dataclasses.replace(droq, policy_average_rate=0.1))
     assert step0(averaged) == expected
+
+
+def test_grid_column_reads_the_saved_grid_result_and_medians_the_differences(tmp_path) -> None:
+    """--grid N: each run's result as benchmarks/residual_offsets.py saved it beside the model, with that model's
+    step; a run with none shows "-", and the median row is the median residual-minus-prior difference."""
+    from pianoverse.rl.offset_eval import grid_file, load_grid, save_grid
+
+    script = _script()
+    result = {"step": "200000", "prior_mean": 0.6, "specialist_mean": 0.75, "diff_mean": 0.15, "diff_se": 0.02,
+              "above_prior": 10.0, "offsets": 11.0}  # fmt: skip
+    save_grid(tmp_path / "a", 11, {**result, "rows": []})
+    assert grid_file(tmp_path / "a", 11).is_file() and load_grid(tmp_path / "a", 5) is None
+    runs = [
+        {**_run("a", "residual", {50_000: (0.7, 0.3)}), "grid": load_grid(tmp_path / "a", 11)},
+        {
+            **_run("b", "residual", {50_000: (0.5, 0.2)}),
+            "grid": {**result, "diff_mean": -0.05, "step": "54471"},
+        },
+        {**_run("c", "residual", {50_000: (0.6, 0.2)}), "grid": None},
+    ]
+    header, rows = script.table_at(runs, [50_000], grid=11)
+    column = "residual grid 11: prior → residual, diff (SE), above"
+    assert header[-2:] == [column, "residual wall min"]
+    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
+    assert by_song["a"][column] == "0.600 → 0.750, +0.150 (0.020), 10 of 11 @ 200k"
+    assert by_song["b"][column].endswith("-0.050 (0.020), 10 of 11 @ 54.471k")
+    assert by_song["c"][column] == "-"
+    assert by_song["median"][column] == "+0.050 (n=2)"
+    assert by_song["median"]["residual @ 50k F1"] == "0.600 (n=3)"
+
+
+def test_a_broken_grid_file_names_the_file(tmp_path) -> None:
+    import pytest
+
+    from pianoverse.rl.offset_eval import grid_file, load_grid
+
+    grid_file(tmp_path, 11).write_text("{not json")
+    with pytest.raises(ValueError, match="offsets_11.json: not valid JSON"):
+        load_grid(tmp_path, 11)

@@ -1,13 +1,11 @@
-"""Atomic file writes and the pianoverse home folder."""
+"""The pianoverse home folder, and the atomic writes the music modules use (from :mod:`pianoverse.atomic`)."""
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
-from typing import Any
 
-from pianoverse.atomic import atomic_write_bytes
+from pianoverse.atomic import atomic_write_bytes, atomic_write_json
 
 __all__ = ["atomic_write_bytes", "atomic_write_json", "pianoverse_home"]
 
@@ -16,7 +14,3 @@ def pianoverse_home() -> Path:
     """``$PIANOVERSE_HOME``, else ``~/.cache/pianoverse``."""
     env = os.environ.get("PIANOVERSE_HOME")
     return Path(env).expanduser() if env else Path.home() / ".cache" / "pianoverse"
-
-
-def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
-    atomic_write_bytes(path, json.dumps(obj, indent=1, sort_keys=True).encode())

@@ -648,7 +648,7 @@ class UserCatalogue:
             results.append(ImportResult(str(f), True, "", song.song_id, len(segs)))
         if any(r.ok for r in results):
             self.dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_json(self.index_path, index)
+            atomic_write_json(self.index_path, index, indent=1, sort_keys=True)
         return results
 
     def remove_all(self) -> None:

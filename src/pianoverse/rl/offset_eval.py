@@ -10,11 +10,14 @@ from, or across the whole range robopianist randomises over.
 
 from __future__ import annotations
 
+import json
 import statistics
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pianoverse.atomic import atomic_write_json
 from pianoverse.env.factory import ENV_ID
 from pianoverse.rl.specialist import SpecialistConfig, evaluate, offset_env
 
@@ -63,3 +66,27 @@ def summarise(rows: list[dict[str, float]], key: str = "f1") -> dict[str, float]
         out["diff_se"] = statistics.stdev(diffs) / len(diffs) ** 0.5 if len(diffs) > 1 else float("nan")
         out["above_prior"] = float(sum(d > 0 for d in diffs))
     return out
+
+
+def grid_file(model_dir: str | Path, n: int) -> Path:
+    """Where ``benchmarks/residual_offsets.py`` keeps a saved model's grid result (``offsets_<n>.json`` beside its
+    ``model.safetensors``), so tables of many runs read it back instead of re-evaluating 2n episodes per run."""
+    return Path(model_dir) / f"offsets_{n}.json"
+
+
+def save_grid(model_dir: str | Path, n: int, result: dict[str, Any]) -> Path:
+    """Write a grid result atomically; it names the env step of the model it scored (``result["step"]``)."""
+    return atomic_write_json(grid_file(model_dir, n), result)
+
+
+def load_grid(model_dir: str | Path, n: int) -> dict[str, Any] | None:
+    """A saved grid result, or None if the model has none for ``n`` offsets."""
+    path = grid_file(model_dir, n)
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(
+            f"{path}: not valid JSON ({err}); delete it and rerun benchmarks/residual_offsets.py"
+        ) from err
