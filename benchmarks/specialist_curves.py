@@ -103,8 +103,15 @@ def step0(cfg: SpecialistConfig) -> dict[str, float]:
         env.close()
 
 
-def load_run(run: Path, with_step0: bool, grid: int | None = None) -> dict:
+def load_run(
+    run: Path, with_step0: bool, grid: int | None = None, methods: list[str] | None = None
+) -> dict | None:
+    """A run's config, curve (with its step-0 evaluation), metrics and saved grid result; None when ``methods`` is
+    given and the run's label is not among them, decided before the step-0 evaluation, which plays episodes."""
     cfg = config_from_dict(json.loads((run / "config.json").read_text()), str(run / "config.json"))
+    label = method_label(run, cfg)
+    if methods and label not in methods:
+        return None
     curve = json.loads((run / "curve.json").read_text()) if (run / "curve.json").is_file() else []
     if with_step0:
         cached = run / "step0.json"
@@ -112,7 +119,7 @@ def load_run(run: Path, with_step0: bool, grid: int | None = None) -> dict:
             cached.write_text(json.dumps(step0(cfg)))
         curve = [{"step": 0, "wall_s": 0.0, **json.loads(cached.read_text())}, *curve]
     done = json.loads((run / "metrics.json").read_text()) if (run / "metrics.json").is_file() else {}
-    out = {"dir": run, "cfg": cfg, "method": method_label(run, cfg), "curve": curve, "metrics": done}
+    out = {"dir": run, "cfg": cfg, "method": label, "curve": curve, "metrics": done}
     return {**out, "grid": load_grid(run, grid) if grid else None}
 
 
@@ -247,15 +254,14 @@ def main() -> None:
     ) and not args.at:
         ap.error("--table-only, --markdown, --best, --window and --grid need --at")
     try:
-        runs = [
-            load_run(d, not args.no_step0, args.grid)
+        loaded = [
+            load_run(d, not args.no_step0, args.grid, args.methods)
             for d in sorted(args.root.iterdir())
             if (d / "config.json").is_file()
         ]
     except ValueError as err:  # a broken saved grid result names its file
         raise SystemExit(str(err)) from None
-    if args.methods:
-        runs = [r for r in runs if r["method"] in args.methods]
+    runs = [r for r in loaded if r is not None]
     if not runs:
         which = f" labelled {', '.join(args.methods)}" if args.methods else ""
         raise SystemExit(f"{args.root}: no run directories (with config.json){which} found")
