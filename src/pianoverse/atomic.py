@@ -1,36 +1,88 @@
-"""All-or-nothing file writes, shared by every module that writes caches, checkpoints, datasets or reports.
+"""All-or-nothing writes, shared by every module that writes caches, checkpoints, datasets, media or reports.
 
-A write goes to a temp file beside the target, is fsync-ed, then renamed over it: a crash or a kill leaves
-either the old file or the new one, never half of one.
+A write goes to a temp name beside the target and is renamed over it only when it is complete: a crash or a
+kill leaves either the old target or the new one, never half of one. :func:`atomic_file` and
+:func:`atomic_dir` are the two context managers every writer uses (a library that writes to a path of its
+own, a folder of several files); the ``atomic_write_*`` helpers are the common cases on top of them.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (parents created); returns the path."""
+def _readable(path: str | os.PathLike, mode: int) -> None:
+    """mkstemp / mkdtemp make 0600 / 0700: outputs should read like any other file under the umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, mode & ~umask)
+
+
+@contextmanager
+def atomic_file(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temp path beside ``path`` (same suffix, parents created); on a clean exit it replaces ``path``.
+
+    The temp file exists (empty) when the block starts, so a writer may open it or overwrite it. On an
+    exception it is removed and ``path`` is left as it was.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
     try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs should read like any other file
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
+        _readable(tmp, 0o666)
+        yield tmp
+        with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def atomic_dir(path: str | os.PathLike, replace: bool = True) -> Iterator[Path]:
+    """Yield an empty temp folder beside ``path``; on a clean exit it becomes ``path``.
+
+    An existing ``path`` is swapped out only once the new folder is complete (``replace``), or the new one is
+    dropped if another process made ``path`` first (``replace=False``: the first writer wins, as for a cache
+    entry). On an exception the temp folder is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        _readable(tmp, 0o777)
+        yield tmp
+        if not path.exists():
+            try:
+                os.rename(tmp, path)
+                return
+            except OSError:  # made by another process meanwhile
+                if not replace:
+                    return
+        if not replace:
+            return
+        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+        os.rename(path, old / "x")
+        os.rename(tmp, path)
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (parents created); returns the path."""
+    with atomic_file(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
