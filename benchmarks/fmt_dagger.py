@@ -1,6 +1,6 @@
 """DAgger with the FMT as the student: does labelling the FMT's own states lift its F1? (issue 11 §4)
 
-The rounds are :func:`pianoverse.policy_dagger.run_rounds` (what ``pianoverse demo``'s ``dagger`` stage runs):
+The rounds are :func:`pianoverse.train.dagger.run_rounds` (what ``pianoverse demo``'s ``dagger`` stage runs):
 the FMT plays ``--episodes`` episodes per song, the IK labels what it visited, and it is fine-tuned ``--steps``
 steps on half dataset, half relabelled windows. After each round this script evaluates the checkpoint with
 ``pianoverse eval``'s function on the same songs and episode seeds (``--eval-episodes`` per song).
@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from pianoverse.eval.evaluate import evaluate
-from pianoverse.policy_dagger import run_rounds
+from pianoverse.train.dagger import run_rounds
 
 CARD_SONGS = "seg-2958ea084375,seg-027d184bd438,seg-b1af9512e2ff"  # the tiny card's 3 songs (in-distribution)
 

@@ -265,7 +265,7 @@ def main() -> None:
         if len(shapes) != 1:
             ap.error(f"--policy: the checkpoints differ in (horizon, n_obs_steps) {sorted(shapes)}")
         horizon, n_obs = shapes.pop()
-        from pianoverse.policy_dagger import training_windows
+        from pianoverse.train.dagger import training_windows
 
         frames = training_windows(args.dataset, horizon, n_obs, args.out / "cache", args.frames)
     several = len(args.policy) > 1

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pianoverse.compare import (
+from pianoverse.pipelines.compare import (
     CompareError,
     load_compare_recipe,
     pianoverse_evaluator,
@@ -110,7 +110,7 @@ def test_size_songs_and_cell_recipe(tmp_path):
     assert size_songs(two, BY_SONG) == ["s1", "s3"]
     with pytest.raises(CompareError, match="no episodes in the dataset"):
         size_songs(type(two)(name="bad", songs=["nope"]), BY_SONG)
-    from pianoverse.compare import Cell
+    from pianoverse.pipelines.compare import Cell
 
     cell = Cell("fmt", two, tmp_path / "cell", budget=cfg.budget.resolve(400, 8))
     recipe = yaml.safe_load(write_cell_recipe(cell, cfg, [0, 1, 3, 4, 5]).read_text())
@@ -122,7 +122,7 @@ def test_size_songs_and_cell_recipe(tmp_path):
     assert recipe["train"]["steps"] == 7 and recipe["train"]["policy"]["dim"] == 32
     assert recipe["train"]["output_dir"] == str((tmp_path / "cell" / "train").resolve())
     assert Path(recipe["preset"]).is_file()  # made absolute: the cell recipe lives elsewhere
-    from pianoverse.training import load_recipe
+    from pianoverse.train.recipe import load_recipe
 
     assert load_recipe(tmp_path / "cell" / "train_recipe.yaml").preset == {"type": "fmt"}
 
@@ -204,7 +204,7 @@ def test_budget_is_epochs_of_each_cells_own_frames(tmp_path):
                    "epochs_of_cell_frames": 0.1}  # fmt: skip
     record = json.loads((Path(cfg.out) / "cells" / "fmt__two" / "cell.json").read_text())
     assert record["budget"] == two
-    from pianoverse.compare import Cell
+    from pianoverse.pipelines.compare import Cell
 
     cell = Cell("fmt", cfg.train_sizes[1], tmp_path / "c", budget=two)
     recipe = yaml.safe_load(write_cell_recipe(cell, cfg, [0, 1, 3, 4, 5]).read_text())

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from pianoverse.demo import DemoConfig, DemoError, demo_songs, stage_dataset
+from pianoverse.pipelines.demo import DemoConfig, DemoError, demo_songs, stage_dataset
 from pianoverse.resources import demo_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,7 +68,7 @@ def test_demo_songs_split_in_and_ood(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_training_progress_is_read_from_lerobot_log_lines() -> None:
-    from pianoverse.demo import logged_step
+    from pianoverse.pipelines.demo import logged_step
 
     assert (
         logged_step("INFO 2026-12-16 15:00:00 ot_train.py:411 step:200 smpl:13K ep:40 epch:0.05 loss:0.9")
@@ -82,7 +82,7 @@ def test_child_processes_filter_the_known_warnings(monkeypatch: pytest.MonkeyPat
     import subprocess
     import sys
 
-    from pianoverse.demo import quiet_env
+    from pianoverse.pipelines.demo import quiet_env
 
     monkeypatch.setenv("PYTHONWARNINGS", "default")
     code = "import warnings; warnings.warn(\"'audioop' is deprecated and slated for removal\", DeprecationWarning)"

@@ -1,4 +1,4 @@
-"""pianoverse.policy_dagger: relabelled windows are padded exactly as the training windows LeRobot gives."""
+"""pianoverse.train.dagger: relabelled windows are padded exactly as the training windows LeRobot gives."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import torch
 
 from pianoverse.data.loader import WindowedFrames
 from pianoverse.env import layout
-from pianoverse.policy_dagger import episode_windows, training_windows
+from pianoverse.train.dagger import episode_windows, training_windows
 from pianoverse.testing import policy_dataset
 
 
@@ -41,7 +41,7 @@ def test_rounds_relabel_fine_tune_save_and_are_reused(tmp_path):
     from safetensors.torch import load_file
 
     from pianoverse.eval.policy import PolicySpec, load_policy
-    from pianoverse.policy_dagger import run_rounds
+    from pianoverse.train.dagger import run_rounds
     from pianoverse.testing import untrained_fmt
 
     ds = tmp_path / "ds"
@@ -73,7 +73,7 @@ def test_a_reused_env_and_labeller_relabel_as_fresh_ones(tmp_path):
     """run_rounds builds one env and IK labeller per song and reuses them across episodes and rounds: an episode
     played after another equals the same episode in a fresh env."""
     from pianoverse.eval.policy import load_lerobot
-    from pianoverse.policy_dagger import labelled_env, relabelled_episode
+    from pianoverse.train.dagger import labelled_env, relabelled_episode
     from pianoverse.testing import untrained_fmt
 
     adapter = load_lerobot(
@@ -97,7 +97,7 @@ def test_the_labeller_is_the_datasets_own_ik_expert(tmp_path):
     import json
 
     from pianoverse.data import features as F
-    from pianoverse.policy_dagger import labeller_options
+    from pianoverse.train.dagger import labeller_options
 
     record = tmp_path / "ds" / F.BUILD_FILE
     record.parent.mkdir(parents=True)
@@ -113,7 +113,7 @@ def test_rollout_workers_relabel_the_same_episodes(tmp_path):
     weights of the serial loop (the same episodes, seeds, order and fine-tuning batches)."""
     from safetensors.torch import load_file
 
-    from pianoverse.policy_dagger import run_rounds
+    from pianoverse.train.dagger import run_rounds
     from pianoverse.testing import untrained_fmt
 
     ds = tmp_path / "ds"

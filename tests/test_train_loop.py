@@ -20,7 +20,7 @@ import yaml
 
 import pianoverse
 from pianoverse.testing import policy_dataset
-from pianoverse.training import command_line
+from pianoverse.train.recipe import command_line
 
 REPO = Path(pianoverse.__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -98,10 +98,10 @@ def test_lerobot_train_loss_goes_down(dataset, tmp_path):
 
 
 def test_dry_run_is_the_command_that_runs(dataset, tmp_path):
-    """A windowed recipe runs pianoverse.train_loop; the printed command, run as is, trains and the loss falls."""
+    """A windowed recipe runs pianoverse.train.loop; the printed command, run as is, trains and the loss falls."""
     recipe = _recipe(tmp_path / "r.yaml", dataset, tmp_path / "out", steps=40, batch=16)
     cmd = shlex.split(command_line(recipe))
-    assert cmd[:4] == ["python", "-m", "pianoverse.train_loop", "--data_source=windowed"]
+    assert cmd[:4] == ["python", "-m", "pianoverse.train.loop", "--data_source=windowed"]
     _run([sys.executable, *cmd[1:]], _env(tmp_path, PIANOVERSE_TRAIN_TRACE=str(tmp_path / "trace")))
     steps, _ = _trace(tmp_path / "trace", 0)
     assert [s["step"] for s in steps] == list(range(1, 41))

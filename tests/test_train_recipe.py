@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 import pianoverse
 from pianoverse.testing import policy_dataset
-from pianoverse.training import RecipeError, build_args, load_recipe
+from pianoverse.train.recipe import RecipeError, build_args, load_recipe
 
 REPO = Path(pianoverse.__file__).resolve().parents[2]
 PRESETS = REPO / "policies" / "presets"
@@ -171,7 +171,7 @@ def test_windowed_data_source_trains_on_an_episode_subset(dataset, tmp_path, mon
 
     import pianoverse.data.loader as loader
     from pianoverse.policies.fmt import FMTConfig
-    from pianoverse.training import windowed_datasets
+    from pianoverse.train.recipe import windowed_datasets
 
     monkeypatch.setattr(loader, "DEFAULT_CACHE_DIR", tmp_path / "frame_cache")
     cfg = SimpleNamespace(
@@ -197,7 +197,7 @@ def test_windowed_data_source_trains_on_an_episode_subset(dataset, tmp_path, mon
 
 def test_output_dir_override_is_where_the_run_writes_and_resumes(tmp_path):
     """``--output_dir=X`` moves the run: ``--resume`` reads X's last checkpoint, not the recipe's output_dir."""
-    from pianoverse.training import output_dir
+    from pianoverse.train.recipe import output_dir
 
     recipe = load_recipe(
         write_recipe(tmp_path / "r.yaml", "fmt-cpu-small", tmp_path / "data", tmp_path / "run")

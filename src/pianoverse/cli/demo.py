@@ -18,7 +18,7 @@ def register(app: typer.Typer) -> None:
         out: Path | None = typer.Option(None, "--out", help="Output folder (default: the recipe's `out`)."),
     ) -> None:
         """Catalogue → specialists → RP1M → DAgger → RP1M++ → FMT → eval in/OOD → report, on built-in defaults."""
-        from pianoverse.demo import DemoError, run_demo
+        from pianoverse.pipelines.demo import DemoError, run_demo
 
         try:
             run_demo(recipe, out)

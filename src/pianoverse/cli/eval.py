@@ -124,7 +124,7 @@ def compare_command(
     ] = None,
 ) -> None:
     """Train each model on each training-set size, evaluate in- and out-of-distribution, tabulate (resumable)."""
-    from pianoverse.compare import load_compare_recipe, run_compare
+    from pianoverse.pipelines.compare import load_compare_recipe, run_compare
 
     try:
         cfg = load_compare_recipe(recipe)

@@ -1,4 +1,4 @@
-"""``pianoverse train RECIPE.yaml [--resume] [--dry-run] [--key=value ...]`` (see pianoverse.training)."""
+"""``pianoverse train RECIPE.yaml [--resume] [--dry-run] [--key=value ...]`` (see pianoverse.train.recipe)."""
 
 from __future__ import annotations
 
@@ -23,8 +23,8 @@ def register(app: typer.Typer) -> None:
         ),
     ) -> None:
         """Train a policy (fmt, fm_unet, ddim_unet) from a recipe; extra --key=value flags override it."""
-        from pianoverse.train_loop import UnsupportedConfigError
-        from pianoverse.training import RecipeError, command_line, run
+        from pianoverse.train.loop import UnsupportedConfigError
+        from pianoverse.train.recipe import RecipeError, command_line, run
 
         try:
             if dry_run:

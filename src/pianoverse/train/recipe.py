@@ -7,8 +7,8 @@ A recipe names a policy preset (``policies/presets/*.json``), the ``lerobot-trai
   parses them, so checkpoints, resume, logging and Hub push behave as with the console script;
 * any other source (``windowed``: :class:`pianoverse.data.loader.WindowedFrames`, or one registered with
   :func:`register_data_source`): LeRobot's trainer has no hook for another dataset, so the run is
-  ``python -m pianoverse.train_loop --data_source=NAME <flags>``, our loop on LeRobot's building blocks
-  (:mod:`pianoverse.train_loop` lists them), with the same flags and checkpoint layout.
+  ``python -m pianoverse.train.loop --data_source=NAME <flags>``, our loop on LeRobot's building blocks
+  (:mod:`pianoverse.train.loop` lists them), with the same flags and checkpoint layout.
 
 ``pianoverse train RECIPE --dry-run`` prints the command that will run. Several processes (GPUs, or CPU
 processes): ``accelerate launch --num_processes N $(which pianoverse) train RECIPE`` (``batch_size`` is per
@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from pianoverse.config import from_dict, parse_overrides, read_mapping
-from pianoverse.data_sources import (  # noqa: F401  (re-exported: the recipe API)
+from pianoverse.train.sources import (  # noqa: F401  (re-exported: the recipe API)
     DATA_SOURCES,
     LEROBOT,
     WindowedTrainSet,
@@ -44,7 +44,7 @@ from pianoverse.data_sources import (  # noqa: F401  (re-exported: the recipe AP
 )
 
 RECIPE_KEYS = {"preset", "data_source", "epochs", "train", "description"}
-TRAIN_LOOP_MODULE = "pianoverse.train_loop"
+TRAIN_LOOP_MODULE = "pianoverse.train.loop"
 
 
 class RecipeError(ValueError):
@@ -203,10 +203,10 @@ def run(recipe_path: str | Path, overrides: Sequence[str] = (), resume: bool = F
         with _argv("lerobot-train", args):
             lerobot_train.train()
     else:
-        from pianoverse import train_loop
+        from pianoverse.train import loop
 
         with _argv(TRAIN_LOOP_MODULE, args):
-            train_loop.train(data_source=DATA_SOURCES[recipe.data_source])
+            loop.train(data_source=DATA_SOURCES[recipe.data_source])
     return output_dir(recipe, overrides)
 
 

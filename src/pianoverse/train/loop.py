@@ -60,7 +60,7 @@ def _unsupported(cfg: TrainPipelineConfig) -> None:
     asked = [name for name, on in checks.items() if on]
     if asked:
         raise UnsupportedConfigError(
-            f"this data source trains with pianoverse.train_loop, which does not support {asked}"
+            f"this data source trains with pianoverse.train.loop, which does not support {asked}"
         )
 
 
@@ -120,7 +120,7 @@ def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> No
 
     if data_source is None:
         raise UnsupportedConfigError(
-            "train_loop.train needs a data_source (a function cfg -> (train_set, None))"
+            "pianoverse.train.loop.train needs a data_source (a function cfg -> (train_set, None))"
         )
     cfg.validate()
     _unsupported(cfg)
@@ -193,7 +193,7 @@ def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> No
     trace = _Trace(accelerator.process_index)
     if main:
         logging.info(
-            f"pianoverse.train_loop: {cfg.steps} steps, batch {cfg.batch_size} x {accelerator.num_processes} "
+            f"pianoverse.train.loop: {cfg.steps} steps, batch {cfg.batch_size} x {accelerator.num_processes} "
             f"process(es), {dataset.num_frames} frames, output {cfg.output_dir}"
         )
     batches = cycle(dataloader)
@@ -237,13 +237,13 @@ def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> No
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m pianoverse.train_loop --data_source=windowed <lerobot-train flags>``: what ``pianoverse train``
+    """``python -m pianoverse.train.loop --data_source=windowed <lerobot-train flags>``: what ``pianoverse train``
     runs for a recipe whose data source is not ``lerobot`` (``--dry-run`` prints this command)."""
     import sys
 
     from lerobot.utils.import_utils import register_third_party_plugins
 
-    from pianoverse.data_sources import DATA_SOURCES, LEROBOT
+    from pianoverse.train.sources import DATA_SOURCES, LEROBOT
     from pianoverse.policies import register_all
 
     args = list(sys.argv[1:] if argv is None else argv)

@@ -2,7 +2,7 @@
 
 ``lerobot`` is LeRobot's own dataset (``lerobot-train`` runs unchanged). ``windowed`` reads the same windows with
 :class:`pianoverse.data.loader.WindowedFrames` (one vectorised gather per batch) and trains with
-:mod:`pianoverse.train_loop`, since ``lerobot-train`` takes no other dataset. A registered source returns a
+:mod:`pianoverse.train.loop`, since ``lerobot-train`` takes no other dataset. A registered source returns a
 dataset that behaves like a ``LeRobotDataset`` to that loop: ``__getitem__`` gives the same tensors (windows +
 ``*_is_pad``), plus ``meta`` (a ``LeRobotDatasetMetadata``: stats, features, episodes with
 ``dataset_from_index`` / ``dataset_to_index``), ``episodes``, ``num_frames``, ``num_episodes`` and

@@ -1,7 +1,7 @@
 """``pianoverse demo``: the whole pipeline at CPU scale, stage by stage, reusing what is already built.
 
 catalogue -> specialists + RP1M rollouts + DAgger relabelling (RP1M++ tiny card) -> FMT (CPU preset)
--> DAgger rounds with the FMT as the student (IK labels, :mod:`pianoverse.policy_dagger`) -> eval in- and
+-> DAgger rounds with the FMT as the student (IK labels, :mod:`pianoverse.train.dagger`) -> eval in- and
 out-of-distribution -> report. Each stage calls the same library function as its own command (``songs``,
 ``dataset build``, ``train``, ``benchmarks/fmt_dagger.py``, ``eval``), and each stage's output is the next one's
 input, so a rerun skips finished stages and resumes a half-finished one.
@@ -260,7 +260,7 @@ def stage_dagger(console: Console, cfg: DemoConfig, dataset: Path, policy: Path)
     """DAgger rounds with the trained FMT as the student, the IK as the labeller; the last round's checkpoint."""
     from pianoverse.data.build import resolve_songs
     from pianoverse.data.spec import load_card
-    from pianoverse.policy_dagger import run_rounds
+    from pianoverse.train.dagger import run_rounds
 
     d = cfg.dagger
     out = cfg.out / "fmt_dagger"
@@ -320,7 +320,7 @@ def stage_reference(console: Console, cfg: DemoConfig, policy: str, dataset: Pat
     ``dataset``'s own expert, read from its build record as the DAgger labeller reads it (one IK per dataset)."""
     from pianoverse.control.ik import IKConfig
     from pianoverse.eval.evaluate import EVAL_INFO, evaluate
-    from pianoverse.policy_dagger import labeller_options
+    from pianoverse.train.dagger import labeller_options
 
     out = cfg.out / f"eval_{policy}"
     ik: dict[str, Any] = {}

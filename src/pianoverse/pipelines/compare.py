@@ -361,8 +361,8 @@ def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Pa
 
 
 def lerobot_trainer(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[int]) -> Path:
-    """Train with ``pianoverse.training.run`` (= lerobot-train); resumes an interrupted run."""
-    from pianoverse import training
+    """Train with ``pianoverse.train.recipe.run`` (= lerobot-train); resumes an interrupted run."""
+    from pianoverse.train import recipe as training
 
     recipe = write_cell_recipe(cell, cfg, episodes)
     out = cell.dir / "train"
