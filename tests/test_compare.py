@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from pianoverse.eval.aggregate import PIANO_METRICS, EpisodeResult, build_eval_info, write_json_atomic
 from pianoverse.pipelines.compare import (
     CompareError,
     load_compare_recipe,
@@ -21,7 +22,6 @@ from pianoverse.pipelines.compare import (
     size_songs,
     write_cell_recipe,
 )
-from pianoverse.eval.aggregate import PIANO_METRICS, EpisodeResult, build_eval_info, write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]
 BY_SONG = {"s1": [0, 1], "s2": [2], "s3": [3, 4, 5]}

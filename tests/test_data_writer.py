@@ -230,16 +230,23 @@ def test_compressed_variant_loads_identically(pair, tmp_path):
 
 
 def test_atomic_files_and_resume_guard(tmp_path):
+    from pianoverse.atomic import atomic_file, is_temp
+
+    def temps() -> list[Path]:
+        return [p for p in root.rglob(".*") if is_temp(p)]
+
     root = tmp_path / "ds"
     eps = _episodes(2, 5)
     assert write_episodes(root, "local/x", FPS, rp1m_features(), eps) == 2
-    assert not list(root.rglob(".*.partial"))
+    assert not temps()
     w = EpisodeWriter.resume(root, "local/x")
     w.add_episode({k: v for k, v in eps[0].items() if k != "task"}, task="again")
-    assert list(root.rglob(".*.partial")), "an open data file lives under a temp name until closed"
+    assert temps(), "an open data file lives under a temp name until closed"
     w.close()
+    assert not temps()
     assert json.loads((root / "meta/info.json").read_text())["total_episodes"] == 3
-    (root / "data" / "chunk-000" / ".file-009.parquet.partial").write_bytes(b"")
+    killed = atomic_file(root / "data" / "chunk-000" / "file-009.parquet")  # a writer killed mid-file:
+    killed.__enter__()  # its temp file stays (the context is never left)
     with pytest.raises(RuntimeError, match="interrupted"):
         EpisodeWriter.resume(root, "local/x")
 

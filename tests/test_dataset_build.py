@@ -244,7 +244,7 @@ def test_a_failed_song_is_retried_by_a_rerun(built: Path, tmp_path: Path) -> Non
     shutil.copytree(trained, specialists / song_dirname(extra))  # the missing specialist is supplied
     fixed = build(card, out, progress=False)
     assert fixed.report["songs"]["n_built"] == 2 and fixed.report["songs"]["skipped"] == []
-    assert verify(out) == [] and not list(tmp_path.glob(".out.old-*"))
+    assert verify(out) == [] and not list(tmp_path.glob(".out.*"))  # no temp or old copy left beside it
     assert build(card, out, progress=False).already_built  # nothing failed any more: a rerun is a no-op
 
 

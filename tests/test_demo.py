@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from pianoverse.pipelines.demo import DemoConfig, DemoError, demo_songs, stage_dataset
+from pianoverse.pipelines.demo import DemoConfig, DemoError, DemoFailed, demo_songs, stage_dataset
 from pianoverse.resources import demo_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,7 +39,7 @@ def test_a_dataset_of_another_spec_is_not_reused(tmp_path: Path) -> None:
     stale = cfg.out / "rp1m-plus-plus-tiny"
     (stale / "meta").mkdir(parents=True)
     (stale / "meta" / "info.json").write_text("{}")
-    with pytest.raises(DemoError, match="dataset stage: .*is not this spec's build"):
+    with pytest.raises(DemoFailed, match="dataset stage: .*is not this spec's build"):
         stage_dataset(Console(quiet=True), cfg)
 
 
@@ -65,17 +65,6 @@ def test_demo_songs_split_in_and_ood(monkeypatch: pytest.MonkeyPatch) -> None:
         if group == "ood":
             assert by_id[task].split == "ood"
     assert len({t for _, t in songs}) == len(songs)
-
-
-def test_training_progress_is_read_from_lerobot_log_lines() -> None:
-    from pianoverse.pipelines.demo import logged_step
-
-    assert (
-        logged_step("INFO 2026-12-16 15:00:00 ot_train.py:411 step:200 smpl:13K ep:40 epch:0.05 loss:0.9")
-        == 200
-    )
-    assert logged_step("step:1K smpl:64K") == 1000 and logged_step("step:1.5K smpl:96K") == 1500
-    assert logged_step("INFO Creating dataset") is None
 
 
 def test_child_processes_filter_the_known_warnings(monkeypatch: pytest.MonkeyPatch) -> None:

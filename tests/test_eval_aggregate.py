@@ -102,7 +102,7 @@ def test_json_has_no_nan_and_round_trips(tmp_path):
     back = load_eval_info(path)
     assert back["per_task"][0]["metrics"]["onset_median_abs_error_ms"] == [None]
     assert back["overall"]["piano"]["onset_median_abs_error_ms"]["n"] == 0
-    assert not list(tmp_path.glob(".*tmp"))
+    assert not list(tmp_path.glob(".*"))  # no temp file left beside it
 
 
 def test_load_eval_info_errors_name_the_file(tmp_path):

@@ -7,8 +7,8 @@ import torch
 
 from pianoverse.data.loader import WindowedFrames
 from pianoverse.env import layout
-from pianoverse.train.dagger import episode_windows, training_windows
 from pianoverse.testing import policy_dataset
+from pianoverse.train.dagger import episode_windows, training_windows
 
 
 def test_episode_windows_match_the_dataset_windows(tmp_path):
@@ -41,8 +41,8 @@ def test_rounds_relabel_fine_tune_save_and_are_reused(tmp_path):
     from safetensors.torch import load_file
 
     from pianoverse.eval.policy import PolicySpec, load_policy
-    from pianoverse.train.dagger import run_rounds
     from pianoverse.testing import untrained_fmt
+    from pianoverse.train.dagger import run_rounds
 
     ds = tmp_path / "ds"
     policy_dataset(ds, episodes=2, frames=12)
@@ -73,8 +73,8 @@ def test_a_reused_env_and_labeller_relabel_as_fresh_ones(tmp_path):
     """run_rounds builds one env and IK labeller per song and reuses them across episodes and rounds: an episode
     played after another equals the same episode in a fresh env."""
     from pianoverse.eval.policy import load_lerobot
-    from pianoverse.train.dagger import labelled_env, relabelled_episode
     from pianoverse.testing import untrained_fmt
+    from pianoverse.train.dagger import labelled_env, relabelled_episode
 
     adapter = load_lerobot(
         untrained_fmt(tmp_path / "p", dim=32, n_layers=1, n_heads=4, num_inference_steps=2)
@@ -113,8 +113,8 @@ def test_rollout_workers_relabel_the_same_episodes(tmp_path):
     weights of the serial loop (the same episodes, seeds, order and fine-tuning batches)."""
     from safetensors.torch import load_file
 
-    from pianoverse.train.dagger import run_rounds
     from pianoverse.testing import untrained_fmt
+    from pianoverse.train.dagger import run_rounds
 
     ds = tmp_path / "ds"
     policy_dataset(ds, episodes=2, frames=12)

@@ -104,10 +104,14 @@ def test_train_many_manifest_retry_and_skip(tmp_path):
 def test_ray_backend_runs_and_retries(tmp_path):
     import ray
 
-    # Ray workers import the task function's module by name: let them find this test module.
+    import pianoverse
+
+    # Ray workers import the task function's module by name: let them find this test module, and the same
+    # pianoverse as this process (a checkout's src/ may come before an installed copy).
     tests_dir = str(Path(__file__).resolve().parent)
+    src_dir = str(Path(pianoverse.__file__).resolve().parents[1])
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             runtime_env={"env_vars": {"PYTHONPATH": tests_dir}})  # fmt: skip
+             runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join([tests_dir, src_dir])}})  # fmt: skip
     try:
         res = run_tasks(square_or_fail, _items(tmp_path), workers=2, backend="ray", retries=1)
     finally:

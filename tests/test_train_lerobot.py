@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from pianoverse.policies.checkpoint import LAST_CHECKPOINT, LAST_TRAINING_STEP
 from pianoverse.testing import policy_dataset
 
 LEROBOT_TRAIN = str(Path(sys.executable).parent / "lerobot-train")
@@ -61,14 +62,14 @@ def test_fmt_trains_resumes_reloads_and_acts(dataset, tmp_path):
     out = tmp_path / "run"
     proc = lerobot_train(command("fmt", dataset, out, steps=3), tmp_path)
     assert "fm_loss" in proc.stdout + proc.stderr
-    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    ckpt = out / LAST_CHECKPOINT
     assert {"config.json", "model.safetensors", "train_config.json", "policy_preprocessor.json"} <= {
         p.name for p in ckpt.iterdir()
     }
     assert json.loads((ckpt / "config.json").read_text())["type"] == "fmt"
 
     lerobot_train(["--resume=true", f"--config_path={ckpt / 'train_config.json'}", "--steps=5"], tmp_path)
-    step = json.loads((out / "checkpoints" / "last" / "training_state" / "training_step.json").read_text())
+    step = json.loads((out / LAST_TRAINING_STEP).read_text())
     assert step["step"] == 5 and (out / "checkpoints" / "000003").is_dir()
 
     import lerobot_policy_fmt  # noqa: F401  (registers the type, as LeRobot's plugin scan does)

@@ -19,6 +19,7 @@ import pytest
 import yaml
 
 import pianoverse
+from pianoverse.policies.checkpoint import LAST_CHECKPOINT
 from pianoverse.testing import policy_dataset
 from pianoverse.train.recipe import command_line
 
@@ -108,7 +109,7 @@ def test_dry_run_is_the_command_that_runs(dataset, tmp_path):
     assert all(0 <= f < 120 for s in steps for f in s["frames"])
     first, last = _first_last([s["loss"] for s in steps])
     assert last < 0.8 * first, (first, last)
-    ckpt = tmp_path / "out" / "checkpoints" / "last" / "pretrained_model"
+    ckpt = tmp_path / "out" / LAST_CHECKPOINT
     assert json.loads((ckpt / "train_config.json").read_text())["batch_size"] == 16
 
 

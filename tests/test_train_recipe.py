@@ -13,6 +13,7 @@ from fixtures.cli import group_app
 from typer.testing import CliRunner
 
 import pianoverse
+from pianoverse.policies.checkpoint import LAST_CHECKPOINT, LAST_TRAINING_STEP
 from pianoverse.testing import policy_dataset
 from pianoverse.train.recipe import RecipeError, build_args, load_recipe
 
@@ -71,7 +72,7 @@ def test_baselines_train_and_resume_from_a_recipe(dataset, tmp_path, monkeypatch
 
     result = CliRunner().invoke(group_app("train"), ["train", str(recipe)])
     assert result.exit_code == 0, result.output
-    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    ckpt = out / LAST_CHECKPOINT
     assert json.loads((ckpt / "config.json").read_text())["type"] == policy_type
 
     if policy_type != "fm_unet":
@@ -80,12 +81,7 @@ def test_baselines_train_and_resume_from_a_recipe(dataset, tmp_path, monkeypatch
     assert again.exit_code == 2 and "pass --resume" in again.output
     resumed = CliRunner().invoke(group_app("train"), ["train", str(recipe), "--resume", "--steps=3"])
     assert resumed.exit_code == 0, resumed.output
-    assert (
-        json.loads((out / "checkpoints" / "last" / "training_state" / "training_step.json").read_text())[
-            "step"
-        ]
-        == 3
-    )
+    assert json.loads((out / LAST_TRAINING_STEP).read_text())["step"] == 3
 
 
 def test_windowed_data_source_trains(dataset, tmp_path, monkeypatch):
@@ -98,7 +94,7 @@ def test_windowed_data_source_trains(dataset, tmp_path, monkeypatch):
     recipe = write_recipe(tmp_path / "r.yaml", "fm_unet-cpu-small", dataset, out, data_source="windowed")
     result = CliRunner().invoke(group_app("train"), ["train", str(recipe)])
     assert result.exit_code == 0, result.output
-    assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+    assert (out / LAST_CHECKPOINT / "model.safetensors").is_file()
     assert any((tmp_path / "frame_cache").iterdir())  # the windows really came from WindowedFrames
 
 
@@ -171,7 +167,7 @@ def test_windowed_data_source_trains_on_an_episode_subset(dataset, tmp_path, mon
 
     import pianoverse.data.loader as loader
     from pianoverse.policies.fmt import FMTConfig
-    from pianoverse.train.recipe import windowed_datasets
+    from pianoverse.train.sources import windowed_datasets
 
     monkeypatch.setattr(loader, "DEFAULT_CACHE_DIR", tmp_path / "frame_cache")
     cfg = SimpleNamespace(
@@ -207,7 +203,7 @@ def test_output_dir_override_is_where_the_run_writes_and_resumes(tmp_path):
     assert output_dir(recipe, [f"--output_dir={moved}"]) == moved
     with pytest.raises(RecipeError, match="elsewhere"):
         build_args(recipe, [f"--output_dir={moved}"], resume=True)
-    ckpt = moved / "checkpoints" / "last" / "pretrained_model"
+    ckpt = moved / LAST_CHECKPOINT
     ckpt.mkdir(parents=True)
     (ckpt / "train_config.json").write_text("{}")
     assert f"--config_path={ckpt / 'train_config.json'}" in build_args(

@@ -29,8 +29,10 @@ from typing import Any
 
 import yaml
 
+from pianoverse.errors import InputError
 
-class ConfigError(ValueError):
+
+class ConfigError(InputError):
     """A config file or mapping that does not match its dataclass; the message names the file and the field."""
 
 

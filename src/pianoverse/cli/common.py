@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import NoReturn
 
+import click
 import typer
 
 from pianoverse.errors import FAILED, USAGE, PianoverseError
@@ -26,9 +27,17 @@ def fail(message: str, code: int = FAILED) -> NoReturn:
 
 
 @contextmanager
-def reported() -> Iterator[None]:
-    """Turn a :class:`PianoverseError` raised inside the block into ``fail(message, its exit code)``."""
+def reported(*also: type[Exception], code: int = USAGE) -> Iterator[None]:
+    """Turn a :class:`PianoverseError` raised inside the block into ``fail(message, its exit code)``.
+
+    ``also`` are other exception types (a third-party library's, a built-in one a command has always turned
+    into one line) reported the same way with exit ``code``; a ``typer.Exit`` from inside passes through.
+    """
     try:
         yield
     except PianoverseError as e:
         fail(str(e), e.exit_code)
+    except (typer.Exit, typer.Abort, click.exceptions.Exit, click.exceptions.Abort):
+        raise
+    except also as e:
+        fail(str(e), code)

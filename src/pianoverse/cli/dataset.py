@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from pianoverse.cli.common import FAILED, USAGE, fail
+from pianoverse.cli.common import FAILED, reported
 
 dataset_app = typer.Typer(
     help="RP1M / RP1M++ LeRobot v3.0 datasets: build from dataset_cards/, verify, push, pull.",
@@ -44,20 +44,15 @@ def build_cmd(
     ] = False,
 ) -> None:
     """Build the dataset a card defines; rerun the same command to resume an interrupted build."""
-    from pianoverse.data.build import BuildError, build, plan
-    from pianoverse.data.spec import SpecError
+    from pianoverse.data.build import build, plan
 
     if dry_run:
-        try:
+        with reported():  # a bad card (SpecError): exit 2; a build that cannot proceed (BuildError): exit 1
             p = plan(card_dir, out, work_dir)
-        except SpecError as e:
-            fail(str(e), USAGE)
-        except BuildError as e:
-            fail(str(e))
         for key, value in p.items():
             typer.echo(f"{key:>36}: {', '.join(value) if isinstance(value, list) else value}")
         return
-    try:
+    with reported(FileNotFoundError, code=FAILED):
         res = build(
             card_dir,
             out,
@@ -68,10 +63,6 @@ def build_cmd(
             progress=not quiet,
             clean_work=clean_work,
         )
-    except SpecError as e:
-        fail(str(e), USAGE)
-    except (BuildError, FileNotFoundError) as e:
-        fail(str(e))
     rep = res.report
     if res.already_built:
         typer.echo(f"{res.out} is already built from this spec; nothing to do")
@@ -107,12 +98,10 @@ def push_cmd(
     branch: Annotated[str | None, typer.Option("--branch")] = None,
 ) -> None:
     """Upload the dataset with its card and tag the commit v3.0 and <name>-v<version>."""
-    from pianoverse.data.hub import HubError, push
+    from pianoverse.data.hub import push
 
-    try:
+    with reported():  # HubError: exit 1
         res = push(root, repo_id, private=private, branch=branch)
-    except HubError as e:
-        fail(str(e))
     typer.echo(f"pushed {root} -> {res['repo_id']} @ {res['commit'][:12]}, tags {', '.join(res['tags'])}")
 
 
@@ -125,10 +114,8 @@ def pull_cmd(
     ] = None,
 ) -> None:
     """Download a dataset version, verify it and place it at --out."""
-    from pianoverse.data.hub import HubError, pull
+    from pianoverse.data.hub import pull
 
-    try:
+    with reported():  # HubError: exit 1
         path = pull(repo_id, out, revision=revision)
-    except HubError as e:
-        fail(str(e))
     typer.echo(f"pulled {repo_id}@{revision or 'v3.0'} -> {path}")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from pianoverse.cli.common import fail
+from pianoverse.cli.common import reported
 
 
 def register(app: typer.Typer) -> None:
@@ -18,9 +18,7 @@ def register(app: typer.Typer) -> None:
         out: Path | None = typer.Option(None, "--out", help="Output folder (default: the recipe's `out`)."),
     ) -> None:
         """Catalogue → specialists → RP1M → DAgger → RP1M++ → FMT → eval in/OOD → report, on built-in defaults."""
-        from pianoverse.pipelines.demo import DemoError, run_demo
+        from pianoverse.pipelines.demo import run_demo
 
-        try:
+        with reported():  # a bad recipe or folder (DemoError): exit 2; a failed stage (DemoFailed): exit 1
             run_demo(recipe, out)
-        except DemoError as e:
-            fail(str(e))

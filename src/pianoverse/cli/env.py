@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from pianoverse.cli.common import USAGE, fail
+from pianoverse.cli.common import USAGE, fail, reported
 
 env_app = typer.Typer(
     help="The piano env: rollouts with video / audio, the observation layout.", no_args_is_help=True
@@ -23,10 +23,8 @@ def _make_env(song: str, steps: int | None, render: bool):
     from pianoverse.env import make
 
     options = {"max_episode_steps": steps} if steps else {}
-    try:
+    with reported(ValueError, code=USAGE):  # an unknown song (SelectionError and the env's own ValueError)
         return make(song, options=options, render_mode="rgb_array" if render else None).unwrapped
-    except ValueError as err:
-        fail(str(err), USAGE)
 
 
 @env_app.command()

@@ -1,4 +1,4 @@
-"""``pianoverse eval`` (replay a policy over songs, write eval_info.json + report) and ``pianoverse compare``."""
+"""``pianoverse eval``: replay a policy over songs, write eval_info.json + report."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from pianoverse.cli.common import USAGE, fail
+from pianoverse.cli.common import USAGE, reported
 
 POLICY_HELP = (
     "Checkpoint dir / Hub repo (LeRobot fmt, fm_unet, ...), a specialist dir, or 'zero' / 'random' / 'ik'."
@@ -68,8 +68,6 @@ def eval_command(
     report: Annotated[bool, Opt("--report/--no-report", help="Write report.md/html with plots.")] = True,
 ) -> None:
     """Replay a policy in the MuJoCo piano env and score it (per-step key P/R/F1, sustain, onsets)."""
-    from rich.console import Console
-
     from pianoverse.eval.config import EvalConfig
 
     flags = {
@@ -84,7 +82,7 @@ def eval_command(
         },
         **{"seed": seed, "device": device, "backend": backend},
     }
-    try:
+    with reported(ValueError, FileNotFoundError, TypeError, RuntimeError, code=USAGE):
         if ik_options is not None:
             from pianoverse.control.ik import options_from_json
 
@@ -93,54 +91,26 @@ def eval_command(
         cfg = cfg.override({k: v for k, v in flags.items() if v is not None})
         cfg.check()
         info = cfg.run(report=report)
-    except (ValueError, FileNotFoundError, TypeError, RuntimeError) as e:
-        fail(str(e), USAGE)
+    _print_summary(info, cfg.policy, Path(cfg.out), report)
+
+
+def _print_summary(info: dict, policy: str, out: Path, report: bool) -> None:
+    """The F1 columns of the summary table (the rest is in report.md) and the files written."""
+    from rich.console import Console
     from rich.table import Table
 
     from pianoverse.eval.report import summary_table
 
     console = Console()
-
-    rows = [r[:10] for r in summary_table(info)]  # the F1 columns; the rest is in report.md
-    table = Table(title=f"eval of {cfg.policy}")
+    rows = [r[:10] for r in summary_table(info)]
+    table = Table(title=f"eval of {policy}")
     for col in ["split", "songs", "eps", "F1", "F1 med", "F1 SD songs", "F1 IQR", "F1 SD eps", "P", "R"]:
         table.add_column(col, no_wrap=True)
     for row in rows[1:]:
         table.add_row(*row)
     console.print(table)
-    console.print(
-        f"wrote {Path(cfg.out) / 'eval_info.json'}"
-        + (f" and {Path(cfg.out) / 'report.md'}" if report else "")
-    )
-
-
-def compare_command(
-    recipe: Annotated[
-        Path, typer.Argument(help="A comparison recipe (recipes/compare.yaml, compare_cpu.yaml).")
-    ],
-    out: Annotated[Path | None, Opt("--out", help="Output dir (default: the recipe's out).")] = None,
-    dataset_root: Annotated[
-        Path | None, Opt("--dataset-root", help="Local dataset folder (overrides the recipe's dataset.root).")
-    ] = None,
-) -> None:
-    """Train each model on each training-set size, evaluate in- and out-of-distribution, tabulate (resumable)."""
-    from pianoverse.pipelines.compare import load_compare_recipe, run_compare
-
-    try:
-        cfg = load_compare_recipe(recipe)
-        if out is not None:
-            cfg.out = str(out)
-        if dataset_root is not None:
-            cfg.dataset["root"] = str(dataset_root)
-        result = run_compare(cfg)
-    except (ValueError, FileNotFoundError, RuntimeError) as e:
-        fail(str(e), USAGE)
-    typer.echo(result.markdown)
-    typer.echo(
-        f"wrote {result.files['md']}, {result.files['csv']}, {result.files['json']}, {result.files['png']}"
-    )
+    console.print(f"wrote {out / 'eval_info.json'}" + (f" and {out / 'report.md'}" if report else ""))
 
 
 def register(app: typer.Typer) -> None:
     app.command("eval")(eval_command)
-    app.command("compare")(compare_command)

@@ -7,7 +7,7 @@ from typing import Annotated, NoReturn
 
 import typer
 
-from pianoverse.cli.common import USAGE, fail
+from pianoverse.cli.common import USAGE, fail, reported
 
 Opt = typer.Option
 SCORE_HELP = "A catalogue segment id, a .mid file, or a .musicxml / .mxl file."
@@ -59,10 +59,10 @@ def follow_command(
 ) -> None:
     """Follow a performance through a score: one causal estimate (score position, tempo) per performed note."""
     from pianoverse.accompany.run import run_follow
-    from pianoverse.follow.io import FollowInputError, load_performance, load_score, port_events
+    from pianoverse.follow.io import load_performance, load_score, port_events
 
     _check_common(method, tempo_model, performance, live)
-    try:
+    with reported(ValueError, code=USAGE):  # and FollowInputError: exit 2
         sc = load_score(score)
         if part != "all":
             sc = sc.part(part)
@@ -74,8 +74,6 @@ def follow_command(
         else:
             events = load_performance(performance)
         summary = run_follow(sc, events, out, method, tempo_model)
-    except (FollowInputError, ValueError) as err:
-        _fail(str(err))
     typer.echo(
         f"{summary['notes']} notes, {summary['matched_pct']:.1f}% in the located onset; ended at score "
         f"{summary['final_score_s']:.2f} s, tempo {summary['final_tempo']:.3f} x score "
@@ -112,12 +110,12 @@ def accompany_command(
     """The robot hands play the other part in the MuJoCo env, in time with a performance of the solo."""
     from pianoverse.accompany.run import run_accompany
     from pianoverse.accompany.session import DT, EventSource, PortSource
-    from pianoverse.follow.io import FollowInputError, load_performance, load_score
+    from pianoverse.follow.io import load_performance, load_score
 
     if solo not in ("rh", "lh"):
         _fail(f"--solo {solo!r}: choose rh or lh")
     _check_common(method, tempo_model, performance, live)
-    try:
+    with reported(ValueError, FileNotFoundError, code=USAGE):  # and FollowInputError: exit 2
         sc = load_score(score)
         kw = {"policy": policy, "method": method, "tempo_model": tempo_model, "lead_steps": lead_steps}
         kw |= {"seed": seed, "audio": audio, "device": device}
@@ -129,8 +127,6 @@ def accompany_command(
         else:
             events = load_performance(performance)
             run = run_accompany(sc, solo, EventSource(events), out, **kw)
-    except (FollowInputError, ValueError, FileNotFoundError) as err:
-        _fail(str(err))
     m = run.metrics
     typer.echo(
         f"robot ({m['policy']}) asynchrony: median {m['asynchrony_median_ms']:.1f} ms, mean {m['asynchrony_mean_ms']:.1f}, "

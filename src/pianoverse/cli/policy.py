@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from pianoverse.cli.common import USAGE, fail
+from pianoverse.cli.common import FAILED, USAGE, fail, reported
 
 policy_app = typer.Typer(
     help="Policies (fmt, fm_unet, ddim_unet): Hub push/download, presets.", no_args_is_help=True
@@ -27,13 +27,10 @@ def push(
     """Upload a policy folder with a model card filled from policies/MODEL_CARD_TEMPLATE.md."""
     from huggingface_hub.errors import HfHubHTTPError
 
-    from pianoverse.policies.checkpoint import PolicyLoadError
     from pianoverse.policies.hub import push_policy
 
-    try:
+    with reported(FileNotFoundError, HfHubHTTPError, code=USAGE):  # and PolicyLoadError: exit 2
         commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private)
-    except (PolicyLoadError, FileNotFoundError, HfHubHTTPError) as e:
-        fail(str(e), USAGE)
     typer.echo(
         f"pushed {folder} to {repo_id}@{revision or 'main'} (commit {commit}{', tag ' + tag if tag else ''})"
     )
@@ -48,17 +45,14 @@ def download(
     """Fetch a pretrained policy: config, safetensors weights, processors and model card."""
     from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
 
-    from pianoverse.policies.checkpoint import PolicyLoadError
     from pianoverse.policies.hub import download_policy
 
-    try:
-        path = download_policy(repo_id, revision=revision, out=out)
-    except LocalEntryNotFoundError:
-        fail(f"{repo_id}: the Hub is not reachable and the policy is not in the local cache")
-    except PolicyLoadError as e:  # the repo holds something that is not a loadable policy: bad input
-        fail(str(e), USAGE)
-    except HfHubHTTPError as e:
-        fail(str(e))
+    # PolicyLoadError (the repo holds something that is not a loadable policy): bad input, exit 2
+    with reported(HfHubHTTPError, code=FAILED):
+        try:
+            path = download_policy(repo_id, revision=revision, out=out)
+        except LocalEntryNotFoundError:
+            fail(f"{repo_id}: the Hub is not reachable and the policy is not in the local cache")
     typer.echo(str(path))
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from pianoverse.cli.common import FAILED, USAGE, fail
+from pianoverse.cli.common import FAILED, USAGE, fail, reported
 
 songs_app = typer.Typer(help="Songs: MIDI files and the music21 corpus cut into segments with stable ids.",
                         no_args_is_help=True)  # fmt: skip
@@ -39,16 +39,14 @@ def _catalogue(source: str | None, user_dir: Path | None, need_music21: bool = T
 
 def _find(seg_id: str, user_dir: Path | None, no_build: bool = False):
     from pianoverse.music import load_segment
-    from pianoverse.music.catalog import UnknownSegmentError, UserCatalogue
+    from pianoverse.music.catalog import UserCatalogue
 
     if user_dir is not None:
         for s in UserCatalogue(user_dir).segments():
             if s.id == seg_id:
                 return s
-    try:
+    with reported():  # UnknownSegmentError: exit 2
         return load_segment(seg_id, build=not no_build)
-    except UnknownSegmentError as e:
-        fail(str(e), USAGE)
 
 
 @songs_app.command("list")

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import typer
 
-from pianoverse.cli.common import USAGE, fail
+from pianoverse.cli.common import reported
+from pianoverse.policies.checkpoint import LAST
 
 
 def register(app: typer.Typer) -> None:
@@ -15,7 +16,7 @@ def register(app: typer.Typer) -> None:
     def train(
         ctx: typer.Context,
         recipe: Path = typer.Argument(..., help="Recipe YAML, e.g. recipes/train_fmt_cpu.yaml."),
-        resume: bool = typer.Option(False, "--resume", help="Continue from OUTPUT_DIR/checkpoints/last."),
+        resume: bool = typer.Option(False, "--resume", help=f"Continue from OUTPUT_DIR/{LAST}."),
         dry_run: bool = typer.Option(
             False,
             "--dry-run",
@@ -23,15 +24,12 @@ def register(app: typer.Typer) -> None:
         ),
     ) -> None:
         """Train a policy (fmt, fm_unet, ddim_unet) from a recipe; extra --key=value flags override it."""
-        from pianoverse.train.loop import UnsupportedConfigError
-        from pianoverse.train.recipe import RecipeError, command_line, run
+        from pianoverse.train.recipe import command_line, run
 
-        try:
+        with reported():  # a bad recipe or flag (RecipeError, UnsupportedConfigError): exit 2
             if dry_run:
                 typer.echo(command_line(recipe, ctx.args, resume))
                 return
             out = run(recipe, ctx.args, resume)
-        except (RecipeError, UnsupportedConfigError) as e:
-            fail(str(e), USAGE)
         if os.environ.get("RANK", "0") == "0":  # under accelerate / torchrun, one line for the whole run
             typer.echo(f"checkpoints in {out / 'checkpoints'}")

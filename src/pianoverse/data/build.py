@@ -3,7 +3,7 @@
 Per song (in parallel via :func:`pianoverse.runners.run_tasks`): get the specialist (a local dir, a Hub repo,
 or train it from a recipe), roll it out ``rollouts.per_song`` times, then -- for RP1M++ -- run the DAgger
 relabelling of :mod:`pianoverse.data.relabel`. Every episode is written as its own shard file in the work
-dir (temp file + ``os.replace``), so a build killed at any moment resumes with no lost and no duplicated
+dir (:mod:`pianoverse.atomic`), so a build killed at any moment resumes with no lost and no duplicated
 episode: a rerun of the same command skips every shard that exists. When all songs are done the shards are
 merged in a fixed order (spec song order; expert rollouts, then relabel rounds) into a LeRobot dataset built
 in a temp dir next to ``--out``, verified, and renamed into place -- the dataset appears atomically.
@@ -24,7 +24,6 @@ the worker), torch runs single-threaded, so the same spec and inputs give the sa
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -34,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from pianoverse.atomic import atomic_write_json
+from pianoverse.atomic import atomic_dir, atomic_write_json, leftovers
 from pianoverse.data import episodes
 from pianoverse.data.build_record import read_build_record
 from pianoverse.data.episodes import (
@@ -54,11 +53,12 @@ from pianoverse.data.report import build_report, write_report
 from pianoverse.data.spec import BuildSpec, Card, SpecError, load_card
 from pianoverse.data.verify import verify
 from pianoverse.env import make
+from pianoverse.errors import WorkFailed
 
 __all__ = ["FAIL_AFTER_ENV", "BuildError", "BuildResult", "InjectedFailure", "build", "build_song", "plan"]
 
 
-class BuildError(RuntimeError):
+class BuildError(WorkFailed):
     """A build that cannot proceed (bad card, foreign work dir, existing output); the message says why."""
 
 
@@ -315,26 +315,16 @@ def build(
     if not built:
         raise BuildError(f"no song could be built: {skipped}")
 
-    for stale in out.parent.glob(f".{out.name}.tmp-*"):  # a merge killed mid-way: redo it from the shards
+    for stale in leftovers(out):  # a merge killed mid-way: redo it from the shards
         shutil.rmtree(stale, ignore_errors=True)
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    try:
+    # the dataset appears whole at out, and a published build there stays until the new one is complete
+    with atomic_dir(out, create=False) as tmp:  # EpisodeWriter.create makes the folder
         write_dataset(card, tmp, work, built, skipped)
         problems = verify(tmp)
         if problems:
             raise BuildError(f"the merged dataset failed verification: {problems}")
         rep = build_report(card, tmp, work, built, skipped, wall_s=time.monotonic() - t0)
         write_report(tmp, rep)
-        if replace_out:  # the old build stays in place until the new one is complete
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.rename(out, old)
-            os.rename(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     if clean_work:
         shutil.rmtree(work, ignore_errors=True)
     return BuildResult(out, rep)

@@ -15,9 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from pianoverse.data.features import BUILD_FILE
+from pianoverse.errors import InputError
 
 
-class BuildRecordError(ValueError):
+class BuildRecordError(InputError):
     """A build record that is missing where it must exist, or is not a JSON object; the message names the file."""
 
 

@@ -12,19 +12,20 @@ it is. Only verified datasets are pushed, and a pull is verified before it appea
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
 
+from pianoverse.atomic import atomic_dir
 from pianoverse.data import features as F
 from pianoverse.data.build_record import read_build_record
+from pianoverse.errors import WorkFailed
 
 CODEBASE_TAG = F.CODEBASE_VERSION
 
 
-class HubError(RuntimeError):
+class HubError(WorkFailed):
     """A push or pull that cannot be done; the message says why."""
 
 
@@ -119,10 +120,7 @@ def pull(
     out = Path(out).resolve()
     if out.exists():
         raise HubError(f"{out} already exists; choose another --out")
-    tmp = out.parent / f".{out.name}.pull-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.parent.mkdir(parents=True, exist_ok=True)
-    try:
+    with atomic_dir(out, replace=False) as tmp:  # nothing appears at out unless verified
         _download(repo_id, revision or CODEBASE_TAG, tmp, endpoint, token)
         shutil.rmtree(tmp / ".cache", ignore_errors=True)
         problems = verify(tmp)
@@ -131,10 +129,6 @@ def pull(
                 f"{repo_id}@{revision or CODEBASE_TAG}: downloaded dataset fails verification:\n  "
                 + "\n  ".join(problems)
             )
-        os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 

@@ -45,6 +45,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
+from pianoverse.atomic import atomic_dir
+
 DEFAULT_CACHE_DIR = Path(
     os.environ.get("PIANOVERSE_FRAME_CACHE", Path.home() / ".cache" / "pianoverse" / "frames")
 )
@@ -292,40 +294,59 @@ def _widths(meta: _Meta, keys: Sequence[str]) -> dict[str, int | None]:
 def build_file_cache(
     path: Path, entry: Path, keys: Sequence[str], widths: Mapping[str, int | None], pack_binary: bool
 ) -> None:
-    """Convert one parquet file to ``.npy`` columns under ``entry``, one row group at a time (atomic)."""
+    """Convert one parquet file to ``.npy`` columns under ``entry``, one row group at a time.
+
+    Written through :func:`pianoverse.atomic.atomic_dir` with ``replace=False``: when another process finished
+    the same entry first, its copy is kept and this one dropped."""
     pf = pq.ParquetFile(path)
     n = pf.metadata.num_rows
-    tmp = entry.with_name(f".{entry.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    masks: dict[str, np.ndarray] = {}
-    floats = [
-        k
-        for k in keys
-        if pack_binary and widths[k] and pf.schema_arrow.field(k).type.value_type == pa.float32()
-    ]
-    if floats:  # pass 1: which float dims are 0/1 everywhere in this file
-        masks = {k: np.ones(widths[k], bool) for k in floats}
-        for rg in range(pf.num_row_groups):
-            t = pf.read_row_group(rg, columns=floats, use_threads=False)
-            for k in floats:
-                masks[k] &= _binary_mask(_column_to_numpy(t[k], widths[k]))
-        masks = {k: _long_runs(m) for k, m in masks.items()}
-    outs: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
-    for k in keys:
-        arrow_type = pf.schema_arrow.field(k).type
-        np_dtype = np.dtype((arrow_type.value_type if widths[k] else arrow_type).to_pandas_dtype())
-        if k in masks and masks[k].any():
-            m = masks[k]
-            np.save(tmp / f"{k}.mask.npy", m)
-            dense = np.lib.format.open_memmap(tmp / f"{k}.dense.npy", "w+", np_dtype, (n, int((~m).sum())))
-            bits = np.lib.format.open_memmap(
-                tmp / f"{k}.bits.npy", "w+", np.uint8, (n, math.ceil(m.sum() / 8))
-            )
-            outs[k] = (dense, bits)
-        else:
-            shape = (n,) if widths[k] is None else (n, widths[k])
-            outs[k] = (np.lib.format.open_memmap(tmp / f"{k}.npy", "w+", np_dtype, shape), None)
+    with atomic_dir(entry, replace=False) as tmp:
+        masks = _binary_masks(pf, keys, widths) if pack_binary else {}
+        outs: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
+        for k in keys:
+            arrow_type = pf.schema_arrow.field(k).type
+            np_dtype = np.dtype((arrow_type.value_type if widths[k] else arrow_type).to_pandas_dtype())
+            if k in masks and masks[k].any():
+                m = masks[k]
+                np.save(tmp / f"{k}.mask.npy", m)
+                dense = np.lib.format.open_memmap(
+                    tmp / f"{k}.dense.npy", "w+", np_dtype, (n, int((~m).sum()))
+                )
+                bits = np.lib.format.open_memmap(
+                    tmp / f"{k}.bits.npy", "w+", np.uint8, (n, math.ceil(m.sum() / 8))
+                )
+                outs[k] = (dense, bits)
+            else:
+                shape = (n,) if widths[k] is None else (n, widths[k])
+                outs[k] = (np.lib.format.open_memmap(tmp / f"{k}.npy", "w+", np_dtype, shape), None)
+        _fill_columns(pf, keys, widths, masks, outs)
+        del outs
+        (tmp / "done.json").write_text(json.dumps({"rows": n, "source": str(path), "keys": list(keys)}))
+
+
+def _binary_masks(
+    pf: pq.ParquetFile, keys: Sequence[str], widths: Mapping[str, int | None]
+) -> dict[str, np.ndarray]:
+    """Per float vector column: which of its dims are 0/1 everywhere in this file (in long runs), to bit-pack."""
+    floats = [k for k in keys if widths[k] and pf.schema_arrow.field(k).type.value_type == pa.float32()]
+    if not floats:
+        return {}
+    masks = {k: np.ones(widths[k], bool) for k in floats}
+    for rg in range(pf.num_row_groups):
+        t = pf.read_row_group(rg, columns=floats, use_threads=False)
+        for k in floats:
+            masks[k] &= _binary_mask(_column_to_numpy(t[k], widths[k]))
+    return {k: _long_runs(m) for k, m in masks.items()}
+
+
+def _fill_columns(
+    pf: pq.ParquetFile,
+    keys: Sequence[str],
+    widths: Mapping[str, int | None],
+    masks: Mapping[str, np.ndarray],
+    outs: Mapping[str, tuple[np.ndarray, np.ndarray | None]],
+) -> None:
+    """Copy every row group into the memory-mapped columns (dense part + packed bits), then flush them."""
     row = 0
     for rg in range(pf.num_row_groups):
         t = pf.read_row_group(rg, columns=list(keys), use_threads=False)
@@ -344,12 +365,6 @@ def build_file_cache(
         dense.flush()
         if bits is not None:
             bits.flush()
-    del outs
-    (tmp / "done.json").write_text(json.dumps({"rows": n, "source": str(path), "keys": list(keys)}))
-    try:
-        os.replace(tmp, entry)
-    except OSError:  # another process finished the same entry first
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _open_entry(entry: Path, keys: Sequence[str]) -> dict[str, _Column]:

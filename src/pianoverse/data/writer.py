@@ -12,7 +12,7 @@ same file names and chunk/file rollover (``data_files_size_in_mb``, ``chunks_siz
 ``metadata_buffer_size`` episodes), ``tasks.parquet``, ``info.json``, and ``stats.json`` aggregated
 episode by episode with lerobot's ``aggregate_stats``. Differences, on purpose:
 
-* every file is written to a hidden temp name and ``os.replace``-d into place when complete;
+* every file is written to a hidden temp name and renamed into place when complete (:mod:`pianoverse.atomic`);
   ``info.json`` / ``stats.json`` / ``tasks.parquet`` are rewritten when a file completes and on ``close()``,
   not after every episode;
   a crash therefore never leaves a half-written parquet/JSON file, but it can leave ``info.json`` ahead of
@@ -33,7 +33,7 @@ RP1M-shaped data vs 0.158x for the defaults (``benchmarks/data_path.py``). Any o
 
 from __future__ import annotations
 
-import os
+import sys
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -43,6 +43,8 @@ from typing import Any, Literal
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from pianoverse.atomic import atomic_file, is_temp
 
 # RunningQuantileStats constants [lerobot/datasets/compute_stats.py:27-40]
 NUM_QUANTILE_BINS = 5000
@@ -241,33 +243,30 @@ def episode_stats(episode: Mapping[str, np.ndarray], features: Mapping[str, dict
 # ---------------------------------------------------------------------------------------------------------
 
 
-def _temp_path(path: Path) -> Path:
-    return path.with_name(f".{path.name}.partial")
-
-
 def _atomic_json(obj: Any, path: Path) -> None:
     from lerobot.utils.io_utils import write_json
 
-    tmp = _temp_path(path)
-    write_json(obj, tmp)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        write_json(obj, tmp)
 
 
 def _atomic_parquet_df(df: Any, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temp_path(path)
-    df.to_parquet(tmp)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        df.to_parquet(tmp)
 
 
 class _AtomicParquet:
-    """A ``pq.ParquetWriter`` on a hidden temp file that is renamed into place on ``close()``."""
+    """A ``pq.ParquetWriter`` on :func:`atomic_file`'s temp path, which becomes ``path`` on ``close()``."""
 
     def __init__(self, path: Path, schema: pa.Schema, **kwargs: Any):
         self.path = path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = _temp_path(path)
-        self.writer = pq.ParquetWriter(self.tmp, schema=schema, **kwargs)
+        self._file = atomic_file(path)
+        self.tmp = self._file.__enter__()
+        try:
+            self.writer = pq.ParquetWriter(self.tmp, schema=schema, **kwargs)
+        except BaseException:
+            self._file.__exit__(*sys.exc_info())
+            raise
 
     def write_table(self, table: pa.Table) -> None:
         self.writer.write_table(table)
@@ -277,7 +276,7 @@ class _AtomicParquet:
 
     def close(self) -> None:
         self.writer.close()
-        os.replace(self.tmp, self.path)
+        self._file.__exit__(None, None, None)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -405,7 +404,7 @@ class EpisodeWriter:
         root = Path(root)
         if not (root / "meta" / "info.json").is_file():
             raise FileNotFoundError(f"{root}: no meta/info.json, not a LeRobot dataset")
-        leftovers = sorted(str(p.relative_to(root)) for p in root.rglob(".*.partial"))
+        leftovers = sorted(str(p.relative_to(root)) for p in root.rglob(".*") if is_temp(p))
         if leftovers:
             raise RuntimeError(f"{root}: unfinished files from an interrupted write: {leftovers}")
         meta = LeRobotDatasetMetadata(repo_id, root=root)

@@ -3,7 +3,8 @@ MP4 with that audio muxed in (ffmpeg).
 
 The audio comes from the piano's own MIDI module: robopianist turns key activations into note-on / note-off
 messages at every physics substep (``piano.midi_module``), and its FluidSynth ``Synthesizer`` renders them with
-the ``TimGM6mb.sf2`` soundfont robopianist ships. Every file is written to a temp name and then renamed.
+the ``TimGM6mb.sf2`` soundfont robopianist ships. Every file is written through :func:`pianoverse.atomic.atomic_file`
+(its temp name keeps the target's suffix, so ffmpeg picks the container from it).
 """
 
 from __future__ import annotations
@@ -12,25 +13,17 @@ import copy
 import os
 import shutil
 import subprocess
-import tempfile
 import wave
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from pianoverse.atomic import atomic_write_json
+from pianoverse.atomic import atomic_file, atomic_write_json
 
 SAMPLE_RATE = 44100
 _TICKS_PER_BEAT = 480
 _TEMPO_US = 500_000  # 120 bpm: one beat = 0.5 s, so one second = 960 ticks
-
-
-def _tmp_for(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are meant to be shared
-    return Path(tmp)
 
 
 def write_json(obj: object, path: str | os.PathLike) -> Path:
@@ -55,23 +48,17 @@ def write_video(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: int)
     if not frames:
         raise ValueError(f"no frames to write to {path}")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     h, w = frames[0].shape[:2]
     h2, w2 = h - h % 2, w - w % 2
-    tmp = _tmp_for(path)
-    try:
-        with av.open(str(tmp), mode="w", format="mp4") as container:
-            stream = container.add_stream("libx264", rate=fps)
-            stream.width, stream.height, stream.pix_fmt = w2, h2, "yuv420p"
-            for frame in frames:
-                image = np.ascontiguousarray(frame[:h2, :w2, :3], dtype=np.uint8)
-                for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
-                    container.mux(packet)
-            for packet in stream.encode():
+    with atomic_file(path) as tmp, av.open(str(tmp), mode="w", format="mp4") as container:
+        stream = container.add_stream("libx264", rate=fps)
+        stream.width, stream.height, stream.pix_fmt = w2, h2, "yuv420p"
+        for frame in frames:
+            image = np.ascontiguousarray(frame[:h2, :w2, :3], dtype=np.uint8)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
                 container.mux(packet)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+        for packet in stream.encode():
+            container.mux(packet)
     return path
 
 
@@ -86,7 +73,6 @@ def write_midi(messages: Sequence, path: str | os.PathLike) -> Path:
     from robopianist.music import midi_message as mm
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     track = mido.MidiTrack([mido.MetaMessage("set_tempo", tempo=_TEMPO_US, time=0)])
     last_tick = 0
     for m in sorted(messages, key=lambda m: m.time):
@@ -101,12 +87,8 @@ def write_midi(messages: Sequence, path: str | os.PathLike) -> Path:
             track.append(mido.Message("control_change", control=64, value=value, time=delta))
     mid = mido.MidiFile(ticks_per_beat=_TICKS_PER_BEAT)
     mid.tracks.append(track)
-    tmp = _tmp_for(path)
-    try:
+    with atomic_file(path) as tmp:
         mid.save(str(tmp))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -132,17 +114,11 @@ def synthesize(messages: Sequence, duration_s: float, sample_rate: int = SAMPLE_
 
 def write_wav(waveform: np.ndarray, path: str | os.PathLike, sample_rate: int = SAMPLE_RATE) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_for(path)
-    try:
-        with wave.open(str(tmp), "wb") as wf:
-            wf.setnchannels(1)
-            wf.setsampwidth(2)
-            wf.setframerate(sample_rate)
-            wf.writeframes(np.asarray(waveform, dtype=np.int16).tobytes())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_file(path) as tmp, wave.open(str(tmp), "wb") as wf:
+        wf.setnchannels(1)
+        wf.setsampwidth(2)
+        wf.setframerate(sample_rate)
+        wf.writeframes(np.asarray(waveform, dtype=np.int16).tobytes())
     return path
 
 
@@ -154,14 +130,10 @@ def mux(video: str | os.PathLike, audio: str | os.PathLike, path: str | os.PathL
             "ffmpeg is not on PATH; install it (apt-get install ffmpeg) to mux audio into the video"
         )
     path = Path(path)
-    tmp = _tmp_for(path)
-    try:
+    with atomic_file(path) as tmp:
         cmd = [exe, "-nostdin", "-y", "-loglevel", "error", "-i", str(video), "-i", str(audio)]
         cmd += ["-map", "0:v", "-map", "1:a", "-c:v", "copy", "-c:a", "aac", "-shortest", str(tmp)]
         result = subprocess.run(cmd, capture_output=True, text=True)
         if result.returncode != 0:
             raise RuntimeError(f"ffmpeg could not mux {audio} into {video}: {result.stderr.strip()}")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path

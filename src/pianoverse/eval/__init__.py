@@ -3,7 +3,8 @@
 Library::
 
     from pianoverse.eval import evaluate, resolve_songs
-    info = evaluate("outputs/train/fmt_cpu/checkpoints/last/pretrained_model", resolve_songs("ood-20"), "out/ev")
+    from pianoverse.policies.checkpoint import LAST_CHECKPOINT  # a run's last checkpoint, LeRobot's layout
+    info = evaluate(str("outputs/train/fmt_cpu" / LAST_CHECKPOINT), resolve_songs("ood-20"), "out/ev")
 
 CLI: ``pianoverse eval --policy DIR|REPO|zero|random --songs SPLITS_OR_IDS --out DIR [--episodes N]
 [--workers N] [--batch-envs N] [--max-steps N] [--video] [--audio]``; ``--batch-envs N`` steps N episodes in

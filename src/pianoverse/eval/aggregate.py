@@ -182,7 +182,7 @@ def _json_safe(obj: Any) -> Any:
 
 
 def write_json_atomic(obj: Any, path: Path) -> Path:
-    """Write JSON via a temp file + ``os.replace`` so a crash never leaves a half-written file."""
+    """:func:`pianoverse.atomic.atomic_write_json` of ``obj`` with NaN / inf as null (strict JSON readers)."""
     return atomic_write_json(path, _json_safe(obj), indent=2)
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.atomic import atomic_file, atomic_write_text
 from pianoverse.env.layout import CONTROL_HZ, N_KEYS
 
 HEADLINE = ("f1", "precision", "recall", "sustain_f1", "onset_f1", "onset_median_abs_error_ms")
@@ -132,8 +133,8 @@ def write_report(info: dict[str, Any], out_dir: Path, pianoroll_songs: int = N_P
         title = f"{t['task_id']} ({t['task_group']}), episode 0, F1 {_fmt(_nan(t['metrics']['f1'][0]))}"
         files[name] = plot_pianoroll(npz, plots / f"{name}.png", title)
     md = _markdown(info, files, out_dir)
-    _write_text(out_dir / "report.md", md)
-    _write_text(out_dir / "report.html", _html(info, files, out_dir))
+    atomic_write_text(out_dir / "report.md", md)
+    atomic_write_text(out_dir / "report.html", _html(info, files, out_dir))
     files["report.md"] = out_dir / "report.md"
     files["report.html"] = out_dir / "report.html"
     return files
@@ -252,19 +253,11 @@ def _pianoroll_tasks(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
 
 def _save(fig, path: Path) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=DPI)
+    with atomic_file(path) as tmp:  # the temp name ends in .png: savefig picks the format from it
+        fig.savefig(tmp, dpi=DPI)
     _mpl().close(fig)
-    tmp.replace(path)
     return path
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def _nan(x: Any) -> float:

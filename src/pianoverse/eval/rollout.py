@@ -10,7 +10,6 @@ the step is scored against), exactly the two arrays RoboPianist's ``MidiEvaluati
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.atomic import atomic_file
 from pianoverse.env.layout import CONTROL_HZ, N_KEYS
 from pianoverse.eval.aggregate import EpisodeResult
 from pianoverse.eval.policy import PolicyAdapter, PolicySpec, load_policy
@@ -64,23 +64,22 @@ class EpisodeTrace:
         return int(self.played_keys.shape[0])
 
     def save(self, path: Path) -> Path:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.tmp.npz")
-        np.savez_compressed(
-            tmp,
-            played_keys=self.played_keys,
-            target_keys=self.target_keys,
-            played_sustain=self.played_sustain,
-            target_sustain=self.target_sustain,
-            rewards=self.rewards,
-            control_hz=np.float64(self.control_hz),
-            **{
-                k: v
-                for k, v in (("score_onsets", self.score_onsets), ("key_downs", self.key_downs))
-                if v is not None
-            },
-        )
-        os.replace(tmp, path)
+        """An ``.npz`` of the trace, written atomically (the temp name keeps ``.npz``: numpy would append it)."""
+        with atomic_file(path) as tmp:
+            np.savez_compressed(
+                tmp,
+                played_keys=self.played_keys,
+                target_keys=self.target_keys,
+                played_sustain=self.played_sustain,
+                target_sustain=self.target_sustain,
+                rewards=self.rewards,
+                control_hz=np.float64(self.control_hz),
+                **{
+                    k: v
+                    for k, v in (("score_onsets", self.score_onsets), ("key_downs", self.key_downs))
+                    if v is not None
+                },
+            )
         return path
 
 

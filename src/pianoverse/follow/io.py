@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pianoverse.errors import InputError
 from pianoverse.follow._partitura import partitura
 from pianoverse.follow.score import Score
 from pianoverse.music.notes import DEFAULT_VELOCITY, LEFT, RIGHT, Note, resolve_notes
@@ -31,7 +32,7 @@ DEFAULT_QPM = 120.0
 MAX_FILE_BYTES = 20 * 2**20
 
 
-class FollowInputError(ValueError):
+class FollowInputError(InputError):
     """A score or performance that cannot be used; ``str()`` names it and says why."""
 
     def __init__(self, what: str | os.PathLike, reason: str) -> None:

@@ -22,7 +22,8 @@ GRID_S = 0.005  # resolution of the tempo map
 
 @dataclass(frozen=True)
 class SyntheticConfig:
-    """The benchmark's perturbations (issue 15 §4)."""
+    """The perturbations a synthetic performance applies to its score (tempo drift, timing jitter, chord
+    spread, missed, extra and wrong notes)."""
 
     max_tempo_dev: float = 0.30
     jitter_s: float = 0.020

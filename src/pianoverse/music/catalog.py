@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.errors import InputError
 from pianoverse.music._io import atomic_write_bytes, atomic_write_json, pianoverse_home
 from pianoverse.music.segments import DEFAULT_CONFIG, Segment, SegmentConfig, cut_song
 from pianoverse.music.splits import DEFAULT_SOURCES, SPLITS_VERSION, select, song_split, subset_sizes
@@ -57,7 +58,7 @@ _ARRAY_FIELDS = {
 }  # fmt: skip
 
 
-class UnknownSegmentError(KeyError):
+class UnknownSegmentError(InputError, KeyError):
     """No catalogue holds this id. ``str()`` says where ids can be found."""
 
     def __str__(self) -> str:

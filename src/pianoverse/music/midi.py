@@ -26,6 +26,7 @@ import io
 import os
 from pathlib import Path
 
+from pianoverse.errors import InputError
 from pianoverse.music.notes import Note, Song, notes_end, resolve_notes, sustain_from_events
 
 MAX_FILE_BYTES = 5 * 1024 * 1024
@@ -36,7 +37,7 @@ MAX_SECONDS = 3600.0
 PERCUSSION_CHANNEL = 9  # channel 10 in 1-based numbering
 
 
-class MidiError(ValueError):
+class MidiError(InputError):
     """A file that cannot be read as a song; ``str()`` names the file and the problem."""
 
     def __init__(self, path: str | os.PathLike, reason: str):

@@ -7,7 +7,7 @@ A selector is a comma-separated list of items; each item is one of
 * ``robopianist/debug``: robopianist's built-in pieces;
 * a named song set (:data:`SONG_SETS`), which stands for the selector it is defined as: ``specialists-14``, the
   14 songs of the specialist benchmarks (``train-12`` plus robopianist's two-hand C major scale and Twinkle
-  Twinkle; GitHub issue 11 §3), so every benchmark that measures them names the same songs;
+  Twinkle), so every benchmark that measures them names the same songs;
 * a selection of the default catalogue (:func:`pianoverse.music.splits.select`): a named subset
   (``train-12``, ``ood-100``, ``train-300@v1``), ``in`` / ``ood``, ``all``, a source or a collection name.
 
@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from pianoverse.errors import InputError
+
 ROBOPIANIST_PREFIX = "robopianist/"
 ROBOPIANIST_DEBUG_SUITE = "robopianist/debug"
 MIDI_SUFFIXES = (".mid", ".midi", ".proto")
@@ -29,7 +31,7 @@ SONG_SETS: dict[str, tuple[str, ...]] = {
 }
 
 
-class SelectionError(ValueError):
+class SelectionError(InputError):
     """A selector that names no song or an unknown one; the message names the item."""
 
 

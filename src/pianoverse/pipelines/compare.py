@@ -8,15 +8,15 @@ songs, the shape of OmniPianist Fig. 8/9 (docs/references.md §3: sizes 12..900,
 Layout under ``out``::
 
     cells/<model>__<size>/train_recipe.yaml   the derived training recipe (a normal ``pianoverse train`` recipe)
-    cells/<model>__<size>/train/              lerobot-train output (checkpoints/last/pretrained_model)
+    cells/<model>__<size>/train/              the training run's output (its LAST_CHECKPOINT is the policy)
     cells/<model>__<size>/eval_<name>/        eval_info.json + report for each eval split
     cells/<model>__<size>/cell.json           written last: its presence means the cell is done (skipped on rerun)
-    compare.md / compare.csv / compare.json / f1_vs_songs.png
+    compare.md / compare.csv / compare.json / f1_vs_songs.png   (pianoverse.pipelines.compare_table)
 
 Budget: every cell trains for an explicit budget, ``budget: {steps: N}`` (optimiser steps) or ``budget:
 {epochs: E}`` (epochs of *the cell's own* frames: steps = ceil(E * cell frames / batch size)), set once for all
 cells and optionally per training-set size. A training recipe's own ``epochs`` (counted on the whole dataset)
-is never used: it gave the 12-song cell ~75x more epochs of its data than the 900-song cell. Each cell's
+is never used: it would give a small cell many more epochs of its own data than a large one. Each cell's
 ``cell.json`` and the table record the steps, batch size, cell frames and epochs of its own data.
 
 Resume: a finished cell is skipped; an interrupted training resumes from its last checkpoint; a finished
@@ -25,8 +25,6 @@ evaluation (eval_info.json present) is not rerun.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import shutil
@@ -38,8 +36,12 @@ from typing import Any
 
 import yaml
 
+from pianoverse.atomic import atomic_write_text
 from pianoverse.config import from_dict, read_mapping
+from pianoverse.errors import InputError
 from pianoverse.eval.aggregate import load_eval_info, write_json_atomic
+from pianoverse.pipelines.compare_table import CompareResult, write_table
+from pianoverse.policies.checkpoint import LAST_CHECKPOINT
 
 RECIPE_KEYS = {
     "description",
@@ -54,10 +56,9 @@ RECIPE_KEYS = {
     "budget",
 }
 CELL_FILE = "cell.json"
-CHECKPOINT = Path("checkpoints") / "last" / "pretrained_model"  # lerobot-train's layout
 
 
-class CompareError(ValueError):
+class CompareError(InputError):
     """A comparison recipe that cannot run; the message names the file and the field."""
 
 
@@ -129,7 +130,7 @@ class CompareConfig:
     train_overrides: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     # torch intra-op threads for training and eval in this process; 1 on small shared CPUs, where two threads
-    # per process oversubscribe the cores (measured: DDIM U-Net step 0.22 s with 1 thread, 5.5 s with 2)
+    # per process oversubscribe the cores
     torch_threads: int | None = None
     # untrained reference rows evaluated on the same splits (pianoverse.eval.policy.BASELINES: zero, random)
     baselines: list[str] = field(default_factory=list)
@@ -352,28 +353,23 @@ def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Pa
         f"compare cell {cell.key} (from {src.name}): {len(episodes)} episodes, {train['steps']} steps "
         f"= {cell.budget['epochs_of_cell_frames']:.1f} epochs of its {cell.budget['cell_frames']} frames"
     )
-    path = cell.dir / "train_recipe.yaml"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(".train_recipe.yaml.tmp")
-    tmp.write_text(yaml.safe_dump(recipe, sort_keys=False))
-    tmp.replace(path)
-    return path
+    return atomic_write_text(cell.dir / "train_recipe.yaml", yaml.safe_dump(recipe, sort_keys=False))
 
 
 def lerobot_trainer(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[int]) -> Path:
-    """Train with ``pianoverse.train.recipe.run`` (= lerobot-train); resumes an interrupted run."""
-    from pianoverse.train import recipe as training
+    """Train with :func:`pianoverse.train.recipe.run` (the recipe's loop); resumes an interrupted run."""
+    from pianoverse.train.recipe import run
 
     recipe = write_cell_recipe(cell, cfg, episodes)
     out = cell.dir / "train"
-    last = out / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    last = out / LAST_CHECKPOINT / "train_config.json"
     done = cell.dir / "train_done.json"
     if not done.is_file():
         if out.exists() and not last.is_file():
             shutil.rmtree(out)  # started but never checkpointed: nothing to resume
-        training.run(recipe, resume=last.is_file())
+        run(recipe, resume=last.is_file())
         write_json_atomic({"songs": songs, "episodes": len(episodes)}, done)
-    ckpt = out / CHECKPOINT
+    ckpt = out / LAST_CHECKPOINT
     if not (ckpt / "config.json").is_file():
         raise CompareError(f"cell {cell.key}: training finished but {ckpt} has no config.json")
     return ckpt
@@ -455,13 +451,6 @@ def run_baseline(name: str, cfg: CompareConfig, cell_dir: Path, evaluator: Evalu
     return record
 
 
-@dataclass
-class CompareResult:
-    rows: list[dict[str, Any]]
-    markdown: str
-    files: dict[str, Path]
-
-
 def run_compare(
     cfg: CompareConfig,
     trainer: Trainer = lerobot_trainer,
@@ -505,113 +494,6 @@ def run_compare(
     for name in cfg.baselines:
         records.append(run_baseline(name, cfg, out / "baselines" / name, evaluator))
     return write_table(records, list(cfg.eval.splits), out, title=cfg.description or cfg.path.name)
-
-
-# ------------------------------------------------------------------ table and plot
-
-
-def table_rows(records: list[dict[str, Any]], columns: list[str]) -> list[dict[str, Any]]:
-    """One flat row per cell: model, size, songs, then mean/std/median/IQR of F1 (and P, R) per eval split."""
-    rows = []
-    for r in records:
-        row: dict[str, Any] = {"model": r["model"], "train_size": r["train_size"],
-                               "n_train_songs": r["n_train_songs"], "n_train_episodes": r["n_train_episodes"],
-                               "train_s": round(float(r["train_s"]), 1)}  # fmt: skip
-        budget = r.get("budget") or {}
-        row["train_steps"] = budget.get("steps")
-        row["epochs_of_cell_frames"] = budget.get("epochs_of_cell_frames")
-        for c in columns:
-            e = r["eval"].get(c, {})
-            row[f"{c}_n_songs"] = e.get("n_songs")
-            for stat in ("mean", "std", "median", "iqr"):
-                row[f"{c}_f1_{stat}"] = (e.get("f1") or {}).get(stat)
-            row[f"{c}_precision"] = (e.get("precision") or {}).get("mean")
-            row[f"{c}_recall"] = (e.get("recall") or {}).get("mean")
-            row[f"{c}_onset_f1"] = (e.get("onset_f1") or {}).get("mean")
-        rows.append(row)
-    return rows
-
-
-def _f(x: Any, d: int = 3) -> str:
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{d}f}"
-
-
-def markdown_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
-    head = ["model", "train set", "songs", "episodes", "steps", "epochs (own data)"]
-    for c in columns:
-        head += [f"{c} F1 (mean ± std)", f"{c} F1 median", f"{c} P", f"{c} R"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in rows:
-        cells = [r["model"], r["train_size"], str(r["n_train_songs"]), str(r["n_train_episodes"]),
-                 "–" if r.get("train_steps") is None else str(r["train_steps"]), _f(r.get("epochs_of_cell_frames"), 1)]  # fmt: skip
-        for c in columns:
-            cells += [f"{_f(r[f'{c}_f1_mean'])} ± {_f(r[f'{c}_f1_std'])} (n={r[f'{c}_n_songs']})",
-                      _f(r[f"{c}_f1_median"]), _f(r[f"{c}_precision"]), _f(r[f"{c}_recall"])]  # fmt: skip
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def plot_f1_vs_songs(rows: list[dict[str, Any]], columns: list[str], path: Path) -> Path:
-    """F1 against the number of training songs: one colour per model, one line style per eval split."""
-    from pianoverse.eval.report import _mpl, _save
-
-    plt = _mpl()
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    base_rows = [r for r in rows if r["n_train_songs"] == 0]
-    rows = [r for r in rows if r["n_train_songs"] > 0]
-    for bi, r in enumerate(base_rows):
-        for ci, c in enumerate(columns):
-            if r[f"{c}_f1_mean"] is not None:
-                ax.axhline(r[f"{c}_f1_mean"], color="0.5", lw=1, ls=["-", "--", ":", "-."][ci % 4],
-                           alpha=0.6 + 0.2 * (bi % 2), label=f"{r['model']} · {c}")  # fmt: skip
-    models = list(dict.fromkeys(r["model"] for r in rows))
-    styles = ["-o", "--s", ":^", "-.d"]
-    cmap = plt.get_cmap("tab10")
-    for mi, m in enumerate(models):
-        mr = sorted((r for r in rows if r["model"] == m), key=lambda r: r["n_train_songs"])
-        x = [r["n_train_songs"] for r in mr]
-        for ci, c in enumerate(columns):
-            y = [r[f"{c}_f1_mean"] if r[f"{c}_f1_mean"] is not None else float("nan") for r in mr]
-            e = [r[f"{c}_f1_std"] or 0.0 for r in mr]
-            ax.errorbar(x, y, yerr=e, fmt=styles[ci % len(styles)], color=cmap(mi % 10), capsize=3,
-                        label=f"{m} · {c}")  # fmt: skip
-    xs = sorted({r["n_train_songs"] for r in rows})
-    if xs and xs[-1] / max(1, xs[0]) >= 10:
-        ax.set_xscale("log")
-    ax.set_xticks(xs, [str(x) for x in xs])
-    ax.set_xlabel("training songs")
-    ax.set_ylabel("per-step key F1 (mean over songs ± std)")
-    vals = [r[f"{c}_f1_mean"] + (r[f"{c}_f1_std"] or 0) for r in rows + base_rows for c in columns
-            if r[f"{c}_f1_mean"] is not None]  # fmt: skip
-    ax.set_ylim(0, min(1.02, max(0.1, 1.2 * max(vals, default=1.0))))  # tiny CPU-scale F1 stays readable
-    ax.set_title("F1 vs training-set size")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
-
-
-def write_table(records: list[dict[str, Any]], columns: list[str], out: Path, title: str) -> CompareResult:
-    rows = table_rows(records, columns)
-    md = markdown_table(rows, columns)
-    out = Path(out)
-    files = {"md": out / "compare.md", "csv": out / "compare.csv", "json": out / "compare.json",
-             "png": out / "f1_vs_songs.png"}  # fmt: skip
-    text = (f"# {title}\n\nF1 = RoboPianist per-step key F1, mean over the songs of each eval split "
-            f"(± std over songs).\n\n{md}\n\n![F1 vs training songs](f1_vs_songs.png)\n")  # fmt: skip
-    tmp = files["md"].with_name(".compare.md.tmp")
-    tmp.write_text(text)
-    tmp.replace(files["md"])
-    buf = io.StringIO()
-    if rows:
-        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    tmp = files["csv"].with_name(".compare.csv.tmp")
-    tmp.write_text(buf.getvalue())
-    tmp.replace(files["csv"])
-    write_json_atomic({"columns": columns, "rows": rows, "cells": records}, files["json"])
-    plot_f1_vs_songs(rows, columns, files["png"])
-    return CompareResult(rows=rows, markdown=md, files=files)
 
 
 def config_dict(cfg: CompareConfig) -> dict[str, Any]:

@@ -3,30 +3,44 @@
 catalogue -> specialists + RP1M rollouts + DAgger relabelling (RP1M++ tiny card) -> FMT (CPU preset)
 -> DAgger rounds with the FMT as the student (IK labels, :mod:`pianoverse.train.dagger`) -> eval in- and
 out-of-distribution -> report. Each stage calls the same library function as its own command (``songs``,
-``dataset build``, ``train``, ``benchmarks/fmt_dagger.py``, ``eval``), and each stage's output is the next one's
-input, so a rerun skips finished stages and resumes a half-finished one.
+``dataset build``, ``train``, the DAgger rounds, ``eval``), and each stage's output is the next one's input, so
+a rerun skips finished stages and resumes a half-finished one.
+
+Training runs as ``pianoverse train`` in a child process (its LeRobot config dump and log go to
+``<out>/fmt.train.log``); the progress bar follows the run's own progress channel
+(:mod:`pianoverse.train.progress`), not its log.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 
+from pianoverse.atomic import atomic_write_json, atomic_write_text
 from pianoverse.config import from_dict, read_mapping
+from pianoverse.errors import InputError, WorkFailed
+from pianoverse.policies.checkpoint import LAST_CHECKPOINT, LAST_TRAINING_STEP
+from pianoverse.train.progress import Progress, never_checkpointed, read_progress
+
+POLL_S = 2.0  # how often the demo reads the training run's progress
 
 
-class DemoError(ValueError):
-    """A demo recipe that cannot run; the message names the file and the field."""
+class DemoError(InputError):
+    """A demo recipe or demo folder that cannot be used; the message names the file and the field."""
+
+
+class DemoFailed(WorkFailed):
+    """A stage of the demo failed (training exited with an error); the message says where to look."""
 
 
 @dataclass
@@ -152,7 +166,7 @@ def stage_dataset(console: Console, cfg: DemoConfig) -> Path:
     try:  # build() reuses a finished build of this very spec (its fingerprint) and refuses another one
         result = build(cfg.dataset_card, root, workers=cfg.workers)
     except BuildError as e:
-        raise DemoError(f"dataset stage: {e}") from None
+        raise DemoFailed(f"dataset stage: {e}") from None
     if result.already_built:
         console.print(f"reusing dataset {root}")
         return root
@@ -165,8 +179,8 @@ def stage_dataset(console: Console, cfg: DemoConfig) -> Path:
     return root
 
 
-def _trained_step(ckpt: Path) -> int:
-    step_file = ckpt.parent / "training_state" / "training_step.json"
+def _trained_step(out: Path) -> int:
+    step_file = out / LAST_TRAINING_STEP
     return int(json.loads(step_file.read_text())["step"]) if step_file.is_file() else -1
 
 
@@ -174,8 +188,8 @@ def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
     from pianoverse.data.spec import load_card
 
     out = cfg.out / "fmt"
-    ckpt = out / "checkpoints" / "last" / "pretrained_model"
-    if _trained_step(ckpt) >= cfg.train_steps:
+    ckpt = out / LAST_CHECKPOINT
+    if _trained_step(out) >= cfg.train_steps:
         console.print(f"reusing policy {ckpt}")
         return ckpt
     repo_id = load_card(cfg.dataset_card).spec.repo_id
@@ -188,56 +202,55 @@ def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
         f"--save_freq={max(cfg.train_steps // 2, 1)}",
     ]
     resume = (ckpt / "train_config.json").is_file()
-    if out.exists() and not resume:
+    if out.exists() and not resume and not never_checkpointed(out):
         raise DemoError(f"{out} exists but holds no checkpoint to resume; remove it and rerun")
     log = cfg.out / "fmt.train.log"
     console.print(f"lerobot-train's config and log: {log}")
-    train_logged(cfg.train_recipe, overrides if not resume else [], resume, log, cfg.train_steps, console)
+    train_followed(
+        cfg.train_recipe, overrides if not resume else [], resume, out, log, cfg.train_steps, console
+    )
     return ckpt
 
 
-STEP = re.compile(r"\bstep:(\d+(?:\.\d+)?)([KMB]?)\b")
-_SCALE = {"": 1, "K": 1_000, "M": 1_000_000, "B": 1_000_000_000}
-
-
-def logged_step(line: str) -> int | None:
-    """The training step of a lerobot-train log line (``step:1K smpl:...``), else None."""
-    m = STEP.search(line)
-    return int(float(m.group(1)) * _SCALE[m.group(2)]) if m else None
-
-
-def train_logged(
-    recipe: Path, overrides: list[str], resume: bool, log: Path, steps: int, console: Console
-) -> None:
+def train_followed(
+    recipe: Path, overrides: list[str], resume: bool, out: Path, log: Path, steps: int, console: Console
+) -> Progress | None:
     """``pianoverse train`` in a child process whose output (LeRobot's config dump and log) goes to ``log``;
-    the console shows a progress bar over the logged steps. A failed run raises DemoError naming the log."""
-    from rich.progress import Progress
+    the console's bar follows the run's progress in ``out``. A failed run raises DemoFailed naming the log."""
+    from rich.progress import Progress as Bar
 
     cmd = [sys.executable, "-c", "from pianoverse.cli import app; app()", "train", str(recipe), *overrides]
     if resume:
         cmd.append("--resume")
-    with log.open("ab") as fh, Progress(console=console, transient=True) as bar:
+    with log.open("ab") as fh, Bar(console=console, transient=True) as bar:
         task = bar.add_task("FMT training (steps)", total=steps)
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=quiet_env())
-        seen = 0
-        while proc.poll() is None:
-            time.sleep(2.0)
-            seen = _follow(log, seen, lambda step: bar.update(task, completed=step))
-        _follow(log, seen, lambda step: bar.update(task, completed=step))
+        last = follow_training(proc, out, lambda p: bar.update(task, completed=p.step))
     if proc.returncode != 0:
         tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
-        raise DemoError(f"training failed (exit {proc.returncode}); last lines of {log}:\n{tail}")
+        raise DemoFailed(f"training failed (exit {proc.returncode}); last lines of {log}:\n{tail}")
+    return last
 
 
-def _follow(log: Path, offset: int, on_step: Any) -> int:
-    """Read ``log`` from ``offset``; report the last step seen; return the new offset."""
-    with log.open("rb") as fh:
-        fh.seek(offset)
-        chunk = fh.read()
-    for line in chunk.decode(errors="replace").splitlines():
-        if (step := logged_step(line)) is not None:
-            on_step(step)
-    return offset + len(chunk)
+def follow_training(
+    proc: subprocess.Popen, out: Path, on_progress: Callable[[Progress], None], poll_s: float = POLL_S
+) -> Progress | None:
+    """Read the progress of the run writing to ``out`` every ``poll_s`` while ``proc`` runs, and once after it
+    ends; ``on_progress`` gets every new report. Returns the last one (None if the run reported nothing).
+
+    Our loop reports every ``log_freq`` steps; a ``data_source: lerobot`` run (``lerobot-train`` as is)
+    reports only its checkpoints' steps (:func:`pianoverse.train.progress.read_progress`)."""
+    last = None
+    while True:
+        running = proc.poll() is None
+        if running:
+            time.sleep(poll_s)
+        progress = read_progress(out)
+        if progress is not None and progress != last:
+            on_progress(progress)
+            last = progress
+        if not running:
+            return last
 
 
 # Third-party warnings every process of the demo would print, all known and harmless here.
@@ -311,7 +324,7 @@ def stage_eval(console: Console, cfg: DemoConfig, policy: Path) -> dict[str, Any
         max_steps=cfg.max_steps,
         songs_label="demo: in-distribution + ood",
     )
-    (out / "policy.txt").write_text(str(policy.resolve()))
+    atomic_write_text(out / "policy.txt", str(policy.resolve()))
     return info
 
 
@@ -369,6 +382,15 @@ def run_demo(
     cfg = DemoConfig.load(recipe or demo_recipe(), out)
     cfg.out.mkdir(parents=True, exist_ok=True)
     t_all = time.monotonic()
+    results = _run_stages(console, cfg)
+    summary = _summary(cfg, results, wall_s=time.monotonic() - t_all)
+    atomic_write_json(cfg.out / "demo_summary.json", summary)
+    _print_summary(console, summary)
+    return summary
+
+
+def _run_stages(console: Console, cfg: DemoConfig) -> dict[str, Any]:
+    """Every stage in order, each printed as ``stage n/N``; what the summary is made of."""
     stages = 5 if cfg.dagger.rounds > 0 else 4
 
     t0 = _stage(console, 1, stages, "song catalogue")
@@ -393,31 +415,39 @@ def run_demo(
     info = stage_eval(console, cfg, policy)
     reference = {name: _group_f1(stage_reference(console, cfg, name, dataset)) for name in ("zero", "ik")}
     _done(console, t0, f"eval at {cfg.out / 'eval'}")
+    return {"catalogue": cat, "dataset": dataset, "policy": policy, "trained": trained, "info": info,
+            "reference": reference}  # fmt: skip
 
+
+def _summary(cfg: DemoConfig, results: dict[str, Any], wall_s: float) -> dict[str, Any]:
+    """The demo's headline numbers and where its outputs are (``demo_summary.json``)."""
+    dataset = results["dataset"]
     report = (
         json.loads((dataset / "build_report.json").read_text())
         if (dataset / "build_report.json").is_file()
         else {}
     )
-    summary = {
-        "catalogue": cat,
+    return {
+        "catalogue": results["catalogue"],
         "dataset": str(dataset),
         "dataset_report": str(dataset / "build_report.md"),
-        "policy": str(policy),
-        "trained_policy": str(trained),
+        "policy": str(results["policy"]),
+        "trained_policy": str(results["trained"]),
         "dagger_rounds": cfg.dagger.rounds,
         "eval": str(cfg.out / "eval" / "eval_info.json"),
         "report": str(cfg.out / "eval" / "report.md"),
-        "f1": _group_f1(info),
-        "reference_f1": reference,
+        "f1": _group_f1(results["info"]),
+        "reference_f1": results["reference"],
         "dataset_episodes": report.get("episodes", {}).get("total"),
         "specialist_f1_median": round(
             report.get("expert_f1", {}).get("per_song", {}).get("median", float("nan")), 4
         ),
         "dataset_frames": report.get("frames"),
-        "wall_s": round(time.monotonic() - t_all, 1),
+        "wall_s": round(wall_s, 1),
     }
-    (cfg.out / "demo_summary.json").write_text(json.dumps(summary, indent=2))
+
+
+def _print_summary(console: Console, summary: dict[str, Any]) -> None:
     console.rule("[bold]demo done")
     for key in ("dataset", "dataset_report", "policy", "eval", "report"):
         console.print(f"{key:>15}: {summary[key]}")
@@ -426,6 +456,7 @@ def run_demo(
             f"{'FMT F1 ' + group:>15}: mean {f1['f1_mean']:.3f} · median {f1['f1_median']:.3f} · "
             f"onset F1 {f1['onset_f1_mean']:.3f} over {f1['n_songs']} songs"
         )
+    reference = summary["reference_f1"]
     for group, f1 in summary["f1"].items():
         zero, ik = (reference[n].get(group, {}).get("f1_mean", float("nan")) for n in ("zero", "ik"))
         console.print(
@@ -436,4 +467,3 @@ def run_demo(
         f"specialist F1 median {summary['specialist_f1_median']}"
     )
     console.print(f"{'wall time':>15}: {summary['wall_s']} s")
-    return summary

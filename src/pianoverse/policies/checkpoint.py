@@ -8,14 +8,24 @@ checks the weights file itself and fails with an error that names the file.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from torch import nn
+from pianoverse.errors import InputError
+
+if TYPE_CHECKING:
+    from torch import nn
 
 WEIGHTS_FILE = "model.safetensors"
 PICKLE_SUFFIXES = (".bin", ".pt", ".pth", ".pkl", ".ckpt")
+# LeRobot's checkpoint layout under a run's output_dir (lerobot.utils.constants: CHECKPOINTS_DIR,
+# LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR, TRAINING_STATE_DIR, TRAINING_STEP), spelled here without importing
+# lerobot (and torch with it); tests/policies/test_checkpoint_paths.py checks them against LeRobot's.
+LAST = Path("checkpoints") / "last"
+LAST_CHECKPOINT = LAST / "pretrained_model"  # the policy folder that from_pretrained, eval and --resume read
+LAST_TRAINING_STEP = LAST / "training_state" / "training_step.json"
 
 
-class PolicyLoadError(ValueError):
+class PolicyLoadError(InputError):
     """A pretrained policy folder or repo cannot be loaded (wrong format, or weights not matching the config)."""
 
 

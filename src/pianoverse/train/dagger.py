@@ -1,8 +1,7 @@
 """DAgger with a trained LeRobot policy as the student and the IK specialist as the labeller.
 
-A policy trained on its experts' states fits them tightly yet drifts into states no expert visited, where it has
-no labels (the demo's FMT fits its windows about as tightly as an MLP, and fitting them tighter makes it play
-worse). Each round here:
+A policy trained on its experts' states drifts into states no expert visited, where it has no labels. Each round
+here:
 
 1. the policy plays ``episodes`` episodes of every song (its own actions executed), with episode seeds from 1000
    up, apart from the evaluation's 0, 1, ...;
@@ -18,18 +17,16 @@ loading the round's starting weights from their saved dir and keeping its envs a
 episodes, their seeds and their order are those of the serial loop, so the relabelled data are the same.
 
 Each round's weights are saved as a LeRobot ``pretrained_model`` dir (the source checkpoint's processors and
-configs copied beside them), written to a temporary dir and renamed, so a finished round is always whole. A
-rerun with the same start weights and settings reuses the finished run (``run.json`` records them); an
+configs copied beside them) through :func:`pianoverse.atomic.atomic_dir`, so a finished round is always whole.
+A rerun with the same start weights and settings reuses the finished run (``run.json`` records them); an
 interrupted run, or one from other weights or settings, starts again from round 0. Used by ``pianoverse demo``
-(its ``dagger`` block) and measured by ``benchmarks/fmt_dagger.py`` against the same fine-tuning without the
-relabelled data.
+(its ``dagger`` block); ``episodes=0`` is the control, the same fine-tuning without relabelled data.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -38,7 +35,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from pianoverse.atomic import atomic_dir, atomic_write_json
 from pianoverse.env import layout
+from pianoverse.errors import InputError
 
 Batch = dict[str, torch.Tensor]
 ROLLOUT_SEED = 1000  # first episode seed of the student's rollouts; the evaluation seeds episodes 0, 1, ...
@@ -71,8 +70,7 @@ def labeller_options(dataset: Path) -> dict[str, Any]:
 
 def labelled_env(song: str, max_steps: int, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
     """The env of ``song`` and its IK labeller (IKConfig ``options``), built once per song and reused for every
-    episode of every round (an env and its IK controller take about 1.5 s to build; the FMT plays 200 steps in
-    about 8 s)."""
+    episode of every round (building them costs a good part of an episode)."""
     from pianoverse.control import IKController
     from pianoverse.eval.rollout import make_env
 
@@ -180,16 +178,11 @@ def fine_tune(adapter: Any, base: Batch, new: Batch | None, steps: int, batch_si
 
 def save_policy(adapter: Any, source: Path, out: Path) -> None:
     """The fine-tuned weights with the source checkpoint's processors and configs, written whole or not at all."""
-    tmp = out.with_name(out.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    adapter.policy.save_pretrained(tmp)
-    for f in source.iterdir():
-        if f.is_file() and not (tmp / f.name).exists():
-            shutil.copy(f, tmp / f.name)
-    if out.exists():
-        shutil.rmtree(out)
-    os.replace(tmp, out)
+    with atomic_dir(out) as tmp:
+        adapter.policy.save_pretrained(tmp)
+        for f in source.iterdir():
+            if f.is_file() and not (tmp / f.name).exists():
+                shutil.copy(f, tmp / f.name)
 
 
 def round_dir(out: Path, r: int) -> Path:
@@ -235,7 +228,7 @@ def run_rounds(
     from pianoverse.eval.policy import load_lerobot
 
     if rounds < 1:
-        raise ValueError(f"DAgger needs rounds >= 1, got {rounds}")
+        raise InputError(f"DAgger needs rounds >= 1, got {rounds}")
     last = round_dir(out, rounds - 1)
     options = labeller_options(dataset)
     key = run_key(
@@ -285,7 +278,7 @@ def run_rounds(
             env.close()
         if pool is not None:
             pool.shutdown()
-    (out / RUN_KEY).write_text(json.dumps(key, indent=2))
+    atomic_write_json(out / RUN_KEY, key)
     return last
 
 

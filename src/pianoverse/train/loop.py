@@ -28,7 +28,6 @@ import json
 import logging
 import os
 import time
-from collections.abc import Callable
 from itertools import cycle
 from pathlib import Path
 from typing import Any
@@ -37,11 +36,14 @@ import torch
 from lerobot.configs import parser
 from lerobot.configs.train import TrainPipelineConfig
 
+from pianoverse.errors import InputError
+from pianoverse.train.progress import OnProgress, Reporter
+from pianoverse.train.sources import DataSource
+
 TRACE_ENV = "PIANOVERSE_TRAIN_TRACE"
-DataSource = Callable[[Any], tuple[Any, Any]]
 
 
-class UnsupportedConfigError(ValueError):
+class UnsupportedConfigError(InputError):
     """The config asks for a lerobot-train feature this loop does not implement (the message names it)."""
 
 
@@ -100,55 +102,22 @@ class _Trace:
             self.file.close()
 
 
-@parser.wrap()
-def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> None:
-    """Offline training of ``cfg.policy`` on ``data_source(cfg)``'s train set (see the module docstring)."""
-    from lerobot.common.train_utils import (
-        get_step_checkpoint_dir,
-        load_training_state,
-        save_checkpoint,
-        should_save_checkpoint,
-        update_last_checkpoint,
-    )
-    from lerobot.datasets import EpisodeAwareSampler, compute_sampler_state
-    from lerobot.optim.factory import make_optimizer_and_scheduler
-    from lerobot.policies import make_policy, make_pre_post_processors
-    from lerobot.scripts.lerobot_train import update_policy
-    from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
-    from lerobot.utils.random_utils import set_seed
-    from lerobot.utils.utils import init_logging
+def _processors(cfg: TrainPipelineConfig, dataset: Any, accelerator: Any) -> tuple[Any, Any]:
+    """The policy's pre/post processors, as lerobot-train makes them (dataset stats unless resuming weights)."""
+    from lerobot.policies import make_pre_post_processors
 
-    if data_source is None:
-        raise UnsupportedConfigError(
-            "pianoverse.train.loop.train needs a data_source (a function cfg -> (train_set, None))"
-        )
-    cfg.validate()
-    _unsupported(cfg)
-    accelerator = _accelerator(cfg)
-    init_logging(accelerator=accelerator)
-    main = accelerator.is_main_process
-    if cfg.seed is not None:
-        set_seed(cfg.seed, accelerator=accelerator)
-    if main:  # the main rank builds the frame cache first; the others then open it
-        dataset, _ = data_source(cfg)
-    accelerator.wait_for_everyone()
-    if not main:
-        dataset, _ = data_source(cfg)
-
-    policy = make_policy(cfg=cfg.policy, ds_meta=dataset.meta, rename_map=cfg.rename_map)
     pretrained = cfg.policy.pretrained_path
     processor_kwargs: dict[str, Any] = {}
     if not (pretrained and cfg.resume):
         processor_kwargs["dataset_stats"] = dataset.meta.stats
     if pretrained is not None:
         processor_kwargs["preprocessor_overrides"] = {"device_processor": {"device": accelerator.device.type}}
-    preprocessor, postprocessor = make_pre_post_processors(
-        policy_cfg=cfg.policy, pretrained_path=pretrained, **processor_kwargs
-    )
-    optimizer, lr_scheduler = make_optimizer_and_scheduler(cfg, policy)
-    step = 0
-    if cfg.resume:
-        step, optimizer, lr_scheduler = load_training_state(cfg.checkpoint_path, optimizer, lr_scheduler)
+    return make_pre_post_processors(policy_cfg=cfg.policy, pretrained_path=pretrained, **processor_kwargs)
+
+
+def _dataloader(cfg: TrainPipelineConfig, dataset: Any, step: int, accelerator: Any) -> Any:
+    """LeRobot's episode-aware sampler over ``dataset``, fast-forwarded to ``step`` on resume."""
+    from lerobot.datasets import EpisodeAwareSampler, compute_sampler_state
 
     sampler = EpisodeAwareSampler(
         dataset.meta.episodes["dataset_from_index"],
@@ -163,7 +132,7 @@ def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> No
         sampler.load_state_dict(
             compute_sampler_state(step, len(sampler), cfg.batch_size, accelerator.num_processes)
         )
-    dataloader = torch.utils.data.DataLoader(
+    return torch.utils.data.DataLoader(
         dataset,
         batch_size=cfg.batch_size,
         sampler=sampler,
@@ -172,9 +141,11 @@ def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> No
         pin_memory=accelerator.device.type == "cuda",
         drop_last=False,
     )
-    policy, optimizer, dataloader, lr_scheduler = accelerator.prepare(
-        policy, optimizer, dataloader, lr_scheduler
-    )
+
+
+def _tracker(cfg: TrainPipelineConfig, dataset: Any, step: int, accelerator: Any) -> Any:
+    from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
+
     meters = {
         "loss": AverageMeter("loss", ":.3f", reduction="mean"),
         "grad_norm": AverageMeter("grdn", ":.3f"),
@@ -182,69 +153,141 @@ def train(cfg: TrainPipelineConfig, data_source: DataSource | None = None) -> No
         "update_s": AverageMeter("updt_s", ":.3f", reduction="max"),
         "dataloading_s": AverageMeter("data_s", ":.3f", reduction="max"),
     }
-    tracker = MetricsTracker(
-        cfg.batch_size,
-        dataset.num_frames,
-        dataset.num_episodes,
-        meters,
-        initial_step=step,
+    return MetricsTracker(
+        cfg.batch_size, dataset.num_frames, dataset.num_episodes, meters, initial_step=step,
         accelerator=accelerator,
-    )
+    )  # fmt: skip
+
+
+class _Run:
+    """The pieces of one run that the steps, checkpoints and the final push share."""
+
+    def __init__(self, cfg: TrainPipelineConfig, data_source: DataSource) -> None:
+        from lerobot.common.train_utils import load_training_state
+        from lerobot.optim.factory import make_optimizer_and_scheduler
+        from lerobot.policies import make_policy
+        from lerobot.utils.random_utils import set_seed
+        from lerobot.utils.utils import init_logging
+
+        self.cfg = cfg
+        self.accelerator = accelerator = _accelerator(cfg)
+        init_logging(accelerator=accelerator)
+        self.main = accelerator.is_main_process
+        if cfg.seed is not None:
+            set_seed(cfg.seed, accelerator=accelerator)
+        if self.main:  # the main rank builds the frame cache first; the others then open it
+            self.dataset, _ = data_source(cfg)
+        accelerator.wait_for_everyone()
+        if not self.main:
+            self.dataset, _ = data_source(cfg)
+        self.policy = make_policy(cfg=cfg.policy, ds_meta=self.dataset.meta, rename_map=cfg.rename_map)
+        self.preprocessor, self.postprocessor = _processors(cfg, self.dataset, accelerator)
+        self.optimizer, self.lr_scheduler = make_optimizer_and_scheduler(cfg, self.policy)
+        self.step = 0
+        if cfg.resume:
+            self.step, self.optimizer, self.lr_scheduler = load_training_state(
+                cfg.checkpoint_path, self.optimizer, self.lr_scheduler
+            )
+        dataloader = _dataloader(cfg, self.dataset, self.step, accelerator)
+        self.policy, self.optimizer, self.dataloader, self.lr_scheduler = accelerator.prepare(
+            self.policy, self.optimizer, dataloader, self.lr_scheduler
+        )
+
+    def save_checkpoint(self) -> None:
+        from lerobot.common.train_utils import (
+            get_step_checkpoint_dir,
+            save_checkpoint,
+            update_last_checkpoint,
+        )
+
+        cfg, accelerator = self.cfg, self.accelerator
+        if self.main:
+            checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, self.step)
+            save_checkpoint(
+                checkpoint_dir=checkpoint_dir, step=self.step, cfg=cfg, policy=accelerator.unwrap_model(self.policy),
+                optimizer=self.optimizer, scheduler=self.lr_scheduler, preprocessor=self.preprocessor,
+                postprocessor=self.postprocessor, num_processes=accelerator.num_processes,
+                batch_size=cfg.batch_size,
+            )  # fmt: skip
+            update_last_checkpoint(checkpoint_dir)
+        accelerator.wait_for_everyone()
+
+    def push_to_hub(self) -> None:
+        if self.main and getattr(self.cfg.policy, "push_to_hub", False):
+            unwrapped = self.accelerator.unwrap_model(self.policy)
+            unwrapped.push_model_to_hub(self.cfg, dataset_meta=self.dataset.meta)
+            self.preprocessor.push_to_hub(self.cfg.policy.repo_id)
+            self.postprocessor.push_to_hub(self.cfg.policy.repo_id)
+
+
+@parser.wrap()
+def train(
+    cfg: TrainPipelineConfig, data_source: DataSource | None = None, on_progress: OnProgress | None = None
+) -> None:
+    """Offline training of ``cfg.policy`` on ``data_source(cfg)``'s train set (see the module docstring).
+
+    Progress goes to ``<output_dir>/train_progress.json`` and, in this process, to ``on_progress``.
+    """
+    from lerobot.common.train_utils import should_save_checkpoint
+    from lerobot.scripts.lerobot_train import update_policy
+
+    if data_source is None:
+        raise UnsupportedConfigError(
+            "pianoverse.train.loop.train needs a data_source (a function cfg -> (train_set, None))"
+        )
+    cfg.validate()
+    _unsupported(cfg)
+    run = _Run(cfg, data_source)
+    accelerator, policy, main = run.accelerator, run.policy, run.main
+    tracker = _tracker(cfg, run.dataset, run.step, accelerator)
     trace = _Trace(accelerator.process_index)
+    report = Reporter(cfg.output_dir, cfg.steps, main, on_progress)
     if main:
         logging.info(
             f"pianoverse.train.loop: {cfg.steps} steps, batch {cfg.batch_size} x {accelerator.num_processes} "
-            f"process(es), {dataset.num_frames} frames, output {cfg.output_dir}"
+            f"process(es), {run.dataset.num_frames} frames, output {cfg.output_dir}"
         )
-    batches = cycle(dataloader)
+    report(run.step)
+    loss = None
+    batches = cycle(run.dataloader)
     policy.train()
-    for _ in range(step, cfg.steps):
+    for _ in range(run.step, cfg.steps):
         t0 = time.perf_counter()
         raw = next(batches)
-        batch = preprocessor(raw)
+        batch = run.preprocessor(raw)
         tracker.dataloading_s = time.perf_counter() - t0
         tracker, _ = update_policy(
-            tracker, policy, batch, optimizer, cfg.optimizer.grad_clip_norm, accelerator=accelerator,
-            lr_scheduler=lr_scheduler,
+            tracker, policy, batch, run.optimizer, cfg.optimizer.grad_clip_norm, accelerator=accelerator,
+            lr_scheduler=run.lr_scheduler,
         )  # fmt: skip
-        step += 1
-        trace.step(step, raw, float(tracker.loss.val))
+        run.step += 1
+        trace.step(run.step, raw, float(tracker.loss.val))
         tracker.step()
-        if cfg.log_freq > 0 and step % cfg.log_freq == 0:
+        if cfg.log_freq > 0 and run.step % cfg.log_freq == 0:
             tracker.reduce_across_ranks()
             if main:
                 logging.info(tracker)
+            loss = float(tracker.loss.avg)
+            report(run.step, loss)
             tracker.reset_averages()
-        if cfg.save_checkpoint and should_save_checkpoint(step, cfg.save_freq, cfg.steps):
-            if main:
-                checkpoint_dir = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
-                save_checkpoint(
-                    checkpoint_dir=checkpoint_dir, step=step, cfg=cfg, policy=accelerator.unwrap_model(policy),
-                    optimizer=optimizer, scheduler=lr_scheduler, preprocessor=preprocessor,
-                    postprocessor=postprocessor, num_processes=accelerator.num_processes,
-                    batch_size=cfg.batch_size,
-                )  # fmt: skip
-                update_last_checkpoint(checkpoint_dir)
-            accelerator.wait_for_everyone()
+        if cfg.save_checkpoint and should_save_checkpoint(run.step, cfg.save_freq, cfg.steps):
+            run.save_checkpoint()
     trace.close(accelerator.unwrap_model(policy))
-    if main and getattr(cfg.policy, "push_to_hub", False):
-        unwrapped = accelerator.unwrap_model(policy)
-        unwrapped.push_model_to_hub(cfg, dataset_meta=dataset.meta)
-        preprocessor.push_to_hub(cfg.policy.repo_id)
-        postprocessor.push_to_hub(cfg.policy.repo_id)
+    run.push_to_hub()
     accelerator.wait_for_everyone()
+    report(run.step, loss, done=True)
     accelerator.end_training()
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m pianoverse.train.loop --data_source=windowed <lerobot-train flags>``: what ``pianoverse train``
-    runs for a recipe whose data source is not ``lerobot`` (``--dry-run`` prints this command)."""
+    """``python -m pianoverse.train.loop --data_source=windowed <lerobot-train flags>``: what ``pianoverse
+    train`` runs for a recipe whose data source is not ``lerobot`` (``--dry-run`` prints this command)."""
     import sys
 
     from lerobot.utils.import_utils import register_third_party_plugins
 
-    from pianoverse.train.sources import DATA_SOURCES, LEROBOT
     from pianoverse.policies import register_all
+    from pianoverse.train.sources import DATA_SOURCES, LEROBOT
 
     args = list(sys.argv[1:] if argv is None else argv)
     names = [a.split("=", 1)[1] for a in args if a.startswith("--data_source=")]

@@ -6,9 +6,10 @@ A recipe names a policy preset (``policies/presets/*.json``), the ``lerobot-trai
 * ``data_source: lerobot`` (default): the run is exactly ``lerobot-train <flags>`` — LeRobot's own ``train()``
   parses them, so checkpoints, resume, logging and Hub push behave as with the console script;
 * any other source (``windowed``: :class:`pianoverse.data.loader.WindowedFrames`, or one registered with
-  :func:`register_data_source`): LeRobot's trainer has no hook for another dataset, so the run is
-  ``python -m pianoverse.train.loop --data_source=NAME <flags>``, our loop on LeRobot's building blocks
-  (:mod:`pianoverse.train.loop` lists them), with the same flags and checkpoint layout.
+  :func:`pianoverse.train.sources.register_data_source`): LeRobot's trainer has no hook for another dataset,
+  so the run is ``python -m pianoverse.train.loop --data_source=NAME <flags>``, our loop on LeRobot's
+  building blocks (:mod:`pianoverse.train.loop` lists them), with the same flags and checkpoint layout, and
+  progress in ``<output_dir>/train_progress.json`` (:mod:`pianoverse.train.progress`).
 
 ``pianoverse train RECIPE --dry-run`` prints the command that will run. Several processes (GPUs, or CPU
 processes): ``accelerate launch --num_processes N $(which pianoverse) train RECIPE`` (``batch_size`` is per
@@ -35,19 +36,16 @@ from pathlib import Path
 from typing import Any
 
 from pianoverse.config import from_dict, parse_overrides, read_mapping
-from pianoverse.train.sources import (  # noqa: F401  (re-exported: the recipe API)
-    DATA_SOURCES,
-    LEROBOT,
-    WindowedTrainSet,
-    register_data_source,
-    windowed_datasets,
-)
+from pianoverse.errors import InputError
+from pianoverse.policies.checkpoint import LAST_CHECKPOINT
+from pianoverse.train.progress import OnProgress, clear_never_checkpointed, never_checkpointed, read_progress
+from pianoverse.train.sources import DATA_SOURCES, LEROBOT
 
 RECIPE_KEYS = {"preset", "data_source", "epochs", "train", "description"}
 TRAIN_LOOP_MODULE = "pianoverse.train.loop"
 
 
-class RecipeError(ValueError):
+class RecipeError(InputError):
     """A recipe file cannot be used; the message names the file and the problem."""
 
 
@@ -142,9 +140,7 @@ def build_args(recipe: Recipe, overrides: Sequence[str] = (), resume: bool = Fal
     """The ``lerobot-train`` flags for this recipe (overrides win over the recipe, the recipe over the preset)."""
     over = parse_overrides(overrides, RecipeError)
     if resume:
-        ckpt = (
-            output_dir(recipe, overrides) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
-        )
+        ckpt = output_dir(recipe, overrides) / LAST_CHECKPOINT / "train_config.json"
         if not ckpt.is_file():
             raise RecipeError(f"{recipe.path}: nothing to resume, {ckpt} does not exist")
         return ["--resume=true", f"--config_path={ckpt}", *(f"--{k}={v}" for k, v in over.items())]
@@ -157,7 +153,8 @@ def build_args(recipe: Recipe, overrides: Sequence[str] = (), resume: bool = Fal
         raise RecipeError(f"{recipe.path}: set a preset (with a 'type') or train.policy.type")
     if recipe.epochs is not None and "steps" not in flat:
         flat["steps"] = _steps_from_epochs(recipe, flat)
-    if Path(str(flat["output_dir"])).exists():
+    out = Path(str(flat["output_dir"]))
+    if out.exists() and not never_checkpointed(out):
         raise RecipeError(
             f"{recipe.path}: output_dir {flat['output_dir']} exists; pass --resume to continue it"
         )
@@ -187,10 +184,23 @@ def output_dir(recipe: Recipe, overrides: Sequence[str] = ()) -> Path:
     return Path(str(parse_overrides(overrides, RecipeError).get("output_dir", recipe.output_dir)))
 
 
-def run(recipe_path: str | Path, overrides: Sequence[str] = (), resume: bool = False) -> Path:
-    """Train from a recipe (see the module docstring for which loop runs); returns the output directory."""
+def run(
+    recipe_path: str | Path,
+    overrides: Sequence[str] = (),
+    resume: bool = False,
+    on_progress: OnProgress | None = None,
+) -> Path:
+    """Train from a recipe (see the module docstring for which loop runs); returns the output directory.
+
+    ``on_progress`` gets the loop's :class:`~pianoverse.train.progress.Progress` at its start, every
+    ``log_freq`` steps and at its end; ``lerobot-train`` reports nothing while it runs, so for
+    ``data_source: lerobot`` it is called once, after the run, with the last checkpoint's step.
+    """
     recipe = load_recipe(recipe_path)
     args = build_args(recipe, overrides, resume)
+    out = output_dir(recipe, overrides)
+    if not resume:
+        clear_never_checkpointed(out)  # a run stopped before its first checkpoint starts again
     from lerobot.utils.import_utils import register_third_party_plugins
 
     from pianoverse.policies import register_all
@@ -202,12 +212,14 @@ def run(recipe_path: str | Path, overrides: Sequence[str] = (), resume: bool = F
 
         with _argv("lerobot-train", args):
             lerobot_train.train()
+        if on_progress is not None and (progress := read_progress(out)) is not None:
+            on_progress(progress)
     else:
         from pianoverse.train import loop
 
         with _argv(TRAIN_LOOP_MODULE, args):
-            loop.train(data_source=DATA_SOURCES[recipe.data_source])
-    return output_dir(recipe, overrides)
+            loop.train(data_source=DATA_SOURCES[recipe.data_source], on_progress=on_progress)
+    return out
 
 
 def command_line(recipe_path: str | Path, overrides: Sequence[str] = (), resume: bool = False) -> str:

@@ -15,7 +15,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from pianoverse.errors import InputError
+
 DataSource = Callable[[Any], tuple[Any, Any]]
+"""``cfg -> (train_dataset, eval_dataset | None)`` for a ``TrainPipelineConfig``."""
 LEROBOT = "lerobot"
 # None = LeRobot's own make_train_eval_datasets, inside lerobot-train
 DATA_SOURCES: dict[str, DataSource | None] = {LEROBOT: None}
@@ -53,7 +56,7 @@ def windowed_datasets(cfg: Any) -> tuple[WindowedTrainSet, None]:
     from pianoverse.data.loader import WindowedFrames
 
     if cfg.dataset.eval_split:
-        raise ValueError("data_source 'windowed' has no eval split: unset dataset.eval_split")
+        raise InputError("data_source 'windowed' has no eval split: unset dataset.eval_split")
     meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
     episodes = None if cfg.dataset.episodes is None else sorted({int(e) for e in cfg.dataset.episodes})
     frames = WindowedFrames(
