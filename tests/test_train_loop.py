@@ -19,8 +19,9 @@ import pytest
 import yaml
 
 import pianoverse
+from pianoverse.policies.checkpoint import LAST_CHECKPOINT
 from pianoverse.testing import policy_dataset
-from pianoverse.training import command_line
+from pianoverse.train.recipe import command_line
 
 REPO = Path(pianoverse.__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -98,17 +99,17 @@ def test_lerobot_train_loss_goes_down(dataset, tmp_path):
 
 
 def test_dry_run_is_the_command_that_runs(dataset, tmp_path):
-    """A windowed recipe runs pianoverse.train_loop; the printed command, run as is, trains and the loss falls."""
+    """A windowed recipe runs pianoverse.train.loop; the printed command, run as is, trains and the loss falls."""
     recipe = _recipe(tmp_path / "r.yaml", dataset, tmp_path / "out", steps=40, batch=16)
     cmd = shlex.split(command_line(recipe))
-    assert cmd[:4] == ["python", "-m", "pianoverse.train_loop", "--data_source=windowed"]
+    assert cmd[:4] == ["python", "-m", "pianoverse.train.loop", "--data_source=windowed"]
     _run([sys.executable, *cmd[1:]], _env(tmp_path, PIANOVERSE_TRAIN_TRACE=str(tmp_path / "trace")))
     steps, _ = _trace(tmp_path / "trace", 0)
     assert [s["step"] for s in steps] == list(range(1, 41))
     assert all(0 <= f < 120 for s in steps for f in s["frames"])
     first, last = _first_last([s["loss"] for s in steps])
     assert last < 0.8 * first, (first, last)
-    ckpt = tmp_path / "out" / "checkpoints" / "last" / "pretrained_model"
+    ckpt = tmp_path / "out" / LAST_CHECKPOINT
     assert json.loads((ckpt / "train_config.json").read_text())["batch_size"] == 16
 
 

@@ -2,7 +2,7 @@
 
 ``lerobot`` is LeRobot's own dataset (``lerobot-train`` runs unchanged). ``windowed`` reads the same windows with
 :class:`pianoverse.data.loader.WindowedFrames` (one vectorised gather per batch) and trains with
-:mod:`pianoverse.train_loop`, since ``lerobot-train`` takes no other dataset. A registered source returns a
+:mod:`pianoverse.train.loop`, since ``lerobot-train`` takes no other dataset. A registered source returns a
 dataset that behaves like a ``LeRobotDataset`` to that loop: ``__getitem__`` gives the same tensors (windows +
 ``*_is_pad``), plus ``meta`` (a ``LeRobotDatasetMetadata``: stats, features, episodes with
 ``dataset_from_index`` / ``dataset_to_index``), ``episodes``, ``num_frames``, ``num_episodes`` and
@@ -15,7 +15,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from pianoverse.errors import InputError
+
 DataSource = Callable[[Any], tuple[Any, Any]]
+"""``cfg -> (train_dataset, eval_dataset | None)`` for a ``TrainPipelineConfig``."""
 LEROBOT = "lerobot"
 # None = LeRobot's own make_train_eval_datasets, inside lerobot-train
 DATA_SOURCES: dict[str, DataSource | None] = {LEROBOT: None}
@@ -53,7 +56,7 @@ def windowed_datasets(cfg: Any) -> tuple[WindowedTrainSet, None]:
     from pianoverse.data.loader import WindowedFrames
 
     if cfg.dataset.eval_split:
-        raise ValueError("data_source 'windowed' has no eval split: unset dataset.eval_split")
+        raise InputError("data_source 'windowed' has no eval split: unset dataset.eval_split")
     meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.root, revision=cfg.dataset.revision)
     episodes = None if cfg.dataset.episodes is None else sorted({int(e) for e in cfg.dataset.episodes})
     frames = WindowedFrames(
