@@ -20,5 +20,5 @@ test: setup lint
 	@$(PY) -m pytest -q -p no:cacheprovider
 
 lint:
-	@.venv/bin/ruff check src tests benchmarks policies plugins
-	@.venv/bin/ruff format --check --quiet src tests benchmarks policies plugins
+	@.venv/bin/ruff check src tests benchmarks experiments policies plugins
+	@.venv/bin/ruff format --check --quiet src tests benchmarks experiments policies plugins

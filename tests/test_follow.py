@@ -65,8 +65,8 @@ def test_uniformly_slower_performance_gives_the_tempo(melody, method, model):
     assert all(e.tempo == pytest.approx(0.8, abs=1e-3) for e in est[8:])
 
 
-# The plain pitch-only OLTW is the baseline (it loses repeated notes after a missed one); benchmarks/follow.py
-# measures it. The tempo-aware OLTW and the HMM are the methods that must stay on track.
+# The plain pitch-only OLTW is the baseline (it loses repeated notes after a missed one);
+# experiments/follow/follow.py measures it. The tempo-aware OLTW and the HMM are the methods that must stay on track.
 @pytest.mark.parametrize(("method", "rate"), [("toltw", 0.05), ("hmm", 0.05), ("hmm", 0.1)])
 def test_missed_and_extra_notes_keep_the_follower_on_track(melody, method, rate):
     cfg = SyntheticConfig(max_tempo_dev=0.2, jitter_s=0.01, p_missed=rate, p_extra=rate, p_wrong=0.0)

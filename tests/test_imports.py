@@ -144,10 +144,11 @@ def unresolved_imports(paths: list[Path]) -> list[str]:
 
 
 def test_benchmarks_and_scripts_import_what_exists() -> None:
-    """The benchmarks are not run by the suite; their imports of the package must still resolve."""
+    """Benchmarks and experiments are not run by the suite; their package imports must still resolve."""
     root = SRC.parent
-    paths = sorted([*root.glob("benchmarks/*.py"), *root.glob("scripts/*.py"), *root.glob("recipes/*.py")])
-    assert any(p.parent.name == "benchmarks" for p in paths)
+    globs = ("benchmarks/*.py", "experiments/**/*.py", "scripts/*.py", "recipes/*.py")
+    paths = sorted(p for g in globs for p in root.glob(g))
+    assert {"benchmarks", "experiments"} <= {p.relative_to(root).parts[0] for p in paths}
     assert unresolved_imports(paths) == []
 
 

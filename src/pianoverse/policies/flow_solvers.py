@@ -2,8 +2,8 @@
 
 ``euler`` is the OmniPianist FMT sampler (one velocity evaluation per step). ``midpoint`` and ``heun`` are the
 second-order Runge-Kutta rules (two evaluations per step): at the same number of evaluations they take half
-as many, better-aimed steps, which matters when the learned paths are curved. ``benchmarks/fmt_steps.py``
-measures F1 against latency for each.
+as many, better-aimed steps, which matters when the learned paths are curved.
+``experiments/fmt_steps/fmt_steps.py`` measures F1 against latency for each.
 """
 
 from __future__ import annotations

@@ -6,19 +6,20 @@ by ``pianoverse.eval.evaluate`` on the same songs and episode seeds. Latency is 
 eval adaptor (LeRobot's preprocess_observation -> preprocessor -> select_action -> postprocessor) at batch 1,
 measured on a real env observation in the same run, against the 50 ms budget of 20 Hz control.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --policy DIR --songs SELECTOR --out runs/fmt_steps
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/fmt_steps/fmt_steps.py --policy DIR --songs SEL --out runs/fmt_steps
 
-Several ``--policy`` dirs (e.g. a plain flow-matching and a shortcut-trained checkpoint, issue 14 §2) are each
+Several ``--policy`` dirs (e.g. a plain flow-matching and a shortcut-trained checkpoint) are each
 run through the same variants, songs, episode seeds and dataset windows; their results go to ``OUT/<label>/``
 (``--labels``, default: the run directory's name) and the table gets a policy column.
 
 Resumable: a variant whose ``eval_info.json`` exists is read, not re-run. Prints a markdown table and writes
 ``results.json``. With ``--dataset`` it also measures, on fixed dataset windows and fixed noise, how far each
 variant's chunks are from a fine reference solve (Heun, 32 steps) and from the dataset's actions -- a sampler
-measure that does not need an expert that plays. ``recipes/fmt_steps.yaml`` holds the measured settings:
+measure that does not need an expert that plays. The recipes beside this script hold the measured settings
+(``fmt_steps.yaml``: solvers and weights; ``sample.yaml``: sample against velocity prediction; ``shortcut.yaml``,
+``shortcut_4k.yaml``: the shortcut objective); the figures are in ``docs/results/fmt_steps.md``:
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --recipe recipes/fmt_steps.yaml
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --recipe recipes/fmt_steps_shortcut.yaml
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/fmt_steps/fmt_steps.py --recipe experiments/fmt_steps/sample.yaml
 """
 
 from __future__ import annotations

@@ -14,8 +14,10 @@ the deterministic episode's F1, then mean, SD and range over ``--episodes`` epis
 The policy is the IK specialist (``--ik-options``, IKConfig fields as JSON). Read a difference between two
 single-episode figures of one song against the SD here; a median over n songs moves by about SD / sqrt(n).
 
-    .venv/bin/python benchmarks/eval_noise.py --workers 2                         # the 14 songs of issue 11 §3
-    .venv/bin/python benchmarks/eval_noise.py --songs seg-e89b9826c040 --ik-options '{"lift_wrong": true}'
+    .venv/bin/python experiments/eval_noise/eval_noise.py --workers 2        # specialists-14
+    .venv/bin/python experiments/eval_noise/eval_noise.py --songs seg-e89b9826c040 --ik-options '{"lift_wrong": true}'
+
+The figures are in ``docs/results/eval_noise.md``.
 """
 
 from __future__ import annotations

@@ -1,15 +1,13 @@
-# Measured 2026-12-16 (load average 4.8 on 2 cores), F1 at Euler 1/2/4/8/10: flow 0.098/0.102/0.130/0.139/0.161,
-# shortcut (16 levels) 0.034/0.047/0.087/0.081/0.076; RMS to the labels 0.232-0.228 (flow) against 0.280-0.255:
-# the shortcut's 1-step chunk is nearer its own 32-step solve (RMS 0.122 vs 0.167), but further from the labels than flow's.
+# The shortcut comparison at 4000 training steps; the figures are in docs/results/fmt_steps.md.
 description: >-
-  As recipes/fmt_steps_shortcut.yaml, with both checkpoints trained 4000 steps instead of 1500 (does the
+  As experiments/fmt_steps/shortcut.yaml, with both checkpoints trained 4000 steps instead of 1500 (does the
   shortcut objective's few-step quality need more training than flow matching?): plain flow matching and the
   shortcut objective with 16 step-size levels, same recipe and seed, Euler at 1/2/4/8/10 steps on the card's
   3 songs. The checkpoints:
     pianoverse train recipes/train_fmt_cpu.yaml --dataset.root=runs/rp1m-plus-plus-tiny --output_dir=runs/fmt_plain_4k --steps=4000 --policy.prediction=velocity
     pianoverse train recipes/train_fmt_cpu.yaml --dataset.root=runs/rp1m-plus-plus-tiny --output_dir=runs/fmt_shortcut16_4k --steps=4000 --policy.prediction=velocity --policy.few_step=shortcut --policy.shortcut_max_steps=16
   Then:
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --recipe recipes/fmt_steps_shortcut_4k.yaml
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/fmt_steps/fmt_steps.py --recipe experiments/fmt_steps/shortcut_4k.yaml
 policy:
   - runs/fmt_plain_4k/checkpoints/last/pretrained_model
   - runs/fmt_shortcut16_4k/checkpoints/last/pretrained_model

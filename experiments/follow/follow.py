@@ -1,7 +1,7 @@
-"""Score following and accompaniment benchmark (issue 15 §4): offline, seeded, synthetic ground truth.
+"""Score following and accompaniment benchmark: offline, seeded, synthetic ground truth.
 
-    python benchmarks/follow.py                         # follower + tempo models + accompanist (oracle, ik)
-    python benchmarks/follow.py --seeds 5 --players oracle --out runs/bench_follow.json
+    python experiments/follow/follow.py                 # follower + tempo models + accompanist (oracle, ik)
+    python experiments/follow/follow.py --seeds 5 --players oracle --out runs/bench_follow.json
 
 Pieces: robopianist's two-hand catalogue segments (Nocturne, Twinkle, scales, chord progression) plus the first
 27.5 s (one RP1M episode) of music21-corpus keyboard scores read through the MusicXML path (Bach WTC I prelude,

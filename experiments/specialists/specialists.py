@@ -1,6 +1,6 @@
 """Specialists that need no learning, measured: per-song key F1 / onset F1 and wall time, zero policy vs IK.
 
-Songs (issue 11 §3): ``specialists-14``, the 12 segments of ``train-12`` plus ``robopianist/CMajorScaleTwoHands``
+Songs: ``specialists-14``, the 12 segments of ``train-12`` plus ``robopianist/CMajorScaleTwoHands``
 and ``robopianist/TwinkleTwinkleRousseau`` (group ``train``), and the first ``--ood`` held-out catalogue segments
 of ``ood-100`` (group ``ood``: never used to tune the controller). One deterministic episode per song and
 policy, full length unless ``--max-steps``. A second table gives the IK's per-step cost beside the env alone,
@@ -8,11 +8,12 @@ measured in the same run on one core.
 
 Learned specialists (plain / residual DroQ) join the table from their ``pianoverse eval`` output dirs::
 
-    .venv/bin/python benchmarks/specialists.py --out runs/bench_specialists --workers 2 \\
+    .venv/bin/python experiments/specialists/specialists.py --out runs/bench_specialists --workers 2 \\
         --column droq-50k=runs/eval_droq_50k --column residual-50k=runs/eval_residual_50k
 
 (each dir's ``eval_info.json``: its per-song ``f1_mean`` / ``onset_f1_mean``). Results are cached per (policy,
-song) under ``--out``, so a rerun only runs what is missing. The recipe: ``recipes/specialists_ik.yaml``.
+song) under ``--out``, so a rerun only runs what is missing. The recipe: ``experiments/specialists/ik.yaml``;
+the figures are in ``docs/results/specialists.md``.
 """
 
 from __future__ import annotations
@@ -169,7 +170,7 @@ def main() -> None:
     ap.add_argument("--cost-steps", type=int, default=150, help="steps of the per-step cost measurement")
     ap.add_argument("--cost-repeats", type=int, default=5, help="repeats of the per-step cost measurement")
     ap.add_argument("--column", action="append", default=[], help="NAME=EVAL_DIR: a learned specialist")
-    ap.add_argument("--recipe", type=Path, default=None, help="recipes/specialists_ik.yaml: the defaults")
+    ap.add_argument("--recipe", type=Path, default=None, help="experiments/specialists/ik.yaml: the defaults")
     ap.add_argument(
         "--cost-only", action="store_true", help="only the per-step cost table (seconds, not minutes)"
     )

@@ -1,8 +1,9 @@
-# Issue 11 §3, the specialists that need no learning: zero policy vs the IK specialist, per song (key F1, onset
+# The specialists that need no learning: zero policy vs the IK specialist, per song (key F1, onset
 # F1, wall time), on train-12 + robopianist/CMajorScaleTwoHands + robopianist/TwinkleTwinkleRousseau and the
 # first 10 held-out ood-100 segments (never used for tuning), then the IK's per-step cost beside the env alone.
-#   .venv/bin/python benchmarks/specialists.py --recipe recipes/specialists_ik.yaml      # ~15 min on 2 cores
+#   .venv/bin/python experiments/specialists/specialists.py --recipe experiments/specialists/ik.yaml   # ~15 min, 2 cores
 # Learned specialists join as columns from their `pianoverse eval` dirs (columns: {name: eval_dir}).
+# The figures: docs/results/specialists.md.
 out: runs/bench_specialists
 workers: 2
 ood: 10

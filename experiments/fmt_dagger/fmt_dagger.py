@@ -1,4 +1,4 @@
-"""DAgger with the FMT as the student: does labelling the FMT's own states lift its F1? (issue 11 §4)
+"""DAgger with the FMT as the student: does labelling the FMT's own states lift its F1?
 
 The rounds are :func:`pianoverse.policy_dagger.run_rounds` (what ``pianoverse demo``'s ``dagger`` stage runs):
 the FMT plays ``--episodes`` episodes per song, the IK labels what it visited, and it is fine-tuned ``--steps``
@@ -9,8 +9,11 @@ steps on half dataset, half relabelled windows. After each round this script eva
 writes ``OUT/results.json``; each round's checkpoint is ``OUT/round<k>`` (a LeRobot ``pretrained_model`` dir),
 its evaluation ``OUT/eval_round<k>``.
 
-    .venv/bin/python benchmarks/fmt_dagger.py --policy runs/demo/fmt/checkpoints/last/pretrained_model \\
+    .venv/bin/python experiments/fmt_dagger/fmt_dagger.py --policy runs/demo/fmt/checkpoints/last/pretrained_model \\
         --dataset runs/demo/rp1m-plus-plus-tiny --out runs/fmt_dagger
+
+``experiments/fmt_dagger/run.sh`` runs it for three seeds, with and without relabelling; the figures are in
+``docs/results/fmt_dagger.md``.
 """
 
 from __future__ import annotations

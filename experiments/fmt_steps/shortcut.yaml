@@ -1,8 +1,6 @@
-# Measured 2026-12-16 (load average 5.3 on 2 cores), F1 at Euler 1/2/4/8/10: flow 0.033/0.046/0.080/0.079/0.071,
-# shortcut (128 levels) 0.044/0.041/0.049/0.050/0.033, shortcut (16 levels) 0.060/0.048/0.027/0.032/0.037; RMS to the
-# labels at 1 step 0.320 / 0.411 / 0.379 (flow lowest at every step count): no few-step gain at 1500 steps.
+# Flow matching against the shortcut objective; the figures are in docs/results/fmt_steps.md.
 description: >-
-  Few-step sampling (issue 14 §2): plain flow matching against the shortcut objective (FMTConfig.few_step), three
+  Few-step sampling: plain flow matching against the shortcut objective (FMTConfig.few_step), three
   fmt-cpu-small checkpoints trained with the same recipe, steps and seed on the demo's dataset, each sampled
   with Euler at 1/2/4/8/10 steps on the same 3 in-distribution songs of the card, episode seeds and dataset
   windows (offline RMS to the labels and to each policy's own 32-step Heun solve), with select_action latency
@@ -13,7 +11,7 @@ description: >-
   (the third: the paper's 128 step-size levels cut to 16, i.e. 4 levels 1 .. 1/8 trained at 1500 steps instead of 7).
   (runs/rp1m-plus-plus-tiny: `pianoverse dataset build dataset_cards/rp1m-plus-plus-tiny --out runs/rp1m-plus-plus-tiny`,
   the demo's dataset). Then:
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --recipe recipes/fmt_steps_shortcut.yaml
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/fmt_steps/fmt_steps.py --recipe experiments/fmt_steps/shortcut.yaml
 policy:
   - runs/fmt_plain/checkpoints/last/pretrained_model
   - runs/fmt_shortcut/checkpoints/last/pretrained_model

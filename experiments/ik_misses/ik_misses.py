@@ -1,8 +1,8 @@
 """Where the IK specialist loses key F1: every goal step of a song, sorted by what the controller did about it.
 
-    .venv/bin/python benchmarks/ik_misses.py                       # specialists-14: train-12 + the two robopianist songs
-    .venv/bin/python benchmarks/ik_misses.py --songs seg-2958ea084375,ood-100 --workers 2
-    .venv/bin/python benchmarks/ik_misses.py --ik-options '{"lift_wrong": true}'   # IKConfig fields as JSON
+    .venv/bin/python experiments/ik_misses/ik_misses.py            # specialists-14 (train-12 + 2 robopianist songs)
+    .venv/bin/python experiments/ik_misses/ik_misses.py --songs seg-2958ea084375,ood-100 --workers 2
+    .venv/bin/python experiments/ik_misses/ik_misses.py --ik-options '{"lift_wrong": true}'   # IKConfig fields as JSON
 
 One deterministic episode per song (the env and seed of ``pianoverse eval --policy ik``). Each (step, key) the goal
 holds down is one of:
@@ -22,7 +22,8 @@ holds down is one of:
   0.5 deg of its travel); the median fraction of the key's travel reached is printed.
 
 The false presses (keys down that the goal holds up) are counted per goal step. The table says which part of the
-controller to work on: the plan (no finger), the reach (not sent down) or the press (pressed short).
+controller to work on: the plan (no finger), the reach (not sent down) or the press (pressed short). The
+figures are in ``docs/results/ik_misses.md``.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 description: >-
-  FMT F1 against sampler cost (issue 14 §2): one fmt-cpu-small checkpoint, every variant on the same songs and
+  FMT F1 against sampler cost: one fmt-cpu-small checkpoint, every variant on the same songs and
   episode seeds; Euler at 1/2/4/10 steps, midpoint and Heun at 1-2 steps (2 velocity calls each), and the
   10-step Euler sampler with bfloat16 / float16 / int8 weights (the F1 cost of each against float32). The checkpoint
-  comes from `pianoverse train recipes/train_fmt_cpu.yaml` on the dataset below (see the README's status:
-  CPU-scale experts barely play, so F1 is small; the offline columns compare the samplers without an expert).
-  Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fmt_steps.py --recipe recipes/fmt_steps.yaml
+  comes from `pianoverse train recipes/train_fmt_cpu.yaml` on the dataset below (F1 at CPU scale is small; the
+  offline columns compare the samplers without an expert that plays).
+  Run: OMP_NUM_THREADS=1 .venv/bin/python experiments/fmt_steps/fmt_steps.py --recipe experiments/fmt_steps/fmt_steps.yaml
 policy: runs/fmt_song1/checkpoints/last/pretrained_model
 dataset: runs/song1                # its training data: offline RMS to a 32-step Heun solve and to the labels
 songs: seg-2958ea084375            # in-distribution: the song the checkpoint was trained on
