@@ -38,7 +38,7 @@ MUSIC21_FILES = (
     "cpebach/h186.mxl",
 )
 ROBOPIANIST_SEGMENTS = (
-    "seg-8d245f88879b",
+    "seg-bc67734a3af5",  # Nocturne
     "seg-c22d71743e2d",
     "seg-e601d6377f0d",
     "seg-66a8e272c393",
