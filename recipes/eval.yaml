@@ -5,7 +5,7 @@ policy: outputs/train/fmt_cpu/checkpoints/last/pretrained_model   # LeRobot chec
 songs: train-12,ood-20       # catalogue splits (in, ood, train-N, ood-N) and/or segment ids / robopianist/<Piece> / .mid
 out: outputs/eval/fmt_cpu
 episodes: 1                  # per song; episode i is seeded with seed + i (the env is deterministic: a deterministic policy
-                             # repeats one episode unless env sets randomize_hand_positions: true; benchmarks/eval_noise.py)
+                             # repeats one episode unless env sets randomize_hand_positions: true; docs/results/eval_noise.md)
 workers: 2                   # one process per song at a time (pianoverse.runners)
 batch_envs: 1                # > 1: batched mode, N episodes in lockstep per process, one policy call per step
 backend: local               # or ray

@@ -1,7 +1,7 @@
 # pianoverse eval --recipe recipes/eval_offsets.yaml --policy RUN_DIR --songs SONG --out DIR   (flags override)
 # A specialist's F1 as the mean of 5 episodes from robopianist's randomize_hand_positions (both hands start up to
 # 5 cm off along the keys), seeds 0-4, instead of recipes/eval.yaml's one deterministic episode. The env is
-# deterministic but chaotic: one episode is one sample (benchmarks/eval_noise.py: F1 SD 0.02-0.07 per song), so
+# deterministic but chaotic: one episode is one sample (docs/results/eval_noise.md), so
 # compare two policies here, on the same seeds (episode i of every policy starts from the same offsets).
 policy: ik                   # specialist dir (a run, RUN/best), LeRobot checkpoint, zero, random or ik
 songs: specialists-14        # train-12 + robopianist/CMajorScaleTwoHands + robopianist/TwinkleTwinkleRousseau

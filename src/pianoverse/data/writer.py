@@ -26,9 +26,8 @@ episode by episode with lerobot's ``aggregate_stats``. Differences, on purpose:
 
 Parquet encoding is configurable (:class:`ParquetOptions`); :data:`LEROBOT_PARQUET` reproduces lerobot's
 ``snappy`` + dictionary defaults, :data:`COMPACT_PARQUET` (zstd-9, byte-stream-split floats) is the
-smallest setting measured that still writes at ~15k frames per CPU-second: 0.087x raw float32 on
-RP1M-shaped data vs 0.158x for the defaults (``benchmarks/data_path.py``). Any of them stays readable by
-``LeRobotDataset`` and ``datasets``.
+smallest setting measured that still writes fast (``benchmarks/data_path.py``; figures in
+``docs/results/data_path.md``). Any of them stays readable by ``LeRobotDataset`` and ``datasets``.
 """
 
 from __future__ import annotations
@@ -107,9 +106,8 @@ def _is_float_field(field: pa.Field) -> bool:
 
 
 LEROBOT_PARQUET = ParquetOptions()  # dataset_writer.py: compression="snappy", use_dictionary=True
-# Measured by benchmarks/data_path.py on RP1M-shaped data (sparse 0/1 goal rows, smooth joint trajectories):
-# zstd + byte-stream-split floats, dictionary kept for integer columns. zstd-19 saves another 4% at 1/5 the
-# write speed; the rest is the float mantissas of state and action (~3.2 of 4 bytes per value stay).
+# zstd + byte-stream-split floats, dictionary kept for integer columns: the smallest files at a write speed that
+# keeps up with the rollouts on RP1M-shaped data (benchmarks/data_path.py, docs/results/data_path.md).
 COMPACT_PARQUET = ParquetOptions(
     compression="zstd", compression_level=9, dictionary="non_float", byte_stream_split=True
 )

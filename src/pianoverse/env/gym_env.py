@@ -43,7 +43,7 @@ def _compiled_once_environment(task: Any, seed: int | None) -> Any:
     ``mujoco_utils.composer_utils.Environment(recompile_physics=False)`` compiles the MJCF in ``__init__`` and
     again on the first reset, then never. Nothing in this task changes the MJCF at episode start (no
     ``initialize_episode_mjcf`` hook in robopianist, dm_control's entities or ``PianoverseTask``), so the second
-    compile rebuilds the same model: about 0.4 s of a 1.4 s env build (measured), paid by every env we make.
+    compile rebuilds the same model, a cost every env build would pay (docs/results/env.md).
     """
     from mujoco_utils import composer_utils
 

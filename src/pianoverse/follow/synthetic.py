@@ -22,7 +22,7 @@ GRID_S = 0.005  # resolution of the tempo map
 
 @dataclass(frozen=True)
 class SyntheticConfig:
-    """The benchmark's perturbations (issue 15 §4)."""
+    """The follow benchmark's perturbations (``experiments/follow/follow.py``)."""
 
     max_tempo_dev: float = 0.30
     jitter_s: float = 0.020

@@ -4,8 +4,7 @@ A segment is a window of at most :attr:`SegmentConfig.n_steps` control steps (de
 27.5 s, RP1M's episode length) *as the env plays it*, i.e. after the env's tempo stretch
 (:attr:`SegmentConfig.stretch`, RP1M's 1.25): a window lasts at most ``(n_steps - 1) / (fps * stretch)``
 = 21.96 s of the score, so robopianist's episode of ``int(21.96 * 1.25 * 20 + 1)`` = 550 steps plays every
-note of it and the env's 550-step cap never cuts a segment short. (Until catalogue version 3 windows were
-cut in unstretched time, 27.5 s, and the env dropped their last ~20%.) Each segment records the stretch it
+note of it and the env's 550-step cap never cuts a segment short. Each segment records the stretch it
 was cut for. Windows start on a note (leading silence is trimmed), hold the notes whose
 onset falls inside (offsets clipped to the window end, as ``note_seq``'s ``extract_subsequence``
 does), and never overlap. A window two hands cannot play (:mod:`pianoverse.music.hands`) is cut
@@ -13,10 +12,9 @@ short at the first unplayable onset; the part before it is kept when it lasts at
 ``min_steps``, and the next window starts at that onset. Windows with fewer than ``min_notes``
 notes, or shorter than ``min_steps`` (the tail of a song), are dropped; every drop is counted.
 
-Why ``min_steps`` is 200 (10 s of score), measured with music21 10.5.1 and the default sources when windows
-were still cut in unstretched time: windows of 550 steps that two hands can play gave only 1,392
-full-length distinct music21 segments, short of the 2,000 the catalogue must hold; keeping windows down to
-10 s (the tail of a song, or the playable stretch before an unplayable chord) gave 2,413. Windows stay
+Why ``min_steps`` is 200 (10 s of score): full-length windows that two hands can play are too few for the
+2,000 distinct music21 segments the catalogue must hold; keeping windows down to 10 s (the tail of a song, or
+the playable stretch before an unplayable chord) gives enough (``docs/results/catalogue.md``). Windows stay
 non-overlapping; ``duration_s`` says how long each one is in the score, ``n_steps`` how many control steps
 the env runs for it.
 

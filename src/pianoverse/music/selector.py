@@ -6,8 +6,8 @@ A selector is a comma-separated list of items; each item is one of
   (``robopianist/<Piece>``) or a MIDI path (``.mid`` / ``.midi`` / ``.proto``);
 * ``robopianist/debug``: robopianist's built-in pieces;
 * a named song set (:data:`SONG_SETS`), which stands for the selector it is defined as: ``specialists-14``, the
-  14 songs of the specialist benchmarks (``train-12`` plus robopianist's two-hand C major scale and Twinkle
-  Twinkle; GitHub issue 11 §3), so every benchmark that measures them names the same songs;
+  14 songs of the specialist studies (``train-12`` plus robopianist's two-hand C major scale and Twinkle
+  Twinkle), so every study that measures them names the same songs;
 * a selection of the default catalogue (:func:`pianoverse.music.splits.select`): a named subset
   (``train-12``, ``ood-100``, ``train-300@v1``), ``in`` / ``ood``, ``all``, a source or a collection name.
 

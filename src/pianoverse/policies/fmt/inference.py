@@ -76,7 +76,7 @@ class Linear:
     def __call__(self, x: Tensor) -> Tensor:
         if self.dtype == "int8":
             # reduce_range: 7-bit activations, as PyTorch's x86/fbgemm dynamic qconfig; without VNNI the int16
-            # accumulation of full-range uint8 x int8 products saturates (measured: 2-5x the error)
+            # accumulation of full-range uint8 x int8 products saturates (docs/results/policy.md)
             return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, True)
         if self.dtype == "float16":
             return torch.ops.quantized.linear_dynamic_fp16(x.contiguous(), self.packed)
