@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from pianoverse.errors import InputError
+
 ROBOPIANIST_PREFIX = "robopianist/"
 ROBOPIANIST_DEBUG_SUITE = "robopianist/debug"
 MIDI_SUFFIXES = (".mid", ".midi", ".proto")
@@ -29,7 +31,7 @@ SONG_SETS: dict[str, tuple[str, ...]] = {
 }
 
 
-class SelectionError(ValueError):
+class SelectionError(InputError):
     """A selector that names no song or an unknown one; the message names the item."""
 
 
