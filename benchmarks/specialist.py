@@ -25,9 +25,9 @@ import torch  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
-from pianoverse.rl.droq import DroQ, DroQConfig  # noqa: E402
+from pianoverse.rl.droq import DroQConfig  # noqa: E402
 from pianoverse.rl.replay import ReplayBuffer  # noqa: E402
-from pianoverse.rl.specialist import SpecialistConfig, flatten_obs, make_env, obs_dim_of  # noqa: E402
+from pianoverse.rl.specialist import SpecialistConfig, flatten_obs, init_agent, make_env, obs_dim_of  # noqa: E402
 
 
 def _steps(env, n: int, act, on_step=None) -> float:
@@ -69,8 +69,7 @@ def main() -> None:
 
     for label, interval in (("DroQ UTD 1 (RoboPianist)", 1), ("DroQ update every 2 (RP1M)", 2)):
         dcfg = dataclasses.replace(DroQConfig(), batch_size=args.batch_size, update_interval=interval)
-        torch.manual_seed(0)
-        agent = DroQ(obs_dim, act_dim, dcfg)
+        agent = init_agent(dataclasses.replace(cfg, droq=dcfg), obs_dim, act_dim)  # seed 0, as the trainer
         replay = ReplayBuffer(args.steps * 3 + 10, obs_dim, act_dim)
 
         def store(i, o, a, r, n, end, replay=replay):

@@ -1,7 +1,6 @@
-# A CPU preset of the RP1M specialist for 2-core machines: same algorithm and env, a smaller budget.
-# One core does ~25-30 env steps/s with 3x256 networks at UTD 0.5 (benchmarks/specialist.py), so 100k steps
-# take about an hour; the replay is sized to the run (100k x 1144 float32 = 0.46 GB) and evaluation is more
-# frequent to get a curve.
+# A CPU preset of the RP1M specialist for 2-core machines: same algorithm and env, a smaller budget (100k
+# steps: about an hour of one core, benchmarks/specialist.py measures the rate); the replay is sized to the run
+# (100k x 1144 float32 = 0.46 GB) and evaluation is more frequent to get a curve.
 #   pianoverse specialist train --song robopianist/CMajorScaleTwoHands \
 #       --recipe recipes/specialist_droq_cpu_small.yaml --out runs/cmajor_small
 env_id: pianoverse/Piano-v0

@@ -1,17 +1,15 @@
-# The CPU learning-curve run of GitHub issue 4: RP1M's DroQ specialist on robopianist's two-hand C-major scale,
-# on one core (torch threads 1) of the shared 2-vCPU dev VM, stopped by wall time.
+# A CPU learning curve: RP1M's DroQ specialist on robopianist's two-hand C-major scale, on one core (torch
+# threads 1), stopped by wall time.
 #
-# Run (what produced runs/learning_curve/ for the report):
 #   nohup .venv/bin/pianoverse specialist train --recipe recipes/specialist_learning_curve.yaml \
 #       --out runs/learning_curve > runs/learning_curve.log 2>&1 &
-# equivalent without the CLI group registered:
+# or from Python:
 #   .venv/bin/python -c "from pianoverse.rl.specialist import load_recipe, train; \
 #       train(load_recipe('recipes/specialist_learning_curve.yaml'), 'runs/learning_curve')"
 #
-# Same hyper-parameters as recipes/specialist_droq.yaml (RP1M) except: the song, a steps cap this box cannot
+# Same hyper-parameters as recipes/specialist_droq.yaml (RP1M) except: the song, a steps cap a CPU cannot
 # reach, a replay sized to the cap, evaluation every 5k steps, a wall-time limit, and minibatch 128 instead of
-# 256. The last one halves the update cost: the shared VM gave this process ~0.4 of a core (load ~8 on 2 vCPUs),
-# and a first attempt with batch 256 ran at ~8 env steps/s, too slow to get past the first ~40k steps.
+# 256, which halves the cost of an update on a shared core.
 song: robopianist/CMajorScaleTwoHands
 env_id: pianoverse/Piano-v0
 env:

@@ -1,7 +1,7 @@
-# Residual DroQ on the OT-guided IK prior (GitHub issue 11 §2), one song on one CPU core.
+# Residual DroQ on the OT-guided IK prior, one song on one CPU core.
 # The executed action is clip(ik_action + scale * residual); DroQ (unchanged) learns the residual from the env's
 # observation plus the IK action, starting at exactly zero (step 0 plays as the IK controller does).
-# See pianoverse.rl.residual. Budget: the issue's 200k steps per song on one core.
+# See pianoverse.rl.residual. Budget: 200k steps per song on one core.
 #   pianoverse specialist train --song robopianist/CMajorScaleTwoHands \
 #       --recipe recipes/specialist_residual_droq_cpu.yaml --out runs/cmajor_residual
 #   pianoverse specialist train-many --songs train-12 --recipe recipes/specialist_residual_droq_cpu.yaml \
@@ -10,7 +10,7 @@
 # sized to the run, evaluation every 2.5k steps and minibatch 128 (the CPU preset of
 # recipes/specialist_learning_curve.yaml). The learning curves' other columns are this file with a field flag:
 # plain DroQ `--residual=null --droq.replay_size=50000`, PianoMime's scale `--residual.scale=0.03`; commands:
-# recipes/specialist_residual_curves.sh.
+# experiments/specialist_curves/run.sh.
 env_id: pianoverse/Piano-v0
 env:
   n_steps_lookahead: 10

@@ -144,10 +144,12 @@ def unresolved_imports(paths: list[Path]) -> list[str]:
 
 
 def test_benchmarks_and_scripts_import_what_exists() -> None:
-    """The benchmarks are not run by the suite; their imports of the package must still resolve."""
+    """The benchmarks and studies are not run by the suite; their imports of the package must still resolve."""
     root = SRC.parent
-    paths = sorted([*root.glob("benchmarks/*.py"), *root.glob("scripts/*.py"), *root.glob("recipes/*.py")])
+    globs = ("benchmarks/*.py", "experiments/**/*.py", "scripts/*.py", "recipes/*.py")
+    paths = sorted(p for pattern in globs for p in root.glob(pattern))
     assert any(p.parent.name == "benchmarks" for p in paths)
+    assert any(p.parent.parent.name == "experiments" for p in paths)
     assert unresolved_imports(paths) == []
 
 

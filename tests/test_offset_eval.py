@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import typer
@@ -11,15 +13,17 @@ from pianoverse.env import layout
 from pianoverse.env.gym_env import PianoEnv
 from pianoverse.env.options import EnvOptions, offset_grid
 from pianoverse.rl.droq import DroQConfig
-from pianoverse.rl.offset_eval import evaluate_offsets, summarise
 from pianoverse.rl.residual import ResidualConfig
 from pianoverse.rl.specialist import (
     ConfigError,
     SpecialistConfig,
     config_from_dict,
     evaluate,
+    evaluate_offsets,
+    evaluate_start,
     load_specialist,
     make_env,
+    summarise,
     train,
 )
 
@@ -116,6 +120,11 @@ def test_training_can_evaluate_on_the_offset_grid(tmp_path) -> None:
     assert len({r["eval_r_ot"] for r in rows}) == 3  # three different starts
     for key in ("eval_return", "f1", "eval_r_ot"):
         assert res.metrics[key] == pytest.approx(np.mean([r[key] for r in rows]), rel=1e-12)
+    # the untrained start (a study's step 0) is scored on the same grid: here the run's one evaluation exactly
+    first = json.loads((tmp_path / "run" / "curve.json").read_text())[0]
+    assert evaluate_start(cfg) == {
+        k: v for k, v in first.items() if k not in ("step", "train_return", "temperature", "wall_s")
+    }
     with pytest.raises(ConfigError, match="drop randomize_hand_positions"):
         config_from_dict({**cfg.to_dict(), "eval_env": {"randomize_hand_positions": True}})
     with pytest.raises(ConfigError, match="eval_offsets must be >= 0"):

@@ -62,6 +62,38 @@ def _tiny(prior: str = "zero", scale: float = 0.1, **kw) -> SpecialistConfig:
     return SpecialistConfig(**base)
 
 
+def test_experimental_options_are_fields_and_off_by_default():
+    from dataclasses import fields
+
+    from pianoverse.rl import droq
+
+    for cls, listed in ((ResidualConfig, residual.EXPERIMENTAL), (DroQConfig, droq.EXPERIMENTAL)):
+        names = {f.name for f in fields(cls)}
+        assert listed and set(listed) <= names
+    assert (ResidualConfig().warmup, ResidualConfig().penalty, DroQConfig().policy_average_rate) == (
+        "uniform",
+        0,
+        0,
+    )
+
+
+def test_the_route_is_built_once_from_the_config():
+    """Plain and residual DroQ differ only in their route: the env it wraps, the agent's start, the warm-up."""
+    from pianoverse.rl.specialist import PlainRoute, ResidualRoute, init_agent, route_for
+
+    plain, res = route_for(_tiny(residual=None)), route_for(_tiny(scale=0.2))
+    assert type(plain) is PlainRoute and isinstance(res, ResidualRoute) and res.residual.scale == 0.2
+    env = gym.make("MountainCarContinuous-v0")
+    assert plain.wrap_env(env, {}) is env and isinstance(res.wrap_env(env, {}), ResidualEnv)
+    rng_a, rng_b = np.random.default_rng(0), np.random.default_rng(0)
+    assert np.array_equal(plain.warmup_action(3, rng_a), res.warmup_action(3, rng_b))  # uniform residuals
+    anchored = route_for(_tiny(residual=ResidualConfig(warmup="prior")))
+    assert not anchored.warmup_action(3, rng_a).any()
+    x = torch.randn(8, 3)
+    assert init_agent(_tiny(residual=None), 3, 1).act(x, deterministic=True).abs().sum() > 0
+    assert not init_agent(_tiny(), 3, 1).act(x, deterministic=True).any()  # zero residual
+
+
 def test_compose_clips_and_stays_within_scale():
     prior = np.array([0.0, 0.95, -0.95, 1.0], np.float32)
     for residual_action in (np.ones(4), -np.ones(4), np.full(4, 7.0), np.zeros(4)):
@@ -189,8 +221,8 @@ def test_resume_reproduces_an_uninterrupted_residual_run_exactly(wave_prior, tmp
         train(anchored, tmp_path / "resumed", resume=True, progress=False)
 
 
-def test_a_checkpoint_written_before_the_warmup_options_existed_still_resumes(wave_prior, tmp_path):
-    """A field added later, at the default that acts as before, does not block the resume of an older run."""
+def test_a_field_the_checkpoints_config_lacks_reads_as_its_default(wave_prior, tmp_path):
+    """A config field added after a checkpoint was written, at the default, does not block its resume."""
     cfg = _tiny(wave_prior, steps=3 * EP)
     train(cfg, tmp_path / "run", progress=False, stop_after_steps=EP)
     (ckpt,) = (tmp_path / "run" / "checkpoints").glob("step_*")
@@ -202,22 +234,23 @@ def test_a_checkpoint_written_before_the_warmup_options_existed_still_resumes(wa
 
 def test_configs_and_recipes(tmp_path):
     plain = load_recipe(REPO / "recipes" / "specialist_droq.yaml")
-    assert plain.residual is None and "residual" not in plain.to_dict()  # plain config.json files unchanged
+    assert plain.residual is None and plain.to_dict()["residual"] is None
+    assert config_from_dict(plain.to_dict()) == plain
     recipe = REPO / "recipes" / "specialist_residual_droq_cpu.yaml"
     res = load_recipe(recipe)
     assert res.residual == ResidualConfig(prior="ik", scale=0.1, prior_options={})
     assert config_from_dict(res.to_dict()) == res
-    # the other columns of the learning curves (recipes/specialist_residual_curves.sh): the same recipe, one field
+    # the other columns of the learning curves (experiments/specialist_curves/run.sh): the same recipe, one field
     # flag apart, so they cannot drift from it
     plain = load_recipe(recipe, ["--residual=null", "--droq.replay_size=50000"])
-    assert plain.residual is None and "residual" not in plain.to_dict()
+    assert plain.residual is None
     assert dataclasses.replace(res, residual=None, droq=plain.droq) == plain
     assert dataclasses.replace(res.droq, replay_size=50_000) == plain.droq
     small = load_recipe(recipe, ["--residual.scale=0.03"])  # PianoMime's scale
     assert small.residual == ResidualConfig(prior="ik", scale=0.03, prior_options={})
     assert dataclasses.replace(small, residual=res.residual) == res
-    options = load_recipe(recipe, ["--residual.prior_options.slide_gain=6"]).residual.prior_options
-    assert options == {"slide_gain": 6}
+    options = load_recipe(recipe, ["--residual.prior_options.press_lead=2"]).residual.prior_options
+    assert options == {"press_lead": 2}
     with pytest.raises(ConfigError, match=r"with --residual.scale=0: .*scale must be"):
         load_recipe(recipe, ["--residual.scale=0"])
     bad = tmp_path / "bad.yaml"
@@ -226,30 +259,6 @@ def test_configs_and_recipes(tmp_path):
         bad.write_text(text)
         with pytest.raises(ConfigError, match=rf"bad.yaml.*{msg}"):
             load_recipe(bad)
-
-
-def test_a_pinned_prior_keeps_acting_as_its_version_across_new_ik_options() -> None:
-    """A residual pinned at IK version 2 lacks the options added later: they are filled with the values that
-    act as before (``reach`` = 0, no note skipped), and a resumed run keeps its saved block unless the recipe
-    asks for another option value."""
-    from pianoverse.control.ik import ADDED_OPTIONS, IK_VERSION, IKConfig, pinned_options
-
-    v2 = {k: v for k, v in IKConfig().to_dict().items() if k not in ADDED_OPTIONS}
-    saved = ResidualConfig(prior="ik", scale=0.1, prior_options=v2, prior_version="2")
-    pinned = residual.pin_prior(saved)
-    assert pinned.prior_version == "2" and pinned.prior_options["reach"] == 0.0
-    assert pinned_options(v2, IK_VERSION) == v2 and pinned_options({}, None) == {}
-    recipe = ResidualConfig(prior="ik", scale=0.1)
-    assert residual.resumed_prior(recipe, dataclasses.asdict(saved)) == saved
-    other = ResidualConfig(prior="ik", scale=0.1, prior_options={"reach": 0.2})
-    anew = residual.resumed_prior(other, dataclasses.asdict(saved))
-    assert anew.prior_version == IK_VERSION and anew.prior_options["reach"] == 0.2
-    assert residual.resumed_prior(recipe, None).prior_options == IKConfig().to_dict()
-    # a saved block written before `penalty` existed reads as penalty 0; asking for another one is a new block
-    old_block = {k: v for k, v in dataclasses.asdict(saved).items() if k != "penalty"}
-    assert residual.resumed_prior(recipe, old_block) == saved
-    taxed = residual.resumed_prior(ResidualConfig(prior="ik", scale=0.1, penalty=0.5), old_block)
-    assert taxed.penalty == 0.5 and taxed != saved
 
 
 def _piano_cfg(**kw) -> SpecialistConfig:
@@ -291,19 +300,9 @@ def test_ik_residual_on_the_piano_starts_as_the_ik_controller(tmp_path):
     plain.close()
     alone = key_metrics(infos)
     assert res.metrics["f1"] == alone["f1"] and res.metrics["onset_f1"] == alone["onset_f1"]
-    # config.json pins the prior: every IK option spelled out and the controller's behaviour version
-    from pianoverse.control.ik import IK_VERSION, IKConfig
-
+    # config.json names the prior as the recipe did; loading rebuilds it from there
     saved = json.loads((tmp_path / "piano" / "config.json").read_text())["residual"]
-    assert saved["prior_version"] == IK_VERSION and saved["prior_options"] == IKConfig().to_dict()
-    # a residual trained on another IK version still loads, with a warning that names both versions
-    saved["prior_version"] = "0"
-    full = json.loads((tmp_path / "piano" / "config.json").read_text())
-    (tmp_path / "piano" / "config.json").write_text(json.dumps({**full, "residual": saved}))
-    with pytest.warns(
-        UserWarning, match=f"IK controller version 0; the installed one is version {IK_VERSION}"
-    ):
-        load_specialist(tmp_path / "piano")
+    assert saved == {"prior": "ik", "scale": 0.1, "prior_options": {}, "warmup": "uniform", "penalty": 0.0}
 
 
 def test_train_many_fans_out_residual_specialists(tmp_path):

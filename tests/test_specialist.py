@@ -21,6 +21,7 @@ from pianoverse.rl.specialist import (
     best_evaluation,
     best_score,
     config_from_dict,
+    evaluate_start,
     load_recipe,
     load_specialist,
     train,
@@ -114,6 +115,20 @@ def test_eval_env_options_apply_to_the_evaluation_env_only(tmp_path):
     assert [r["train_return"] for r in curve_a] == [r["train_return"] for r in curve_b]
     # evaluation does not touch the learner
     assert same_tensors(saved_weights(tmp_path / "a"), saved_weights(tmp_path / "b"))
+
+
+def test_evaluate_start_is_the_runs_own_first_evaluation(tmp_path):
+    """evaluate_start (what a study plots at step 0) scores the untrained learner as the run's curve does: with no
+    update before the first evaluation, that evaluation is exactly evaluate_start's, for either protocol."""
+    import dataclasses
+
+    droq = dataclasses.replace(_tiny().droq, warmup_steps=EP + 1)
+    for cfg in (_tiny(droq=droq), _tiny(droq=droq, eval_episodes=2, eval_env={"max_episode_steps": 7})):
+        run = tmp_path / f"run{cfg.eval_episodes}"
+        train(cfg, run, progress=False)
+        first = json.loads((run / "curve.json").read_text())[0]
+        assert first["step"] == EP
+        assert evaluate_start(cfg) == {k: v for k, v in first.items() if k.startswith("eval_")}
 
 
 def test_save_load_round_trip_and_outputs(tmp_path):

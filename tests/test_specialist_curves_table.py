@@ -1,198 +1,126 @@
-"""benchmarks/specialist_curves.py --at: the issue's side-by-side table is read off the runs' curves."""
+"""experiments/specialist_curves/specialist_curves.py, run as a script on run directories made here: its table reads
+each step off the runs' curves, labels each run by its directory or its config, and reads saved grid results."""
 
 from __future__ import annotations
 
-import importlib.util
+import json
+import os
+import subprocess
+import sys
+from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import pianoverse
+from pianoverse.rl.residual import ResidualConfig
+from pianoverse.rl.specialist import SpecialistConfig
 
 REPO = Path(pianoverse.__file__).resolve().parents[2]
+SCRIPT = REPO / "experiments" / "specialist_curves" / "specialist_curves.py"
+GRID = {"prior_mean": 0.6, "specialist_mean": 0.75, "diff_mean": 0.15, "diff_se": 0.02, "above_prior": 10.0,
+        "offsets": 11.0}  # fmt: skip
+RESIDUAL = SpecialistConfig(residual=ResidualConfig())
+LIFTED = replace(RESIDUAL, residual=ResidualConfig(scale=0.03, prior_options={"lift_wrong": True}))
+EVAL5 = {"eval_episodes": 5, "eval_env": {"randomize_hand_positions": True}}
+# run directories whose name is not <method>__<song>: labelled by their config
+BY_CONFIG = {
+    "cmajor_residual": (LIFTED, "residual DroQ (ik lift_wrong=True, 0.03)"),
+    "warm": (
+        replace(RESIDUAL, residual=ResidualConfig(warmup="prior")),
+        "residual DroQ (ik, 0.1, warmup=prior)",
+    ),
+    "taxed": (
+        replace(RESIDUAL, residual=ResidualConfig(penalty=0.5)),
+        "residual DroQ (ik, 0.1, penalty=0.5)",
+    ),
+    "res_eval": (
+        replace(RESIDUAL, **EVAL5),
+        "residual DroQ (ik, 0.1; eval 5 ep randomize_hand_positions=True)",
+    ),
+    "plain_eval": (SpecialistConfig(**EVAL5), "plain DroQ (eval 5 ep randomize_hand_positions=True)"),
+    "x__seg-other": (LIFTED, "residual DroQ (ik lift_wrong=True, 0.03)"),  # "__" but not its song
+}
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location(
-        "specialist_curves_under_test", REPO / "benchmarks" / "specialist_curves.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def _run(song: str, method: str, points: dict[int, tuple[float, float]]) -> dict:
+def _run(root: Path, name: str, cfg: SpecialistConfig, points: dict, grid: dict | str | None = None) -> None:
+    """A run directory as the trainer leaves it (config.json, curve.json) and, with ``grid``, the offsets_11.json
+    that experiments/residual_offsets saves beside its model."""
+    d = root / name
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps(cfg.to_dict()))
     curve = [
         {"step": s, "f1": f1, "onset_f1": on, "wall_s": s / 25.0} for s, (f1, on) in sorted(points.items())
     ]
-    return {"cfg": SimpleNamespace(song=song), "method": method, "curve": curve}
+    (d / "curve.json").write_text(json.dumps(curve))
+    if grid is not None:
+        (d / "offsets_11.json").write_text(grid if isinstance(grid, str) else json.dumps(grid))
 
 
-def test_table_reads_each_step_keeps_the_furthest_run_and_medians_the_songs_that_reached_it() -> None:
-    table_at = _script().table_at
-    runs = [
-        _run("a", "plain", {0: (0.0, 0.0), 50_000: (0.2, 0.1)}),
-        _run("a", "residual", {0: (0.5, 0.1), 50_000: (0.7, 0.3)}),
-        _run("a", "residual", {0: (0.5, 0.1)}),  # a shorter duplicate: the longer run is kept
-        _run("b", "residual", {0: (0.6, 0.2), 50_000: (0.9, 0.4), 200_000: (0.95, 0.5)}),
-        _run("c", "plain", {0: (0.0, 0.0)}),  # started, not yet evaluated: no wall time
-    ]
-    header, rows = table_at(runs, [0, 50_000, 200_000])
-    assert header[:3] == ["song", "plain @ 0k F1", "plain @ 0k onset"]
-    assert "residual @ 200k F1" in header and header[-1] == "residual wall min"
-    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
-    assert by_song["a"]["residual @ 50k F1"] == "0.700"
-    assert by_song["a"]["residual @ 200k F1"] == "-"
-    assert by_song["b"]["plain @ 50k F1"] == "-"  # song b has no plain run
-    assert by_song["b"]["plain wall min"] == "-"
-    assert (
-        by_song["b"]["residual wall min"] == f"{200_000 / 25 / 60:.1f}"
-    )  # wall time to the last step asked for
-    median = by_song["median"]
-    assert median["residual @ 50k F1"] == "0.800 (n=2)"
-    assert median["residual @ 200k F1"] == "0.950 (n=1)"
-    assert median["plain @ 50k onset"] == "0.100 (n=1)"
-    assert by_song["c"]["plain wall min"] == "-" and median["plain @ 0k F1"] == "0.000 (n=2)"
+def _script(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, env=env,
+                          timeout=300)  # fmt: skip
+
+
+def _markdown(text: str) -> dict[str, dict[str, str]]:
+    """song -> column -> cell of the script's Markdown table."""
+    lines = [line for line in text.splitlines() if line.startswith("| ")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
+    return {r[0]: dict(zip(header, r, strict=True)) for r in rows}
+
+
+def test_the_table_reads_steps_best_window_and_grid_and_labels_every_run(tmp_path: Path) -> None:
+    root = tmp_path / "curves"
+    _run(root, "plain__a", SpecialistConfig(song="a"), {0: (0.0, 0.0), 50_000: (0.2, 0.1)})
+    _run(root, "plain__c", SpecialistConfig(song="c"), {0: (0.0, 0.0)})  # started, not yet evaluated
+    points_a = {
+        0: (0.5, 0.1),
+        25_000: (0.4, 0.1),
+        40_000: (0.8, 0.3),
+        50_000: (0.7, 0.3),
+        60_000: (0.95, 0.4),
+    }
+    _run(root, "residual__a", replace(RESIDUAL, song="a"), points_a, {**GRID, "step": "200000"})
+    points_b = {0: (0.6, 0.2), 50_000: (0.9, 0.4), 200_000: (0.95, 0.5)}
+    _run(
+        root,
+        "residual__b",
+        replace(RESIDUAL, song="b"),
+        points_b,
+        {**GRID, "diff_mean": -0.05, "step": "54471"},
+    )
+    _run(root, "residual__c", replace(RESIDUAL, song="c"), {50_000: (0.6, 0.2)})  # no saved grid result
+    for i, (name, (cfg, _)) in enumerate(BY_CONFIG.items()):
+        _run(root, name, replace(cfg, song=f"robopianist/Song{i}"), {50_000: (0.5, 0.2)})
+    small = replace(RESIDUAL, song="robopianist/CMajorScaleTwoHands", residual=ResidualConfig(scale=0.03))
+    _run(
+        root, "residual003__robopianist_CMajorScaleTwoHands", small, {50_000: (0.5, 0.2)}
+    )  # <method>__<song>
+    _run(root, "broken__d", SpecialistConfig(song="d"), {50_000: (0.5, 0.2)}, "{not json")
+    labels = ["plain", "residual", "residual003", *(label for _, label in BY_CONFIG.values())]
+    flags = ["--no-step0", "--at", "0", "50000", "200000", "--best", "50000", "--window", "25000", "50000",
+             "--grid", "11", "--table-only", "--markdown"]  # fmt: skip
+    res = _script(str(root), *flags, "--methods", *labels)  # leaves out broken__d before its grid is read
+    assert res.returncode == 0, res.stderr[-2000:]
+    table = _markdown(res.stdout)
+    a, b, c, median = table["a"], table["b"], table["c"], table["median"]
+    assert a["residual @ 50k F1"] == "0.700" and a["residual @ 200k F1"] == "-"
+    assert b["plain @ 50k F1"] == "-" and b["plain wall min"] == "-"  # song b has no plain run
+    assert b["residual wall min"] == f"{200_000 / 25 / 60:.1f}"  # wall time to the last step asked for
+    assert c["plain wall min"] == "-"  # step 0 is the start: no time spent
+    assert median["residual @ 50k F1"] == "0.700 (n=3)" and median["residual @ 200k F1"] == "0.950 (n=1)"
+    assert median["plain @ 50k onset"] == "0.100 (n=1)" and median["plain @ 0k F1"] == "0.000 (n=2)"
     assert median["residual wall min"] == ""
-
-
-def test_best_column_is_the_best_evaluation_up_to_the_step_for_runs_that_reached_it() -> None:
-    table_at = _script().table_at
-    runs = [
-        _run(
-            "a",
-            "residual",
-            {0: (0.9, 0.1), 2_500: (0.4, 0.1), 40_000: (0.8, 0.3), 50_000: (0.7, 0.3), 60_000: (0.95, 0.4)},
-        ),  # fmt: skip
-        _run("b", "residual", {0: (0.5, 0.1), 2_500: (0.6, 0.2)}),  # not at 50k yet: no best column value
-    ]
-    header, rows = table_at(runs, [0, 50_000], best_to=50_000)
-    assert header == ["song", "residual @ 0k F1", "residual @ 0k onset", "residual @ 50k F1", "residual @ 50k onset",
-                      "residual best ≤ 50k", "residual wall min"]  # fmt: skip
-    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
-    # step 0 (the untrained start) and evaluations after 50k do not count
-    assert by_song["a"]["residual best ≤ 50k"] == "0.800 @ 40k"
-    assert by_song["b"]["residual best ≤ 50k"] == "-"
-    assert by_song["median"]["residual best ≤ 50k"] == "0.800 (n=1)"
-    assert by_song["median"]["residual wall min"] == ""
-
-
-def test_window_column_is_the_median_of_the_evaluations_in_the_range() -> None:
-    table_at = _script().table_at
-    points = {0: (0.9, 0.1), 20_000: (0.1, 0.0), 25_000: (0.4, 0.1), 40_000: (0.8, 0.3), 50_000: (0.6, 0.3)}
-    runs = [
-        _run("a", "residual", points),
-        _run("b", "residual", {0: (0.5, 0.1), 30_000: (0.6, 0.2)}),  # not at 50k yet
-    ]
-    header, rows = table_at(runs, [50_000], best_to=50_000, window=(25_000, 50_000))
-    assert header[-3:] == ["residual best ≤ 50k", "residual median 25k–50k", "residual wall min"]
-    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
-    assert by_song["a"]["residual median 25k–50k"] == "0.600"  # of 0.4, 0.8, 0.6: not step 0, not 20k
-    assert by_song["b"]["residual median 25k–50k"] == "-"
-    assert by_song["median"]["residual median 25k–50k"] == "0.600 (n=1)"
-    assert by_song["median"]["residual wall min"] == ""
-
-
-def test_a_residual_on_a_differently_set_prior_gets_its_own_column():
-    from dataclasses import replace
-
-    from pianoverse.rl.residual import pin_prior
-    from pianoverse.rl.specialist import load_recipe
-
-    recipe = REPO / "recipes" / "specialist_residual_droq_cpu.yaml"
-    method_of = _script().method_of
-    lifted = load_recipe(recipe, ["--residual.prior_options.lift_wrong=true", "--residual.scale=0.03"])
-    assert method_of(load_recipe(recipe, ["--residual=null"])) == "plain DroQ"
-    assert method_of(load_recipe(recipe)) == "residual DroQ (ik, 0.1)"
-    assert method_of(lifted) == "residual DroQ (ik lift_wrong=True, 0.03)"
-    assert (
-        method_of(load_recipe(recipe, ["--residual.warmup=prior"])) == "residual DroQ (ik, 0.1, warmup=prior)"
-    )
-    assert (
-        method_of(load_recipe(recipe, ["--residual.penalty=0.5"])) == "residual DroQ (ik, 0.1, penalty=0.5)"
-    )
-    offsets = ["--eval_episodes=5", "--eval_env.randomize_hand_positions=true"]
-    assert (
-        method_of(load_recipe(recipe, offsets))
-        == "residual DroQ (ik, 0.1; eval 5 ep randomize_hand_positions=True)"
-    )
-    assert method_of(load_recipe(recipe, ["--residual=null", *offsets])) == (
-        "plain DroQ (eval 5 ep randomize_hand_positions=True)"
-    )
-    # a run's config.json pins every IK option: only the one set apart from the defaults names the column
-    pinned = replace(lifted, residual=pin_prior(lifted.residual))
-    assert len(pinned.residual.prior_options) > 1
-    assert method_of(pinned) == method_of(lifted)
-    # a run dir of the curves script is labelled with its method; any other dir by its config
-    label = _script().method_label
-    song = replace(lifted, song="robopianist/CMajorScaleTwoHands")
-    assert label(Path("runs/curves/residual003__robopianist_CMajorScaleTwoHands"), song) == "residual003"
-    assert label(Path("runs/cmajor_residual"), song) == method_of(lifted)
-    assert label(Path("runs/x__seg-other"), song) == method_of(lifted)
-
-
-def test_step0_is_the_residual_runs_prior_evaluation() -> None:
-    """The table's 0k point of a residual run evaluates the zero-started learner, i.e. its prior exactly (with the
-    averaged policy on too): the same figures as evaluating a zero residual."""
-    import dataclasses
-
-    import numpy as np
-
-    from pianoverse.rl.droq import DroQConfig
-    from pianoverse.rl.residual import ResidualConfig
-    from pianoverse.rl.specialist import EVAL_SEED_OFFSET, SpecialistConfig, evaluate, make_env
-
-    droq = DroQConfig(hidden_dims=(16, 16), batch_size=8, warmup_steps=20, replay_size=100)
-    cfg = SpecialistConfig(
-        env_id="MountainCarContinuous-v0",
-        env={"max_episode_steps": 30},
-        steps=60,
-        eval_episodes=2,
-        droq=droq,
-        residual=ResidualConfig(prior="zero", scale=0.5),
-    )
-    env = make_env(cfg, evaluation=True)
-    expected = evaluate(lambda obs: np.zeros(1, np.float32), env, 2, EVAL_SEED_OFFSET + cfg.seed)
-    env.close()
-    step0 = _script().step0
-    assert step0(cfg) == expected
-    averaged = dataclasses.replace(cfg, droq=dataclasses.replace(droq, policy_average_rate=0.1))
-    assert step0(averaged) == expected
-
-
-def test_grid_column_reads_the_saved_grid_result_and_medians_the_differences(tmp_path) -> None:
-    """--grid N: each run's result as benchmarks/residual_offsets.py saved it beside the model, with that model's
-    step; a run with none shows "-", and the median row is the median residual-minus-prior difference."""
-    from pianoverse.rl.offset_eval import grid_file, load_grid, save_grid
-
-    script = _script()
-    result = {"step": "200000", "prior_mean": 0.6, "specialist_mean": 0.75, "diff_mean": 0.15, "diff_se": 0.02,
-              "above_prior": 10.0, "offsets": 11.0}  # fmt: skip
-    save_grid(tmp_path / "a", 11, {**result, "rows": []})
-    assert grid_file(tmp_path / "a", 11).is_file() and load_grid(tmp_path / "a", 5) is None
-    runs = [
-        {**_run("a", "residual", {50_000: (0.7, 0.3)}), "grid": load_grid(tmp_path / "a", 11)},
-        {
-            **_run("b", "residual", {50_000: (0.5, 0.2)}),
-            "grid": {**result, "diff_mean": -0.05, "step": "54471"},
-        },
-        {**_run("c", "residual", {50_000: (0.6, 0.2)}), "grid": None},
-    ]
-    header, rows = script.table_at(runs, [50_000], grid=11)
-    column = "residual grid 11: prior → residual, diff (SE), above"
-    assert header[-2:] == [column, "residual wall min"]
-    by_song = {r[0]: dict(zip(header, r, strict=True)) for r in rows}
-    assert by_song["a"][column] == "0.600 → 0.750, +0.150 (0.020), 10 of 11 @ 200k"
-    assert by_song["b"][column].endswith("-0.050 (0.020), 10 of 11 @ 54.471k")
-    assert by_song["c"][column] == "-"
-    assert by_song["median"][column] == "+0.050 (n=2)"
-    assert by_song["median"]["residual @ 50k F1"] == "0.600 (n=3)"
-
-
-def test_a_broken_grid_file_names_the_file(tmp_path) -> None:
-    import pytest
-
-    from pianoverse.rl.offset_eval import grid_file, load_grid
-
-    grid_file(tmp_path, 11).write_text("{not json")
-    with pytest.raises(ValueError, match="offsets_11.json: not valid JSON"):
-        load_grid(tmp_path, 11)
+    # best up to 50k: step 0 and evaluations after 50k do not count; a run that has not reached 50k has none
+    assert a["residual best ≤ 50k"] == "0.800 @ 40k" and median["residual best ≤ 50k"] == "0.800 (n=3)"
+    assert a["residual median 25k–50k"] == "0.700"  # of 0.4, 0.8, 0.7: not step 0, not 60k
+    grid = "residual grid 11: prior → residual, diff (SE), above"
+    assert a[grid] == "0.600 → 0.750, +0.150 (0.020), 10 of 11 @ 200k"
+    assert b[grid].endswith("-0.050 (0.020), 10 of 11 @ 54.471k") and c[grid] == "-"
+    assert median[grid] == "+0.050 (n=2)"
+    header = next(iter(table.values()))
+    assert {col.split(" @ ")[0] for col in header if " @ " in col} == set(labels)
+    assert "d" not in table
+    # a broken saved grid result names its file
+    res = _script(str(root), *flags)
+    assert res.returncode != 0 and "offsets_11.json: not valid JSON" in res.stderr, res.stderr[-2000:]

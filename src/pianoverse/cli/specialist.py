@@ -7,12 +7,15 @@ overrides) and calls the library.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from pianoverse.cli.common import FAILED, USAGE, fail
+from pianoverse.cli.common import FAILED, USAGE, fail, reported
+from pianoverse.errors import PianoverseError
 
 specialist_app = typer.Typer(
     name="specialist",
@@ -28,13 +31,25 @@ CHECKPOINT_PATTERNS = ["checkpoints/*", "checkpoints/**"]
 EXTRA_FLAGS = {"allow_extra_args": True, "ignore_unknown_options": True}
 
 
-def _config(recipe: Path | None, sets: list[str], **overrides: Any):
-    from pianoverse.rl.specialist import ConfigError, load_recipe
+@contextmanager
+def _bad_input() -> Iterator[None]:
+    """One ``error:`` line, no traceback: pianoverse's errors with their exit code (``reported``), and as bad
+    input (exit 2) a ValueError, which a recipe or config.json the config reader rejects and a song the env
+    cannot resolve raise."""
+    with reported():
+        try:
+            yield
+        except ValueError as e:
+            if isinstance(e, PianoverseError):
+                raise
+            fail(str(e), USAGE)
 
-    try:
+
+def _config(recipe: Path | None, sets: list[str], **overrides: Any):
+    from pianoverse.rl.specialist import load_recipe
+
+    with _bad_input():
         return load_recipe(recipe, sets, **overrides)
-    except ConfigError as e:
-        fail(str(e), USAGE)
 
 
 def resolve_songs(selector: str) -> list[str]:
@@ -81,15 +96,13 @@ def train_command(
     """
     from rich.console import Console
 
-    from pianoverse.rl.specialist import ConfigError, train
+    from pianoverse.rl.specialist import train
 
     cfg = _config(recipe, ctx.args, song=song, steps=steps, seed=seed, max_wall_time_s=max_wall_time)
     if not cfg.song and cfg.env_id.startswith("pianoverse/"):
         fail("no song: pass --song or set 'song' in the recipe", USAGE)
-    try:
+    with _bad_input():
         res = train(cfg, out, resume=resume)
-    except (ConfigError, FileExistsError, ValueError) as e:
-        fail(str(e), USAGE)
     Console().print_json(json.dumps(res.metrics))
 
 
@@ -132,12 +145,10 @@ def eval_command(
     from rich.console import Console
     from rich.table import Table
 
-    from pianoverse.rl.specialist import ConfigError, evaluate, load_specialist, make_env
+    from pianoverse.rl.specialist import evaluate, load_specialist, make_env
 
-    try:
+    with _bad_input():
         sp = load_specialist(path)
-    except (FileNotFoundError, ConfigError, ValueError) as e:
-        fail(str(e), USAGE)
     if prior and sp.config.residual is None:
         fail(f"--prior: {path} is a plain specialist; only a residual specialist has a prior", USAGE)
     cfg = dataclasses.replace(sp.config, song=song) if song else sp.config
@@ -179,7 +190,7 @@ def _offsets_table(sp, cfg, n: int, prior: bool, path: Path) -> None:
     from rich.table import Table
 
     from pianoverse.env.options import offset_grid
-    from pianoverse.rl.offset_eval import evaluate_offsets, summarise
+    from pianoverse.rl.specialist import evaluate_offsets, summarise
 
     try:
         rows = evaluate_offsets(sp, offset_grid(n), prior=prior, config=cfg)
@@ -238,24 +249,25 @@ def train_many_command(
     from rich.console import Console
     from rich.table import Table
 
-    from pianoverse.rl.specialist import ConfigError, train_many
+    from pianoverse.rl.specialist import train_many
     from pianoverse.runners import TaskError
 
     cfg = _config(recipe, ctx.args, steps=steps, seed=seed)
     ids = resolve_songs(songs)
-    try:
-        manifest = train_many(
-            ids,
-            cfg,
-            out,
-            workers=workers,
-            backend=backend,
-            retries=retries,
-            address=address,
-            accept_stopped=accept_stopped,
-        )
-    except (ConfigError, TaskError) as e:
-        fail(str(e), USAGE)
+    with _bad_input():
+        try:
+            manifest = train_many(
+                ids,
+                cfg,
+                out,
+                workers=workers,
+                backend=backend,
+                retries=retries,
+                address=address,
+                accept_stopped=accept_stopped,
+            )
+        except TaskError as e:
+            fail(str(e), USAGE)
     table = Table(title=f"{out / 'manifest.json'}")
     for col in ("song", "status", "attempts", "f1", "error"):
         table.add_column(col)
@@ -286,10 +298,8 @@ def push_command(
 
     from pianoverse.rl.specialist import load_specialist
 
-    try:
+    with _bad_input():
         load_specialist(path)  # refuse to push something that does not load
-    except (FileNotFoundError, ValueError) as e:
-        fail(str(e), USAGE)
     api = HfApi()
     api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
     info = api.upload_folder(

@@ -6,7 +6,8 @@
     sp = load_specialist("runs/cmajor")            # sp.act(obs) -> (39,) action, mean of the policy
 
 Modules: ``droq`` (networks, losses, update: one readable file), ``replay`` (numpy buffer, implicit next obs),
-``specialist`` (config, loop, checkpoints, save/load, train-many). Torch loads with this package.
+``residual`` (residual DroQ on a prior policy), ``specialist/`` (config, route, envs, the loop, evaluation,
+checkpoints, loading, train-many). Torch loads with this package.
 """
 
 from pianoverse.rl.droq import DroQ, DroQConfig

@@ -13,8 +13,7 @@ It follows kevinzakka/robopianist-rl ``sac.py`` (the code RoboPianist and RP1M t
 Every default names its source below ([RP-paper App. D Table 3], [RL-code] = kevinzakka/robopianist-rl,
 [RP1M-paper App. B.2 Table 4]; docs/references.md §1.9 and §11). Two are *not* RP1M's table as printed:
 ``tau`` is RoboPianist's 0.005 where RP1M's table prints "EMA 0.05", and the 1-update-every-2-steps UTD is our
-reading of RP1M's "update interval 2"; one residual run each (docs/references.md §8) found neither 0.05 nor one
-update per step better, so both stay.
+reading of RP1M's "update interval 2". :data:`EXPERIMENTAL` lists the options kept for experiments.
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ BATCH_SIZE = 256  # [RP1M-paper Table 4; RP-paper Table 3]
 REPLAY_SIZE = 1_000_000  # [RP1M-paper Table 4; RP-paper Table 3]
 WARMUP_STEPS = 5_000  # random-action seed steps [RP-paper Table 3; RP1M Table 4]
 # Target polyak rate: RoboPianist's [RP-paper Table 3; RL-code sac.py tau]. NOT RP1M's table, which prints
-# "EMA 0.05" [RP1M-paper Table 4]; measured once (a residual run, docs/references.md §8) within the noise of 0.005.
+# "EMA 0.05" [RP1M-paper Table 4].
 TAU = 0.005
 CRITIC_DROPOUT = (
     0.01  # DroQ [RP1M-paper Table 4; RP-paper Table 3; RL-code run.sh --critic-dropout-rate 0.01]
@@ -49,6 +48,10 @@ LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # [RP-paper Table 3; RL-code]
 # Env steps between update rounds: our reading of RP1M's "update interval 2" [RP1M-paper Table 4] as one
 # gradient update every 2 env steps (UTD 0.5); RoboPianist and robopianist-rl update every step (UTD 1).
 UPDATE_INTERVAL_RP1M = 2
+# Options kept for experiments, off by default (not a paper setting).
+EXPERIMENTAL = {
+    "policy_average_rate": "evaluate and save a polyak average of the actor instead of the online actor",
+}
 
 
 @dataclass
@@ -81,7 +84,7 @@ class DroQConfig:
     obs_dtype: str = "float32"  # replay storage; "float16" halves memory (the 968 goal dims are 0/1 anyway)
     # Per-update polyak rate of an averaged copy of the actor that acts whenever the policy is deterministic
     # (evaluation, the saved model); exploration stays with the online actor. 0 = off: robopianist-rl evaluates
-    # the online actor. Not a paper setting: a probe of the residual's evaluation swings (docs/references.md §8).
+    # the online actor. Experimental (EXPERIMENTAL).
     policy_average_rate: float = 0.0
 
     def __post_init__(self) -> None:

@@ -5,11 +5,12 @@ and DroQ learns a small correction. Nothing in the learner changes: :class:`Resi
 
 * the *action* DroQ chooses is the residual, in [-1, 1] (its tanh-squashed Gaussian), so every action the env
   executes lies within ``scale`` of the prior's, exploration and warm-up included (warm-up draws uniform
-  *residuals*, not uniform actions, or with ``warmup: prior`` plays the prior itself);
+  *residuals*, not uniform actions);
 * the *observation* DroQ sees is the env's plus the prior's action (key ``prior_action``, flattened last);
 * the actor's mean layer starts at zero (:func:`zero_residual_start`), so tanh(mean) = 0 and the deterministic
   policy at step 0 *is* the prior, exactly.
 
+The trainer meets all of this through one object, ``pianoverse.rl.specialist.route.ResidualRoute``.
 The prior is named in the run's config (``residual.prior``, ``residual.prior_options``) and rebuilt from it
 when a specialist is loaded (:class:`ResidualSpecialist`), so a pushed residual specialist needs no extra files.
 A prior is any object with ``reset(seed)`` and ``act(obs) -> action`` on the env's raw observation; it may keep
@@ -18,9 +19,7 @@ state between steps (the IK controller remembers held keys), so it is called onc
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
@@ -30,6 +29,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from pianoverse.errors import InputError
 from pianoverse.rl.observation import flatten_obs
 
 if TYPE_CHECKING:
@@ -37,8 +37,15 @@ if TYPE_CHECKING:
 
 PRIOR_KEY = "prior_action"  # observation key of the prior's action (sorts after the piano env's two keys)
 BOX_KEY = "observation"  # key of a Box observation once the prior's action is added beside it
-DEFAULT_SCALE = 0.1  # residual bound in the env's normalised action units (see docs/references.md)
+# The residual's bound in the env's normalised action units: a tenth of each actuator's half range, about
+# 0.08 rad of a finger joint, enough to deepen or lift a press of the ~10 mm key travel.
+DEFAULT_SCALE = 0.1
 WARMUPS = ("uniform", "prior")  # what a residual run's warm-up steps play (ResidualConfig.warmup)
+# Options kept for experiments, off by default; none of them is what the recipes train with.
+EXPERIMENTAL = {
+    "warmup": '"prior": the warm-up plays the prior itself (residual 0), DAWN\'s data-anchored warm-up [DAWN]',
+    "penalty": "each reward loses penalty x the residual's mean square (in units of scale)",
+}
 
 
 class Prior(Protocol):
@@ -51,85 +58,34 @@ class Prior(Protocol):
 
 @dataclass
 class ResidualConfig:
-    """The ``residual`` block of a specialist recipe; absent = a plain DroQ specialist."""
+    """The ``residual`` block of a specialist recipe; absent = a plain DroQ specialist. :data:`EXPERIMENTAL`
+    lists the options kept for experiments."""
 
     prior: str = "ik"  # a name of PRIORS, or "package.module:factory"
     scale: float = DEFAULT_SCALE
     prior_options: dict[str, Any] = field(default_factory=dict)  # keyword arguments of the prior's factory
-    # The prior's behaviour version when the residual was trained (set by :func:`pin_prior`; None = unknown). A
-    # residual is a correction of one prior: a later prior with other behaviour makes it mean something else.
-    prior_version: str | None = None
     # What the warm-up steps play: "uniform" residuals (DroQ's uniform warm-up, within ``scale`` of the prior) or
-    # the "prior" itself (residual 0). "prior" is DAWN's data-anchored warm-up [DAWN]: the critic first learns the
-    # value of the behaviour it is to correct, not of the prior drowned in noise.
+    # the "prior" itself (residual 0): then the critic first learns the value of the behaviour it is to correct.
     warmup: str = "uniform"
-    # Each step's reward loses ``penalty`` x the mean square of the residual (in units of ``scale``): a correction
-    # must earn what it costs. 0 = none: nothing but the critic keeps the residual near zero, and a 112k-step run's
-    # mean |residual| was 0.57 of its bound on every actuator.
+    # Each step's reward loses ``penalty`` x the mean square of the residual (in units of ``scale``), so a
+    # correction must earn what it costs. 0 = none: only the critic keeps the residual near zero.
     penalty: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.prior, str) or (self.prior not in PRIORS and ":" not in self.prior):
-            raise ValueError(
+            raise InputError(
                 f"residual.prior must be one of {sorted(PRIORS)} or 'module:factory', got {self.prior!r}"
             )
         if isinstance(self.scale, bool) or not isinstance(self.scale, int | float) or not 0 < self.scale <= 2:
-            raise ValueError(f"residual.scale must be a number in (0, 2], got {self.scale!r}")
+            raise InputError(f"residual.scale must be a number in (0, 2], got {self.scale!r}")
         self.scale = float(self.scale)
         if not isinstance(self.prior_options, dict):
-            raise ValueError("residual.prior_options must be a mapping")
+            raise InputError("residual.prior_options must be a mapping")
         if isinstance(self.penalty, bool) or not isinstance(self.penalty, int | float) or self.penalty < 0:
-            raise ValueError(f"residual.penalty must be a number >= 0, got {self.penalty!r}")
+            raise InputError(f"residual.penalty must be a number >= 0, got {self.penalty!r}")
         self.penalty = float(self.penalty)
         if self.warmup not in WARMUPS:
-            raise ValueError(f"residual.warmup must be one of {list(WARMUPS)}, got {self.warmup!r}")
-
-
-def pin_prior(cfg: ResidualConfig) -> ResidualConfig:
-    """``cfg`` with the IK prior's options spelled out in full and its behaviour version recorded.
-
-    A run's config.json then names the exact controller it learned on: changing an IKConfig default later does
-    not change a saved residual's prior, and :func:`check_prior_version` can tell when the code has changed.
-    Other priors are returned unchanged.
-    """
-    if cfg.prior != "ik":
-        return cfg
-    from pianoverse.control.ik import IK_VERSION, IKConfig, pinned_options
-
-    options = IKConfig.from_dict(pinned_options(cfg.prior_options, cfg.prior_version)).to_dict()
-    return dataclasses.replace(cfg, prior_options=options, prior_version=cfg.prior_version or IK_VERSION)
-
-
-def resumed_prior(cfg: ResidualConfig, saved: dict[str, Any] | None) -> ResidualConfig:
-    """The residual block a resumed run keeps: the ``saved`` (pinned) one of its config.json when the recipe asks
-    for nothing else (same prior and scale, every option the recipe sets has the saved value), so a run keeps
-    its prior across a change of the IK defaults; otherwise the recipe's block pinned anew (which resume then
-    refuses as a changed config)."""
-    if saved and saved.get("prior_version") is not None:
-        old = ResidualConfig(**saved)
-        # every field but the options (compared one by one below) and the version (the saved one is kept)
-        same = _without_prior(old) == _without_prior(cfg)
-        if same and all(old.prior_options.get(k) == v for k, v in cfg.prior_options.items()):
-            return old
-    return pin_prior(cfg)
-
-
-def _without_prior(cfg: ResidualConfig) -> ResidualConfig:
-    return dataclasses.replace(cfg, prior_options={}, prior_version=None)
-
-
-def check_prior_version(cfg: ResidualConfig, source: str) -> None:
-    """Warn when a residual was trained on another version of the IK controller than the installed one."""
-    if cfg.prior != "ik":
-        return
-    from pianoverse.control.ik import IK_VERSION
-
-    if cfg.prior_version != IK_VERSION:
-        warnings.warn(
-            f"{source}: this residual was trained on IK controller version {cfg.prior_version or 'unknown'}; "
-            f"the installed one is version {IK_VERSION}, so the prior it corrects now acts differently",
-            stacklevel=2,
-        )
+            raise InputError(f"residual.warmup must be one of {list(WARMUPS)}, got {self.warmup!r}")
 
 
 # --- priors -------------------------------------------------------------------------------------------------
@@ -150,7 +106,7 @@ class ZeroPrior:
 
 def _zero(action_dim: int, env: gym.Env | None, env_options: dict[str, Any], **options: Any) -> Prior:
     if options:
-        raise ValueError(f"the zero prior takes no prior_options, got {sorted(options)}")
+        raise InputError(f"the zero prior takes no prior_options, got {sorted(options)}")
     return ZeroPrior(action_dim)
 
 
@@ -181,17 +137,12 @@ def make_prior(
         try:
             factory = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as e:
-            raise ValueError(f"residual.prior {cfg.prior!r}: cannot import it ({e})") from None
+            raise InputError(f"residual.prior {cfg.prior!r}: cannot import it ({e})") from None
     else:
-        raise ValueError(
+        raise InputError(
             f"residual.prior {cfg.prior!r}: unknown; use one of {sorted(PRIORS)} or 'module:factory'"
         )
-    options = cfg.prior_options
-    if cfg.prior == "ik":
-        from pianoverse.control.ik import pinned_options
-
-        options = pinned_options(options, cfg.prior_version)
-    return factory(action_dim, env, dict(env_options or {}), **options)
+    return factory(action_dim, env, dict(env_options or {}), **cfg.prior_options)
 
 
 # --- the env the residual learner sees ----------------------------------------------------------------------
@@ -212,7 +163,7 @@ def with_prior(obs: Any, prior_action: np.ndarray) -> dict[str, np.ndarray]:
 
 def _check_action_space(space: gym.Space, where: str) -> None:
     if not (isinstance(space, spaces.Box) and np.all(space.low == -1.0) and np.all(space.high == 1.0)):
-        raise ValueError(
+        raise InputError(
             f"{where}: a residual needs an action space Box(-1, 1) (the piano env's), got {space}"
         )
 
@@ -263,14 +214,6 @@ def zero_residual_start(agent: DroQ) -> None:
         agent.actor.mean.weight.zero_()
         agent.actor.mean.bias.zero_()
     agent.sync_average()
-
-
-def warmup_action(cfg: ResidualConfig | None, act_dim: int, rng: np.random.Generator) -> np.ndarray:
-    """One warm-up action of the learner: uniform in [-1, 1] (plain DroQ; a residual run: uniform residuals),
-    or 0 for a residual whose ``warmup`` is "prior" (the executed action is then the prior's)."""
-    if cfg is not None and cfg.warmup == "prior":
-        return np.zeros(act_dim, np.float32)
-    return rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
 
 
 # --- a trained residual specialist --------------------------------------------------------------------------

@@ -1,15 +1,17 @@
 """Residual specialists against their priors over a fixed grid of hand offsets (``EnvOptions.hand_offset``).
 
-The 5-offset protocol of the learning curves draws its starts from robopianist's U(-5, 5) cm; five draws leave a
-paired residual-minus-prior difference with a standard error of 0.02-0.04 F1, and which offsets were drawn can
-decide its sign (``pianoverse.rl.offset_eval``). This evaluates each run's saved model (its last checkpoint, or ``best/``
-with ``--best``) and its prior from the same evenly spaced offsets, one deterministic episode each, and prints per
-run: the mean F1 of both over the grid, the paired difference with its standard error, on how many offsets the
-residual is above its prior, and the difference near the trained start (|offset| <= 1 cm) and far from it
-(|offset| >= 4 cm). Each result is also kept beside the model it scored (``offsets_<n>.json``, with the model's env
-step and the per-offset rows), where ``benchmarks/specialist_curves.py --grid N`` reads it back.
+Random starts (robopianist's ``randomize_hand_positions``) make a noisy *paired* comparison: the residual's F1
+minus its prior's changes from one offset to the next, and which offsets were drawn can decide its sign
+(``pianoverse.rl.specialist.evaluation``). This evaluates each run's saved model (its last checkpoint, or
+``best/`` with ``--best``) and its prior from the same evenly spaced offsets, one deterministic episode each, and
+prints per run: the mean F1 of both over the grid, the paired difference with its standard error, on how many
+offsets the residual is above its prior, and the difference near the trained start (|offset| <= 1 cm) and far
+from it (|offset| >= 4 cm). Each result is also kept beside the model it scored (``offsets_<n>.json``, with the
+model's env step and the per-offset rows: :func:`save_grid`), where
+``experiments/specialist_curves/specialist_curves.py --grid N`` reads it back (:func:`load_grid`).
 
-    .venv/bin/python benchmarks/residual_offsets.py runs/curves/residual_lift_eval5__seg-*/ --workers 2 --markdown
+    .venv/bin/python experiments/residual_offsets/residual_offsets.py runs/curves/residual_lift_eval5__seg-*/ \
+        --workers 2 --markdown
 """
 
 from __future__ import annotations
@@ -28,19 +30,44 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 NEAR, FAR = 0.01, 0.04  # m: "near the trained start" and "far from it"
 
 
+def grid_file(model_dir: str | Path, n: int) -> Path:
+    """Where a saved model's result on the grid of ``n`` offsets is kept: ``offsets_<n>.json`` beside its
+    ``model.safetensors``, so tables of many runs read it back instead of re-evaluating 2n episodes per run."""
+    return Path(model_dir) / f"offsets_{n}.json"
+
+
+def save_grid(model_dir: str | Path, n: int, result: dict) -> Path:
+    """Write a grid result atomically; it names the env step of the model it scored (``result["step"]``)."""
+    from pianoverse.atomic import atomic_write_json
+
+    return atomic_write_json(grid_file(model_dir, n), result)
+
+
+def load_grid(model_dir: str | Path, n: int) -> dict | None:
+    """A saved grid result, or None if the model has none for ``n`` offsets."""
+    path = grid_file(model_dir, n)
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(
+            f"{path}: not valid JSON ({err}); delete it and rerun {Path(__file__).name}"
+        ) from err
+
+
 def _run(task: tuple[str, int]) -> dict:
     import torch
 
     from pianoverse.env.options import offset_grid
-    from pianoverse.rl.offset_eval import evaluate_offsets, save_grid, summarise
-    from pianoverse.rl.specialist import load_specialist
+    from pianoverse.rl.specialist import evaluate_offsets, load_specialist, summarise
 
     torch.set_num_threads(1)
     path, n = task
     sp = load_specialist(path)
     if getattr(sp, "residual", None) is None:
         raise SystemExit(
-            f"{path}: a plain specialist; this benchmark compares residual specialists with their prior"
+            f"{path}: a plain specialist; this study compares residual specialists with their prior"
         )
     rows = evaluate_offsets(sp, offset_grid(n), prior=True)
     out = {"run": path, "song": sp.config.song, "step": _step(Path(path)), **summarise(rows)}

@@ -1,25 +1,28 @@
-"""Learning curves of plain vs residual DroQ specialists, side by side (GitHub issue 11 §3).
+"""Learning curves of plain vs residual DroQ specialists, side by side (the runs of ``run.sh`` beside this script).
 
-    .venv/bin/python benchmarks/specialist_curves.py runs/curves [--png runs/curves/curves.png] [--no-step0]
-    .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 200000 --table-only [--markdown]
-    .venv/bin/python benchmarks/specialist_curves.py runs/curves --at 0 50000 --best 50000 --table-only --markdown
-    .venv/bin/python benchmarks/specialist_curves.py runs/curves --methods residual_lift_eval5 --no-step0 \
-        --at 2500 50000 200000 --window 150000 200000 --grid 11 --table-only --markdown
+    .venv/bin/python experiments/specialist_curves/specialist_curves.py runs/curves [--png curves.png] [--no-step0]
+    .venv/bin/python experiments/specialist_curves/specialist_curves.py runs/curves --at 0 50000 200000 \
+        --table-only [--markdown]
+    .venv/bin/python experiments/specialist_curves/specialist_curves.py runs/curves --at 0 50000 --best 50000 \
+        --table-only --markdown
+    .venv/bin/python experiments/specialist_curves/specialist_curves.py runs/curves --methods residual_lift_eval5 \
+        --no-step0 --at 2500 50000 200000 --window 150000 200000 --grid 11 --table-only --markdown
 
-``--at`` adds the issue's table: one row per song, each method's F1 / onset F1 at the named steps (a step the run has
-not reached is "-"), the wall time to the last of them, and a median row over the songs that reached each step;
-``--best STEP`` adds each method's best evaluation up to STEP (what its ``best/`` directory held then), and
+``--at`` adds the side-by-side table: one row per song, each method's F1 / onset F1 at the named steps (a step the
+run has not reached is "-"), the wall time to the last of them, and a median row over the songs that reached each
+step; ``--best STEP`` adds each method's best evaluation up to STEP (what its ``best/`` directory held then), and
 ``--window FROM TO`` the median F1 of its evaluations between those steps, and ``--grid N`` its residual-minus-prior
-difference over the fixed grid of N hand offsets, as ``benchmarks/residual_offsets.py`` last saved it for the run's
+difference over the fixed grid of N hand offsets, as ``experiments/residual_offsets`` last saved it for the run's
 model (with the step of that model). ``--methods`` keeps only the runs with those labels.
 
-Reads every run directory under the root (one named ``<method>__<song>``, as
-``recipes/specialist_residual_curves.sh`` writes them, is labelled ``<method>``; any other specialist run dir works,
-its label is taken from its config.json) and prints, per song, one row per evaluation step with eval F1 and onset F1 of each method, then a summary row per run: steps reached,
-wall time and env steps/s (from metrics.json when the run has stopped). Step 0 is evaluated here (``--no-step0`` skips it): the untrained policy the run
-started from, rebuilt from the run's seed exactly as ``train`` builds it, scored on the same evaluation episode.
-For a residual run that is the prior alone (its residual starts at zero). The load average is printed beside the
-figures because the machine the curves come from is shared.
+Reads every run directory under the root (one named ``<method>__<song>``, as ``run.sh`` writes them, is labelled
+``<method>``; any other specialist run dir works, its label is taken from its config.json) and prints, per song,
+one row per evaluation step with eval F1 and onset F1 of each method, then a summary row per run: steps reached,
+wall time and env steps/s (from metrics.json when the run has stopped). Step 0 is evaluated here (``--no-step0``
+skips it): the untrained policy the run started from, scored as the run scores its curve
+(``pianoverse.rl.specialist.evaluate_start``: the trainer's ``init_agent`` and ``Evaluator``; for a residual run
+that is the prior alone, its residual starts at zero), and kept in the run's ``step0.json``. The load average is
+printed beside the figures because the machine the curves come from is shared.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -37,24 +41,32 @@ import torch  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
+from pianoverse.atomic import atomic_write_json  # noqa: E402
 from pianoverse.control.ik import IKConfig  # noqa: E402
-from pianoverse.rl.droq import DroQ  # noqa: E402
-from pianoverse.rl.offset_eval import load_grid  # noqa: E402
-from pianoverse.rl.residual import ResidualConfig, zero_residual_start  # noqa: E402
-from pianoverse.rl.specialist import (  # noqa: E402
-    EVAL_SEED_OFFSET,
-    SpecialistConfig,
-    config_from_dict,
-    evaluate,
-    make_env,
-    obs_dim_of,
+from pianoverse.rl.residual import ResidualConfig  # noqa: E402
+from pianoverse.rl.specialist import SpecialistConfig, config_from_dict, evaluate_start  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "residual_offsets"))
+from residual_offsets import load_grid  # noqa: E402  (the grid results' format is that study's)
+
+# The config fields step 0's evaluation depends on: a step0.json made under other ones is made again.
+STEP0_FIELDS = (
+    "song",
+    "env_id",
+    "env",
+    "seed",
+    "droq",
+    "residual",
+    "eval_episodes",
+    "eval_env",
+    "eval_offsets",
 )
 
 
 def method_of(cfg: SpecialistConfig) -> str:
     """The run's column name: plain, or residual with its prior, the prior's options that differ from the IK's
-    defaults (a run pins them all), its scale and a non-default warm-up, so runs on differently set priors or
-    learners get their own columns; an evaluation other than one episode of the training env is named too."""
+    defaults, its scale and a non-default warm-up, so runs on differently set priors or learners get their own
+    columns; an evaluation other than one episode of the training env is named too."""
     protocol = ""
     if cfg.eval_episodes != 1 or cfg.eval_env:
         protocol = f"eval {cfg.eval_episodes} ep" + "".join(
@@ -76,31 +88,27 @@ def method_of(cfg: SpecialistConfig) -> str:
 
 
 def method_label(run: Path, cfg: SpecialistConfig) -> str:
-    """The method a run directory names (``<method>__<song>``, as ``recipes/specialist_residual_curves.sh`` writes
-    them, so its field flags need not be spelled out again), else :func:`method_of` its config."""
+    """The method a run directory names (``<method>__<song>``, as ``run.sh`` writes them, so its field flags need
+    not be spelled out again), else :func:`method_of` its config."""
     method, sep, song = run.name.partition("__")
     if sep and cfg.song and song == cfg.song.replace("/", "_"):
         return method
     return method_of(cfg)
 
 
-def step0(cfg: SpecialistConfig) -> dict[str, float]:
-    """The evaluation ``train`` would have made before its first step (same init, same eval episodes)."""
+def step0(run: Path, cfg: SpecialistConfig) -> dict[str, float]:
+    """The evaluation the run would have made before its first step, scored by the run's own protocol (the
+    offset grid of ``eval_offsets`` included), kept in ``run/step0.json`` with the fields it depends on."""
+    key = {k: v for k, v in cfg.to_dict().items() if k in STEP0_FIELDS}
+    cached = run / "step0.json"
+    if cached.is_file():
+        saved = json.loads(cached.read_text())
+        if isinstance(saved, dict) and saved.get("config") == key:
+            return saved["evaluation"]
     torch.set_num_threads(1)
-    env = make_env(cfg, evaluation=True)
-    obs_dim, act_dim = obs_dim_of(env.observation_space), int(np.prod(env.action_space.shape))
-    torch.manual_seed(cfg.seed)
-    agent = DroQ(obs_dim, act_dim, cfg.droq)
-    if cfg.residual is not None:
-        zero_residual_start(agent)
-
-    def policy(flat: np.ndarray) -> np.ndarray:
-        return agent.act(torch.from_numpy(flat)[None], deterministic=True)[0].numpy()
-
-    try:
-        return evaluate(policy, env, cfg.eval_episodes, EVAL_SEED_OFFSET + cfg.seed)
-    finally:
-        env.close()
+    evaluation = evaluate_start(cfg)
+    atomic_write_json(cached, {"config": key, "evaluation": evaluation})
+    return evaluation
 
 
 def load_run(
@@ -114,10 +122,7 @@ def load_run(
         return None
     curve = json.loads((run / "curve.json").read_text()) if (run / "curve.json").is_file() else []
     if with_step0:
-        cached = run / "step0.json"
-        if not cached.is_file():
-            cached.write_text(json.dumps(step0(cfg)))
-        curve = [{"step": 0, "wall_s": 0.0, **json.loads(cached.read_text())}, *curve]
+        curve = [{"step": 0, "wall_s": 0.0, **step0(run, cfg)}, *curve]
     done = json.loads((run / "metrics.json").read_text()) if (run / "metrics.json").is_file() else {}
     out = {"dir": run, "cfg": cfg, "method": label, "curve": curve, "metrics": done}
     return {**out, "grid": load_grid(run, grid) if grid else None}
@@ -231,58 +236,11 @@ def table_at(
     return header, [*rows, median]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("root", type=Path, help="directory holding the run directories")
-    ap.add_argument("--png", type=Path, default=None, help="also plot the curves (needs matplotlib)")
-    ap.add_argument("--no-step0", action="store_true", help="do not evaluate the untrained policies")
-    ap.add_argument("--at", type=int, nargs="+", default=None, metavar="STEP",
-                    help="also print the per-song table of F1 / onset F1 at these env steps (0 = the start)")  # fmt: skip
-    ap.add_argument("--best", type=int, default=None, metavar="STEP",
-                    help="with --at: add each method's best evaluation up to this env step")  # fmt: skip
-    ap.add_argument("--window", type=int, nargs=2, default=None, metavar=("FROM", "TO"),
-                    help="with --at: add each method's median F1 of the evaluations from FROM to TO steps")  # fmt: skip
-    ap.add_argument("--grid", type=int, default=None, metavar="N",
-                    help="with --at: add each run's saved result on the N-offset grid (benchmarks/residual_offsets.py)")  # fmt: skip
-    ap.add_argument("--methods", nargs="+", default=None, metavar="LABEL",
-                    help="keep only the runs with these labels (a curves-script run dir's method name)")  # fmt: skip
-    ap.add_argument("--table-only", action="store_true", help="with --at: print only that table")
-    ap.add_argument("--markdown", action="store_true", help="with --at: print that table as Markdown")
-    args = ap.parse_args()
-    if (
-        args.table_only or args.markdown or args.best is not None or args.window or args.grid
-    ) and not args.at:
-        ap.error("--table-only, --markdown, --best, --window and --grid need --at")
-    try:
-        loaded = [
-            load_run(d, not args.no_step0, args.grid, args.methods)
-            for d in sorted(args.root.iterdir())
-            if (d / "config.json").is_file()
-        ]
-    except ValueError as err:  # a broken saved grid result names its file
-        raise SystemExit(str(err)) from None
-    runs = [r for r in loaded if r is not None]
-    if not runs:
-        which = f" labelled {', '.join(args.methods)}" if args.methods else ""
-        raise SystemExit(f"{args.root}: no run directories (with config.json){which} found")
-    console = Console(width=240)
-    songs = list(dict.fromkeys(r["cfg"].song for r in runs))
-    if args.at:
-        header, rows = table_at(runs, sorted(set(args.at)), args.best, args.window, args.grid)
-        if args.markdown:
-            print("\n".join("| " + " | ".join(r) + " |" for r in [header, ["---"] * len(header), *rows]))
-        else:
-            table = Table(title="F1 / onset F1 at fixed env steps (mean action, 1 episode)")
-            for col in header:
-                table.add_column(col, justify="left" if col == "song" else "right")
-            for row in rows:
-                table.add_row(*row)
-            console.print(table)
-        if args.table_only:
-            return
+def _print_curves(console: Console, runs: list[dict], songs: list[str]) -> None:
+    """Per song, every evaluation step of each run; then a summary row per run."""
     for song in songs:
         mine = [r for r in runs if r["cfg"].song == song]
-        table = Table(title=f"{song}: eval F1 / onset F1 (mean action, 1 episode) vs env steps")
+        table = Table(title=f"{song}: eval F1 / onset F1 (mean action) vs env steps")
         table.add_column("step", justify="right")
         for r in mine:
             table.add_column(f"{r['method']} F1", justify="right")
@@ -309,22 +267,84 @@ def main() -> None:
     console.print(summary)
     load = os.getloadavg()
     console.print(f"load average now: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} CPUs")
+
+
+def _plot(runs: list[dict], songs: list[str], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(songs), figsize=(5 * len(songs), 3.5), squeeze=False)
+    for ax, song in zip(axes[0], songs, strict=True):
+        for r in (r for r in runs if r["cfg"].song == song):
+            xs = [row["step"] for row in r["curve"]]
+            ax.plot(xs, [row.get("f1") for row in r["curve"]], marker="o", label=f"{r['method']} F1")
+            ax.plot(xs, [row.get("onset_f1") for row in r["curve"]], ls="--", label="onset F1")
+        ax.set(title=song, xlabel="env steps", ylim=(0, 1))
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+
+
+def _print_table(console: Console, header: list[str], rows: list[list[str]], markdown: bool) -> None:
+    if markdown:
+        print("\n".join("| " + " | ".join(r) + " |" for r in [header, ["---"] * len(header), *rows]))
+        return
+    table = Table(title="F1 / onset F1 at fixed env steps (mean action)")
+    for col in header:
+        table.add_column(col, justify="left" if col == "song" else "right")
+    for row in rows:
+        table.add_row(*row)
+    console.print(table)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("root", type=Path, help="directory holding the run directories")
+    ap.add_argument("--png", type=Path, default=None, help="also plot the curves (needs matplotlib)")
+    ap.add_argument("--no-step0", action="store_true", help="do not evaluate the untrained policies")
+    ap.add_argument("--at", type=int, nargs="+", default=None, metavar="STEP",
+                    help="also print the per-song table of F1 / onset F1 at these env steps (0 = the start)")  # fmt: skip
+    ap.add_argument("--best", type=int, default=None, metavar="STEP",
+                    help="with --at: add each method's best evaluation up to this env step")  # fmt: skip
+    ap.add_argument("--window", type=int, nargs=2, default=None, metavar=("FROM", "TO"),
+                    help="with --at: add each method's median F1 of the evaluations from FROM to TO steps")  # fmt: skip
+    ap.add_argument("--grid", type=int, default=None, metavar="N",
+                    help="with --at: add each run's saved result on the N-offset grid (experiments/residual_offsets)")  # fmt: skip
+    ap.add_argument("--methods", nargs="+", default=None, metavar="LABEL",
+                    help="keep only the runs with these labels (a curves-script run dir's method name)")  # fmt: skip
+    ap.add_argument("--table-only", action="store_true", help="with --at: print only that table")
+    ap.add_argument("--markdown", action="store_true", help="with --at: print that table as Markdown")
+    args = ap.parse_args()
+    if (
+        args.table_only or args.markdown or args.best is not None or args.window or args.grid
+    ) and not args.at:
+        ap.error("--table-only, --markdown, --best, --window and --grid need --at")
+    if not args.root.is_dir():
+        ap.error(f"{args.root}: no such directory")
+    try:
+        loaded = [
+            load_run(d, not args.no_step0, args.grid, args.methods)
+            for d in sorted(args.root.iterdir())
+            if (d / "config.json").is_file()
+        ]
+    except ValueError as err:  # a broken saved grid result names its file
+        raise SystemExit(str(err)) from None
+    runs = [r for r in loaded if r is not None]
+    if not runs:
+        which = f" labelled {', '.join(args.methods)}" if args.methods else ""
+        raise SystemExit(f"{args.root}: no run directories (with config.json){which} found")
+    console = Console(width=240)
+    songs = list(dict.fromkeys(r["cfg"].song for r in runs))
+    if args.at:
+        header, rows = table_at(runs, sorted(set(args.at)), args.best, args.window, args.grid)
+        _print_table(console, header, rows, args.markdown)
+        if args.table_only:
+            return
+    _print_curves(console, runs, songs)
     if args.png:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(1, len(songs), figsize=(5 * len(songs), 3.5), squeeze=False)
-        for ax, song in zip(axes[0], songs, strict=True):
-            for r in (r for r in runs if r["cfg"].song == song):
-                xs = [row["step"] for row in r["curve"]]
-                ax.plot(xs, [row.get("f1") for row in r["curve"]], marker="o", label=f"{r['method']} F1")
-                ax.plot(xs, [row.get("onset_f1") for row in r["curve"]], ls="--", label="onset F1")
-            ax.set(title=song, xlabel="env steps", ylim=(0, 1))
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(args.png, dpi=100)
+        _plot(runs, songs, args.png)
         console.print(f"wrote {args.png}")
 
 
