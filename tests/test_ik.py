@@ -13,7 +13,7 @@ import yaml
 from typer.testing import CliRunner
 
 import pianoverse.env  # noqa: F401  (registers pianoverse/Piano-v0)
-from pianoverse.control import IKConfig, IKController
+from pianoverse.control import IKConfig, IKController, ik
 from pianoverse.env import layout
 
 SONG = "robopianist/CMajorScaleTwoHands"
@@ -122,17 +122,17 @@ def test_an_unrelated_observation_starts_a_new_plan(env, ctrl: IKController) -> 
 def test_a_free_finger_on_a_key_the_goal_holds_up_is_lifted(ctrl: IKController) -> None:
     """``lift_wrong``: a fingertip resting on a key that should be up anchors its hand; the controller lifts that finger
     (idle height, full z weight), and only a free finger within ``lift_radius`` across of the key."""
-    key, c = 44, ctrl.config
+    key = 44
     tips = np.tile(ctrl.press_points[key], (layout.N_FINGERTIPS, 1))
     tips[:, 1] += np.linspace(0.05, 0.5, layout.N_FINGERTIPS)  # every fingertip far across from the key ...
-    tips[2, 1] = ctrl.press_points[key, 1] + 0.6 * c.lift_radius  # ... but finger 2, over it
-    tips[3, 1] = ctrl.press_points[key, 1] - 1.5 * c.lift_radius  # finger 3 beside it, outside the radius
+    tips[2, 1] = ctrl.press_points[key, 1] + 0.6 * ik.LIFT_RADIUS  # ... but finger 2, over it
+    tips[3, 1] = ctrl.press_points[key, 1] - 1.5 * ik.LIFT_RADIUS  # finger 3 beside it, outside the radius
     targets = np.zeros((layout.N_FINGERTIPS, 3))
     costs = np.full((layout.N_FINGERTIPS, 3), 0.1)
     ctrl.reset(0)
     ctrl._lift_wrong(np.array([key]), tips, targets, costs)
-    idle_z = float(np.max(ctrl.keys.top)) + c.idle_height
-    assert targets[2, 2] == pytest.approx(idle_z) and costs[2, 2] == c.tip_cost
+    idle_z = float(np.max(ctrl.keys.top)) + ik.IDLE_HEIGHT
+    assert targets[2, 2] == pytest.approx(idle_z) and costs[2, 2] == ik.TIP_COST
     untouched = [f for f in range(layout.N_FINGERTIPS) if f != 2]
     assert np.all(targets[untouched] == 0.0) and np.all(costs[untouched] == 0.1)
     ctrl._pressing[2] = (key, 0)  # a finger sent down on its own note is never lifted
@@ -250,3 +250,12 @@ def test_card_ik_expert(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump({**base, "specialists": {"ik": {}, "dir": "x"}}))
     with pytest.raises(SpecError, match="exactly one"):
         load_spec(path)
+
+
+def test_ik_options_are_few_and_experiments_are_listed() -> None:
+    """IKConfig holds what a user or recipe sets; every experimental option is one of its fields, off by default."""
+    from dataclasses import fields
+
+    names = {f.name for f in fields(IKConfig)}
+    assert names == {"press_lead", "lift_wrong"}
+    assert set(ik.EXPERIMENTAL) <= names and not any(getattr(IKConfig(), k) for k in ik.EXPERIMENTAL)

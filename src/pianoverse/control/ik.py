@@ -20,15 +20,15 @@ Each call (``t`` = calls since ``reset``):
 1. **Assignment** (:mod:`pianoverse.control.schedule`): the notes of the look-ahead are assigned to fingers with
    the OT solver, look-ahead aware and persistent (a finger keeps its note; a re-struck key is released first).
 2. **Targets**: a finger whose note starts within ``press_lead`` steps (or is sounding) goes to its key's press
-   point: a point on the front part of the key, ``press_depth`` below the fully pressed key surface; a finger
-   whose note comes later hovers ``hover_height`` above that key; the others only keep a height above the keys
-   (a z-only task, so the hand can still translate). The score is led by ``press_lead`` / ``release_lead`` steps
-   to beat the position servos' lag. With ``lift_wrong``, a free finger over a key that is down while the goal
-   holds it up (the observation's key states) is lifted: a finger pressed into a key holds its hand by friction.
-3. **IK**: per hand, ``iterations`` steps of mink's QP differential IK (fingertip position tasks, a posture
+   point: a point on the front part of the key, PRESS_DEPTH below the fully pressed key surface; a finger
+   whose note comes later hovers HOVER_HEIGHT above that key; the others only keep a height above the keys
+   (a z-only task, so the hand can still translate). The score is led by ``press_lead`` steps to beat the
+   position servos' lag. With ``lift_wrong``, a free finger over a key that is down while the goal holds it up
+   (the observation's key states) is lifted: a finger pressed into a key holds its hand by friction.
+3. **IK**: per hand, ITERATIONS steps of mink's QP differential IK (fingertip position tasks, a posture
    regulariser, the J1 = J2 coupling the tendon actuators impose, joint limits as constraints) over the 23 dofs,
    forearm slides included: the slides carry the hand to its keys.
-4. **Action**: the solved joints, ``servo_gain``-extrapolated from the current pose, mapped to actuator targets
+4. **Action**: the solved joints, SERVO_GAIN-extrapolated from the current pose, mapped to actuator targets
    (tendon actuators get J1 + J2) and normalised to [-1, 1]; sustain copies the goal's sustain.
 
 Deterministic: no randomness at all; ``reset(seed)`` only clears the plan. An observation that does not follow
@@ -47,86 +47,62 @@ import mujoco
 import numpy as np
 
 from pianoverse.control.hands import HandModel, KeyGeometry, hand_model, key_geometry
-from pianoverse.control.schedule import FINGERS_PER_HAND, Schedule
+from pianoverse.control.schedule import FINGERS_PER_HAND, MIN_LIFT_STEPS, Schedule
 from pianoverse.env import layout
+from pianoverse.errors import InputError
 
 HAND_BLOCKS = ("rh_joints", "lh_joints")  # the observation's joint block of each hand, in ``hands`` order
 IK_SOLVER = "daqp"  # what mink's dependency list brings (qpsolvers + daqp)
-# The controller's behaviour version: bump it whenever a change makes the same config act differently. A residual
-# specialist records it (pianoverse.rl.residual.pin_prior), and loading one trained on another version warns.
-# 1: the first controller; 2: hand span and low white-key hover (issue 11, stop 17); 3: notes beyond a hand's
-# reach are skipped, wider press tolerances (stop 18).
+# The controller's behaviour version: bump it whenever a change makes the same options act differently. A dataset
+# build keys its IK experts on it (pianoverse.data.spec), so a changed controller rebuilds rather than resumes.
 IK_VERSION = "3"
-# Options added after version 1, each with (the version that added it, the value that acts as before it). A
-# config pinned by an older version lacks them; :func:`pinned_options` fills them so it still acts as it did.
-ADDED_OPTIONS: dict[str, tuple[str, Any]] = {"reach": ("3", 0.0)}
 
-
-def pinned_options(options: dict[str, Any], version: str | None) -> dict[str, Any]:
-    """``options`` of a config pinned at IK ``version`` (None: not pinned), with the options added later set to
-    the values that reproduce that version."""
-    if version is None or not str(version).isdigit():
-        return dict(options)
-    later = {k: old for k, (added, old) in ADDED_OPTIONS.items() if int(added) > int(version)}
-    return {**later, **options}
+# Tuned constants (on the train songs and held-out segments, never on the songs results are reported on).
+# Lengths in m, heights above the key tops of the scene at rest.
+PRESS_DEPTH = (
+    0.004  # below the fully pressed key surface at the press point (a key counts as down near its stop)
+)
+HOVER_HEIGHT = 0.012  # above the black key tops: what a finger moving to its next key must clear
+# Above the white key tops, over a white key's press point where that point lies in front of the black keys (a
+# finger moving between white keys there clears no black key).
+WHITE_HOVER_HEIGHT = 0.012
+IDLE_HEIGHT = 0.02  # above the black key tops, for fingers without a note
+WHITE_TOLERANCE = 0.007  # press a white key only once the fingertip is this close to it across the keyboard
+BLACK_TOLERANCE = 0.004  # the same for a black key (10 mm wide)
+# From the white key's centre towards its front (+x): in front of the black keys (their fronts are 15 mm ahead of
+# the white keys' centres), where a finger moves between white keys without clearing black ones.
+WHITE_PRESS_X = 0.035
+BLACK_PRESS_X = 0.02  # from the black key's centre towards its front (its front third)
+TIP_COST = 3.0  # fingertip position task weight (y and z)
+ALONG_KEY_COST = 0.1  # weight of x (along the key), times TIP_COST: any point of the key top presses it
+IDLE_COST = 0.5  # z-only weight of the fingers without a note (they must not press)
+POSTURE_COST = 0.005  # pull towards the ready pose
+SLIDE_COST = 0.3  # pull of each forearm slide towards where it is (an idle hand stays put)
+COUPLING_COST = 0.1  # J1 = J2 for the tendon-driven fingers
+DAMPING = 1e-3  # Levenberg-Marquardt damping of the QP
+ITERATIONS = 3  # QP steps per control step (warm-started from the last step's solution)
+READY_HEIGHT = 0.02  # above the white keys: the fingertips of the ready pose (posture target)
+READY_X = 0.0  # world x of the ready pose's fingertips (0 = the white keys' centre)
+THUMB_AHEAD = 0.03  # the thumb sits this much nearer the front than the fingers
+SERVO_GAIN = 1.5  # command q + gain * (q_ik - q) for the hand joints: > 1 leads the servo
+# The forearm slides are overdamped servos (kp 300, damping 67.5: tau = 0.225 s, 20% of a step's gap per
+# 50 ms step); 1 / (1 - exp(-0.05 / 0.225)) = 5 would close the gap in one step.
+SLIDE_GAIN = 4.0
+LIFT_RADIUS = 0.01  # with lift_wrong: how close across a key held down a free fingertip is lifted
 
 
 @dataclass(frozen=True)
 class IKConfig:
-    """Every knob of the controller (tuned on the train songs only; see benchmarks/specialists.py)."""
+    """The controller's options: ``--ik-options``, a card's ``specialists: {ik: ...}``, a residual's
+    ``prior_options``. Everything else is a tuned constant of this module or of :mod:`~pianoverse.control.schedule`;
+    :data:`EXPERIMENTAL` lists the options kept for experiments."""
 
-    # Start pressing this many steps before the onset (servo lag). 1 on 16 held-out segments, 5 hand offsets each:
-    # onset F1 0.142 -> 0.299 and key F1 0.522 -> 0.534 against 2, which pressed keys 50-100 ms early
-    # (docs/references.md §7).
+    # Send a finger down this many control steps before its note's first goal row: the position servos lag, and
+    # one step puts the key-down near the score's onset.
     press_lead: int = 1
-    release_lead: int = 0  # lift this many steps before the note's end
-    min_lift_steps: int = 1  # a finger is up at least this long between two of its notes
-    press_depth: float = 0.004  # m below the fully pressed key surface at the press point
-    hover_height: float = 0.012  # m above the black key tops (what a moving finger must clear)
-    # m above the white key tops, over a white key's press point when that point lies in front of the black keys
-    # (a finger moving between white keys there clears no black key); None = ``hover_height`` over the black tops
-    white_hover_height: float | None = 0.012
-    idle_height: float = 0.02  # m above the black key tops, for fingers without a note
-    white_tolerance: float = 0.007  # m: press a white key only once the fingertip is this close across it
-    black_tolerance: float = 0.004  # m: the same for a black key (10 mm wide)
-    # m from the white key's centre towards its front (+x): in front of the black keys (their fronts are 15 mm
-    # ahead of the white keys' centres), where a finger moves between white keys without clearing black ones
-    white_press_x: float = 0.035
-    black_press_x: float = 0.02  # m from the black key's centre towards its front (its front third)
-    tip_cost: float = 3.0  # fingertip position task weight (y and z)
-    along_key_cost: float = 0.1  # weight of x (along the key): any point of the key top presses it
-    idle_cost: float = 0.5  # z-only weight of the fingers without a note (they must not press)
-    posture_cost: float = 0.005  # pull towards the ready pose
-    slide_cost: float = 0.3  # pull of each forearm slide towards where it is (an idle hand stays put)
-    coupling_cost: float = 0.1  # J1 = J2 for the tendon-driven fingers
-    damping: float = 1e-3  # Levenberg-Marquardt damping of the QP
-    iterations: int = 3  # QP steps per control step (warm-started from the last step's solution)
-    ready_height: float = 0.02  # m above the white keys: the fingertips of the ready pose (posture target)
-    ready_x: float = 0.0  # m, world x of the ready pose's fingertips (0 = the white keys' centre)
-    thumb_ahead: float = 0.03  # m, the thumb sits this much nearer the front than the fingers
-    servo_gain: float = 1.5  # command q + gain * (q_ik - q) for the hand joints: > 1 leads the servo
-    # The forearm slides are overdamped servos (kp 300, damping 67.5: tau = 0.225 s, 20% of a step's gap per
-    # 50 ms step); 1 / (1 - exp(-0.05 / 0.225)) = 5 would close the gap in one step.
-    slide_gain: float = 4.0
-    thumb_black_cost: float = 0.05  # m-equivalent: a thumb reaches a black key's short top badly
-    steal_steps: int = (
-        0  # a busy finger may take a note starting this many steps before its own ends (legato)
-    )
-    steal_cost: float = 0.02  # m-equivalent per step cut from that finger's note
-    crossing_cost: float = 2.0  # m-equivalent: a finger crossing a sounding neighbour of its hand
-    span: float = 0.18  # m: a hand's widest stretch across the keys (0 = unlimited): 7.7 white keys
-    # m: a hand skips a new note outside the window of this width that holds its sounding notes and most of its new
-    # ones (0 = try every note). Tuned on held-out segments: 0.14 m = 6 white keys, less than `span`.
-    reach: float = 0.14
-    # A finger pressed into a key it should not hold anchors its hand by friction (benchmarks/ik_misses.py: 30% of
-    # the notes not reached). On, the free fingertip within ``lift_radius`` across of a key held down that the goal
-    # holds up is lifted to ``idle_height`` (z weight ``tip_cost``). Off by default: it lifts the IK's own F1 (train
-    # songs: median 0.603 -> 0.650), but the demo's FMT trained on its rollouts scored 0.20 instead of 0.49
-    # (docs/references.md §7).
+    # Lift the free fingertip within LIFT_RADIUS across of a key held down that the goal holds up (to
+    # IDLE_HEIGHT, z weight TIP_COST): a finger pressed into a key it should not hold anchors its hand by friction.
     lift_wrong: bool = False
-    lift_radius: float = 0.01  # m, chosen on held-out segments
-    spacing_cost: float = 0.0  # per m of a stretch beyond the ready pose's finger spacing + slack (0 = off)
-    spacing_slack: float = 0.02  # m
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -136,8 +112,14 @@ class IKConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data or {}) - known)
         if unknown:
-            raise ValueError(f"unknown IK option(s) {unknown}; known options: {sorted(known)}")
+            raise InputError(f"unknown IK option(s) {unknown}; known options: {sorted(known)}")
         return cls(**(data or {}))
+
+
+# Options kept for experiments, off by default.
+EXPERIMENTAL = {
+    "lift_wrong": "lifts the IK's own F1, but experts with it gave a worse student in the demo's pipeline",
+}
 
 
 def options_from_json(text: str) -> dict[str, Any]:
@@ -145,9 +127,9 @@ def options_from_json(text: str) -> dict[str, Any]:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as e:
-        raise ValueError(f"IK options {text!r} are not JSON: {e}") from None
+        raise InputError(f"IK options {text!r} are not JSON: {e}") from None
     if not isinstance(data, dict):
-        raise ValueError(f"IK options must be a JSON object of IKConfig fields, got {text!r}")
+        raise InputError(f"IK options must be a JSON object of IKConfig fields, got {text!r}")
     IKConfig.from_dict(data)
     return data
 
@@ -196,23 +178,22 @@ class _PointTask(mink.Task):
 class _HandIK:
     """mink tasks and limits for one hand (its 5 fingertips, posture, coupling)."""
 
-    def __init__(self, hand: HandModel, cfg: IKConfig) -> None:
+    def __init__(self, hand: HandModel) -> None:
         self.hand = hand
         model = hand.model
         self.configuration = mink.Configuration(model)
         self.tips = [_PointTask(model, int(site)) for site in hand.tip_sites]
-        self.posture = mink.PostureTask(model, cost=cfg.posture_cost)
-        posture_cost = np.full(model.nv, cfg.posture_cost)
-        posture_cost[list(hand.slide_qpos)] = cfg.slide_cost
+        self.posture = mink.PostureTask(model, cost=POSTURE_COST)
+        posture_cost = np.full(model.nv, POSTURE_COST)
+        posture_cost[list(hand.slide_qpos)] = SLIDE_COST
         self.posture.set_cost(posture_cost)
         self.slides = list(hand.slide_qpos)
         self.neutral = np.clip(np.zeros(model.nq), model.jnt_range[:, 0], model.jnt_range[:, 1])
         self.posture.set_target(self.neutral)
-        self.coupling = _CouplingTask(model.nv, hand.coupled, cfg.coupling_cost)
+        self.coupling = _CouplingTask(model.nv, hand.coupled, COUPLING_COST)
         self.limits = [mink.ConfigurationLimit(model)]
-        self.cfg = cfg
-        self.gains = np.full(model.nq, cfg.servo_gain)
-        self.gains[list(hand.slide_qpos)] = cfg.slide_gain
+        self.gains = np.full(model.nq, SERVO_GAIN)
+        self.gains[list(hand.slide_qpos)] = SLIDE_GAIN
         self.warm: np.ndarray | None = None
         self.ready = self.neutral
 
@@ -228,7 +209,6 @@ class _HandIK:
         The QP starts from the last solution when there is one (warm start: the solution converges over the
         control steps instead of restarting from the lagging measured pose each step), else from ``q``.
         """
-        cfg = self.cfg
         for task, target, cost in zip(self.tips, targets, costs, strict=True):
             task.cost = np.asarray(cost, dtype=np.float64)
             task.target = np.asarray(target, dtype=np.float64)
@@ -237,10 +217,8 @@ class _HandIK:
         target[self.slides] = q[self.slides]  # the slides stay put unless a fingertip task moves them
         self.posture.set_target(target)
         self.configuration.update(q if self.warm is None else self.warm)
-        for _ in range(cfg.iterations if iterations is None else iterations):
-            v = mink.solve_ik(
-                self.configuration, tasks, 1.0, IK_SOLVER, damping=cfg.damping, limits=self.limits
-            )
+        for _ in range(ITERATIONS if iterations is None else iterations):
+            v = mink.solve_ik(self.configuration, tasks, 1.0, IK_SOLVER, damping=DAMPING, limits=self.limits)
             self.configuration.integrate_inplace(v, 1.0)
         self.warm = np.array(self.configuration.q)
         return self.warm
@@ -274,7 +252,7 @@ class IKController:
         if isinstance(env_options, dict) or env_options is None:
             env_options = EnvOptions.from_dict(dict(env_options or {}))
         if not env_options.reduced_action_space or env_options.n_steps_lookahead < 1:
-            raise ValueError("the IK controller needs the reduced 39-d action and a goal look-ahead >= 1")
+            raise InputError("the IK controller needs the reduced 39-d action and a goal look-ahead >= 1")
         self.env_options = env_options
         self.config = config if isinstance(config, IKConfig) else IKConfig.from_dict(config)
         if task is None:
@@ -284,25 +262,13 @@ class IKController:
         # the scene at rest, compiled once for the key geometry and the ready poses
         physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
         self.keys: KeyGeometry = key_geometry(physics, task.piano)
-        self.hands = [_HandIK(hand_model(h), self.config) for h in (task.right_hand, task.left_hand)]
+        self.hands = [_HandIK(hand_model(h)) for h in (task.right_hand, task.left_hand)]
         self._press_points, self._hover_points = self._key_points()
-        self._idle_z = float(np.max(self.keys.top)) + self.config.idle_height  # fingers without a note
-        self._thumb_press, self._thumb_hover = self._key_points(self.config.thumb_ahead)
+        self._idle_z = float(np.max(self.keys.top)) + IDLE_HEIGHT  # fingers without a note
+        self._thumb_press, self._thumb_hover = self._key_points(THUMB_AHEAD)
         self._set_ready_poses(task, physics)
         self._rows = env_options.n_steps_lookahead + 1
-        self.schedule = Schedule(
-            gap=self.config.min_lift_steps,
-            thumb_black_cost=self.config.thumb_black_cost,
-            steal=self.config.steal_steps,
-            steal_cost=self.config.steal_cost,
-            crossing_cost=self.config.crossing_cost,
-            span=self.config.span,
-            reach=self.config.reach,
-            nominal_y=self._nominal_y,
-            spacing_cost=self.config.spacing_cost,
-            spacing_slack=self.config.spacing_slack,
-            black=self.keys.is_black,
-        )
+        self.schedule = Schedule(black=self.keys.is_black)
         self._t = 0
         self._last_goal: np.ndarray | None = None
         self._pressing = [None] * layout.N_FINGERTIPS
@@ -320,31 +286,30 @@ class IKController:
         """(88, 3) press points (front part of each key, pressed to full travel + depth) and hover points.
 
         ``ahead`` moves the point towards the front of the key (the thumb reaches less far back than the
-        fingers), never past 5 mm from the key's front edge.
+        fingers), never past 5 mm from the key's front edge. A white key's hover point is low (WHITE_HOVER_HEIGHT)
+        only where it lies in front of the black keys.
         """
-        k, c = self.keys, self.config
-        x = k.centre[:, 0] + np.where(k.is_black, c.black_press_x, c.white_press_x) + ahead
+        k = self.keys
+        x = k.centre[:, 0] + np.where(k.is_black, BLACK_PRESS_X, WHITE_PRESS_X) + ahead
         x = np.minimum(x, k.centre[:, 0] + k.half_size[:, 0] - 0.005)
         drop = (x - k.hinge_x) * np.tan(k.max_angle)  # key surface travel at x when fully pressed
-        press = np.stack([x, k.centre[:, 1], k.top - drop - c.press_depth], axis=1)
-        hover_z = np.full(len(x), float(np.max(k.top)) + c.hover_height)
-        if c.white_hover_height is not None:
-            black_front = float(np.max((k.centre[:, 0] + k.half_size[:, 0])[k.is_black]))
-            low = ~k.is_black & (x > black_front + 0.005)
-            hover_z[low] = float(np.max(k.top[~k.is_black])) + c.white_hover_height
+        press = np.stack([x, k.centre[:, 1], k.top - drop - PRESS_DEPTH], axis=1)
+        hover_z = np.full(len(x), float(np.max(k.top)) + HOVER_HEIGHT)
+        black_front = float(np.max((k.centre[:, 0] + k.half_size[:, 0])[k.is_black]))
+        low = ~k.is_black & (x > black_front + 0.005)
+        hover_z[low] = float(np.max(k.top[~k.is_black])) + WHITE_HOVER_HEIGHT
         hover = np.stack([x, k.centre[:, 1], hover_z], axis=1)
         return press, hover
 
     def _set_ready_poses(self, task, physics) -> None:
-        """Each hand's posture target: its fingertips, as at rest in y, ``ready_height`` above the white keys."""
+        """Each hand's posture target: its fingertips, as at rest in y, READY_HEIGHT above the white keys."""
         sites = list(task.right_hand.fingertip_sites) + list(task.left_hand.fingertip_sites)
         rest = np.array(physics.bind(sites).xpos).reshape(2, FINGERS_PER_HAND, 3)
-        self._nominal_y = rest[:, :, 1].reshape(-1)
-        z = float(np.max(self.keys.top[~self.keys.is_black])) + self.config.ready_height
+        z = float(np.max(self.keys.top[~self.keys.is_black])) + READY_HEIGHT
         for hand, tips in zip(self.hands, rest, strict=True):
             ready = tips.copy()
-            ready[:, 0] = self.config.ready_x
-            ready[0, 0] += self.config.thumb_ahead
+            ready[:, 0] = READY_X
+            ready[0, 0] += THUMB_AHEAD
             ready[:, 2] = z
             hand.set_ready_pose(ready)
 
@@ -393,13 +358,13 @@ class IKController:
 
     @property
     def press_points(self) -> np.ndarray:
-        """(88, 3) where a finger presses each key: the key's front part, at full travel + ``press_depth``."""
+        """(88, 3) where a finger presses each key: the key's front part, at full travel + PRESS_DEPTH."""
         return self._press_points
 
     @property
     def press_tolerance(self) -> np.ndarray:
-        """(88,) m: how close across its key a fingertip must be before it is sent down (white / black option)."""
-        return np.where(self.keys.is_black, self.config.black_tolerance, self.config.white_tolerance)
+        """(88,) m: how close across its key a fingertip must be before it is sent down (white / black key)."""
+        return np.where(self.keys.is_black, BLACK_TOLERANCE, WHITE_TOLERANCE)
 
     def finger_plan(self) -> list[tuple[int | None, bool]]:
         """Per fingertip, after :meth:`act`: the key it plays at this step (None: no note) and whether it was sent
@@ -428,15 +393,14 @@ class IKController:
         self, wrong: np.ndarray, tips: np.ndarray, targets: np.ndarray, costs: np.ndarray
     ) -> None:
         """Lift the fingertip nearest to each key held down that the goal holds up (it anchors its hand)."""
-        c = self.config
         free = np.array([p is None for p in self._pressing])
         for k in wrong:
             gap = np.abs(tips[:, 1] - self._press_points[k, 1])
             gap[~free] = np.inf
             f = int(np.argmin(gap))
-            if gap[f] < c.lift_radius:
+            if gap[f] < LIFT_RADIUS:
                 targets[f, 2] = max(targets[f, 2], self._idle_z)
-                costs[f, 2] = max(costs[f, 2], c.tip_cost)
+                costs[f, 2] = max(costs[f, 2], TIP_COST)
 
     def _targets(self, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(10, 3) fingertip targets and (10, 3) per-axis task weights for this step, from the fingertips (10, 3).
@@ -453,14 +417,13 @@ class IKController:
             if note is None:
                 self._pressing[f] = None
                 targets[f] = (0.0, 0.0, self._idle_z)
-                costs[f] = (0.0, 0.0, c.idle_cost)
+                costs[f] = (0.0, 0.0, IDLE_COST)
                 continue
             press_from = note.start - c.press_lead
             prev_end = self.schedule.previous_end(f, note)
             if prev_end is not None:
-                press_from = max(press_from, prev_end - c.release_lead + c.min_lift_steps)
-            end = self.schedule.release_of(f, note)
-            release_at = None if end is None else end - c.release_lead
+                press_from = max(press_from, prev_end + MIN_LIFT_STEPS)
+            release_at = self.schedule.release_of(f, note)
             pressing = t >= press_from and (release_at is None or t < release_at)
             was_pressing = self._pressing[f] == note.ident
             tol = self.keys.half_size[note.key, 1] if was_pressing else tolerance[note.key]
@@ -473,7 +436,7 @@ class IKController:
             else:
                 point = self._press_points if pressing else self._hover_points
             targets[f] = point[note.key]
-            costs[f] = (c.along_key_cost * c.tip_cost, c.tip_cost, c.tip_cost)
+            costs[f] = (ALONG_KEY_COST * TIP_COST, TIP_COST, TIP_COST)
         return targets, costs
 
 

@@ -9,8 +9,9 @@ gap before a re-struck key), and assignments persist:
 * a note starting within the look-ahead is assigned as soon as it is seen, so its finger moves there before the
   onset; simultaneous onsets are assigned jointly with the same minimum-distance OT solver as the reward
   (``fingering.ot.assign``), from where each free finger will be (its last planned key, or where it is now);
-* a finger is free for a new note only if its previous note ends at least ``gap`` steps before the onset, so a
-  re-struck key is always released first.
+* a finger is free for a new note only if its previous note ends at least ``MIN_LIFT_STEPS`` before the onset,
+  so a re-struck key is always released first;
+* a hand keeps within its span and reach (:data:`SPAN`, :data:`REACH`) and its fingers keep their order.
 
 Steps are absolute (``t`` counts the controller's calls since reset); the schedule is rebuilt from the look-ahead
 every step, keeping only what the new look-ahead confirms.
@@ -27,6 +28,19 @@ from pianoverse.fingering import ot
 FAR = 1e3  # m: where an unavailable finger "is" for the OT solver (never chosen while another finger is free)
 N_FINGERS = ot.N_FINGERS
 FINGERS_PER_HAND = 5
+
+# Tuned constants of the plan (on the train songs and held-out segments). Costs are in metres of fingertip travel,
+# the unit of the OT solver's distance, so a penalty says how far a finger may go to avoid it.
+MIN_LIFT_STEPS = 1  # steps a finger is up between two of its notes (a re-struck key is released first)
+CROSSING_COST = 2.0  # a finger crossing a neighbour of its hand that sounds at the onset
+SIDE_COST = 1.0  # a key beyond the other hand's nearest fingertip: the hands must not cross over
+THUMB_BLACK_COST = 0.05  # a thumb on a black key (it reaches a black key's short top badly)
+SPAN = 0.18  # a hand's widest stretch across the keys (7.7 white keys; the fingertips span ~0.136 m at rest)
+SPAN_COST = 1.0  # a key beyond SPAN from a note the hand holds
+# A hand never takes a new note outside the widest window of this width that holds its sounding notes and most of
+# its new ones (6 white keys, below SPAN); such a note is skipped. Reaching for it pulls every finger of the hand
+# off its own key, so playing the reachable part of a too-wide chord scores more than trying all of it.
+REACH = 0.14
 
 
 @dataclass(frozen=True)
@@ -64,32 +78,13 @@ def notes_in_lookahead(keys: np.ndarray, t: int, known: dict[tuple[int, int], No
 
 @dataclass
 class Schedule:
-    """The per-finger plan: for each of the 10 fingers, its notes in time order."""
+    """The per-finger plan: for each of the 10 fingers, its notes in time order. Its settings are the module's
+    constants; ``black`` is the keyboard's (88,) black-key mask."""
 
-    gap: int = 1  # steps a finger is up between two of its notes
-    crossing_cost: float = 0.5  # m-equivalent penalty for a finger crossing a sounding neighbour
-    side_cost: float = 1.0  # m-equivalent penalty for a key beyond the other hand's nearest fingertip
-    thumb_black_cost: float = 0.0  # m-equivalent penalty for a thumb on a black key
-    # A busy finger whose note ends at most ``steal`` steps after a new onset may take the new note: its own note
-    # is cut to end ``gap`` steps before (legato at the edge of the hand: moving the hand on beats crossing over).
-    steal: int = 0
-    steal_cost: float = 0.02  # m-equivalent penalty per step cut from the finger's previous note
-    span: float = 0.0  # m: widest stretch of one hand across the keys (0 = no limit)
-    span_cost: float = 1.0  # m-equivalent penalty for a key beyond ``span`` from a note the hand holds
-    # m: a hand never takes a new note outside the widest window of this width that holds its sounding notes and
-    # most of its new ones; such a note is skipped (0 = never skip). Reaching for it pulls every finger of the
-    # hand off its own key, so playing the reachable part of a too-wide chord scores more than trying all of it.
-    reach: float = 0.0
-    # (10,) each fingertip's y in the ready pose: the spacing the fingers of a hand keep without stretching. A key
-    # whose distance to a note another finger of the hand holds differs from that spacing by more than
-    # ``spacing_slack`` costs ``spacing_cost`` per metre of the excess (None = no spacing term).
-    nominal_y: np.ndarray | None = None
-    spacing_slack: float = 0.03
-    spacing_cost: float = 0.0
-    black: np.ndarray = field(default_factory=lambda: np.zeros(88, dtype=bool))  # (88,) which keys are black
+    black: np.ndarray
     plans: list[list[Note]] = field(default_factory=lambda: [[] for _ in range(N_FINGERS)])
     known: dict[tuple[int, int], Note] = field(default_factory=dict)
-    skipped: set[tuple[int, int]] = field(default_factory=set)  # notes left unplayed (beyond ``reach``)
+    skipped: set[tuple[int, int]] = field(default_factory=set)  # notes left unplayed (beyond ``REACH``)
 
     def reset(self) -> None:
         self.plans = [[] for _ in range(N_FINGERS)]
@@ -116,18 +111,15 @@ class Schedule:
         start = group[0].start
         where = np.array(tips, dtype=np.float64, copy=True)
         busy = np.zeros(N_FINGERS, dtype=bool)
-        cut = np.zeros(N_FINGERS)
         for f in range(N_FINGERS):
             plan = self.plans[f]
             if not plan:
                 continue
             last = plan[-1]
-            overlap = None if last.end is None else last.end + self.gap - start
-            if overlap is None or overlap > self.steal or (overlap > 0 and last.start + self.gap >= start):
+            if last.end is None or last.end + MIN_LIFT_STEPS > start:  # not up again in time for this onset
                 busy[f] = True
             else:
                 where[f] = key_points[last.key]
-                cut[f] = max(overlap, 0)
         if busy.all():
             return
         keys = np.array([n.key for n in group])
@@ -137,23 +129,19 @@ class Schedule:
             + self._crossing_penalty(group, start, key_points)
             + self._side_penalty(keys, tips, key_points)
             + self._span_penalty(group, start, key_points)
-            + self._spacing_penalty(group, start, key_points)
         )
-        cost[[0, FINGERS_PER_HAND]] += self.thumb_black_cost * self.black[keys]
-        cost += self.steal_cost * cut[:, None]
+        cost[[0, FINGERS_PER_HAND]] += THUMB_BLACK_COST * self.black[keys]
         cost[busy] = FAR
         result = ot.assign_cost(cost, np.arange(len(group)), dist)
         chosen = [
             (int(f), group[int(i)]) for f, i in zip(result.fingers, result.keys, strict=True) if not busy[f]
         ]
-        if self.reach > 0:
-            chosen = self._within_reach(chosen, start, key_points)
-        for f, note in chosen:
+        for f, note in self._within_reach(chosen, start, key_points):
             self.plans[f].append(note)
 
     def _sounds_at(self, n: Note, start: int) -> bool:
-        """Whether a planned note is held at the onset ``start`` (or let go of within ``gap`` steps of it)."""
-        return n.start <= start + 1 and (n.end is None or n.end + self.gap > start)
+        """Whether a planned note is held at the onset ``start`` (or let go of within MIN_LIFT_STEPS of it)."""
+        return n.start <= start + 1 and (n.end is None or n.end + MIN_LIFT_STEPS > start)
 
     def _sounding(self, hand: int, start: int) -> list[Note]:
         """The notes the fingers of ``hand`` hold at the onset ``start`` (see :meth:`_sounds_at`)."""
@@ -167,10 +155,10 @@ class Schedule:
     def _within_reach(
         self, chosen: list[tuple[int, Note]], start: int, key_points: np.ndarray
     ) -> list[tuple[int, Note]]:
-        """The assignments of ``chosen`` that fit each hand's reach; the others are skipped (see ``reach``).
+        """The assignments of ``chosen`` that fit each hand's reach; the others are skipped (see :data:`REACH`).
 
-        Per hand, the window of width ``reach`` (starting at one of the keys) that holds all its sounding notes
-        and the most new ones wins; a hand whose sounding notes already span more than ``reach`` keeps them all
+        Per hand, the window of width REACH (starting at one of the keys) that holds all its sounding notes
+        and the most new ones wins; a hand whose sounding notes already span more than REACH keeps them all
         and only its new notes are fitted.
         """
         kept = []
@@ -180,13 +168,13 @@ class Schedule:
                 continue
             held = np.array([key_points[n.key, 1] for n in self._sounding(hand, start)])
             new = np.array([key_points[n.key, 1] for _, n in mine])
-            if held.size and np.ptp(held) > self.reach:
+            if held.size and np.ptp(held) > REACH:
                 held = held[:0]
             # A window at the lowest sounding note always holds them all (their spread is within reach), and with
             # none sounding any new note starts one: some window below is always valid.
             best, best_count = np.zeros(len(mine), dtype=bool), -1
             for low in np.sort(np.concatenate([held, new])):
-                high = low + self.reach
+                high = low + REACH
                 if held.size and (held.min() < low - 1e-9 or held.max() > high + 1e-9):
                     continue
                 inside = (new >= low - 1e-9) & (new <= high + 1e-9)
@@ -200,54 +188,34 @@ class Schedule:
         return kept
 
     def _side_penalty(self, keys: np.ndarray, tips: np.ndarray, key_points: np.ndarray) -> np.ndarray:
-        """(10, k) ``side_cost`` for a key beyond the other hand: the two hands must not cross over."""
+        """(10, k) SIDE_COST for a key beyond the other hand: the two hands must not cross over."""
         y = key_points[keys, 1]
         right_lowest = tips[:FINGERS_PER_HAND, 1].min()
         left_highest = tips[FINGERS_PER_HAND:, 1].max()
         penalty = np.zeros((N_FINGERS, len(keys)))
-        penalty[:FINGERS_PER_HAND] = self.side_cost * (y < left_highest)
-        penalty[FINGERS_PER_HAND:] = self.side_cost * (y > right_lowest)
-        return penalty
-
-    def _spacing_penalty(self, group: list[Note], start: int, key_points: np.ndarray) -> np.ndarray:
-        """(10, k) the cost of the stretch each assignment asks of its hand, against the notes the hand holds."""
-        penalty = np.zeros((N_FINGERS, len(group)))
-        if self.spacing_cost <= 0 or self.nominal_y is None:
-            return penalty
-        ys = np.array([key_points[n.key, 1] for n in group])
-        for f in range(N_FINGERS):
-            hand = f // FINGERS_PER_HAND
-            for g in range(hand * FINGERS_PER_HAND, (hand + 1) * FINGERS_PER_HAND):
-                if g == f:
-                    continue
-                for n in self.plans[g]:
-                    if self._sounds_at(n, start):
-                        wanted = self.nominal_y[f] - self.nominal_y[g]
-                        excess = np.abs((ys - key_points[n.key, 1]) - wanted) - self.spacing_slack
-                        penalty[f] += self.spacing_cost * np.maximum(excess, 0.0)
+        penalty[:FINGERS_PER_HAND] = SIDE_COST * (y < left_highest)
+        penalty[FINGERS_PER_HAND:] = SIDE_COST * (y > right_lowest)
         return penalty
 
     def _span_penalty(self, group: list[Note], start: int, key_points: np.ndarray) -> np.ndarray:
-        """(10, k) ``span_cost`` for a key more than ``span`` across from a note its hand holds at the onset, or
-        from the group's other keys on the far side of the group's widest gap (a chord wider than a hand is
-        split between the hands there)."""
+        """(10, k) SPAN_COST for a key more than SPAN across from a note its hand holds at the onset, or from
+        the group's other keys on the far side of the group's widest gap (a chord wider than a hand is split
+        between the hands there)."""
         penalty = np.zeros((N_FINGERS, len(group)))
-        if self.span <= 0:
-            return penalty
         ys = np.array([key_points[n.key, 1] for n in group])
         for hand in range(2):
             fingers = slice(hand * FINGERS_PER_HAND, (hand + 1) * FINGERS_PER_HAND)
             for n in self._sounding(hand, start):
-                penalty[fingers] += self.span_cost * (np.abs(ys - key_points[n.key, 1]) > self.span)
-        if len(ys) > 1 and np.ptp(ys) > self.span:
+                penalty[fingers] += SPAN_COST * (np.abs(ys - key_points[n.key, 1]) > SPAN)
+        if len(ys) > 1 and np.ptp(ys) > SPAN:
             order = np.sort(ys)
             cut = order[np.argmax(np.diff(order))]  # the highest key below the widest gap
-            penalty[:FINGERS_PER_HAND] += self.span_cost * (ys <= cut)  # right hand: the upper part
-            penalty[FINGERS_PER_HAND:] += self.span_cost * (ys > cut)
+            penalty[:FINGERS_PER_HAND] += SPAN_COST * (ys <= cut)  # right hand: the upper part
+            penalty[FINGERS_PER_HAND:] += SPAN_COST * (ys > cut)
         return penalty
 
     def _crossing_penalty(self, group: list[Note], start: int, key_points: np.ndarray) -> np.ndarray:
-        """(10, k) ``crossing_cost`` for each finger of a hand that would cross one of its sounding neighbours.
+        """(10, k) CROSSING_COST for each finger of a hand that would cross one of its sounding neighbours.
 
         A hand's fingers are ordered across the keyboard (right hand: thumb lowest; left hand: thumb highest);
         sending a finger past a neighbour that holds a key at the same time twists the hand out of reach.
@@ -265,16 +233,16 @@ class Schedule:
                     y = key_points[n.key, 1]
                     # right hand: finger g above f (g > f) must play a higher key (larger y) than f
                     wrong = sign * (g - f) * (y - ys) < 0
-                    penalty[f, wrong] += self.crossing_cost
+                    penalty[f, wrong] += CROSSING_COST
         return penalty
 
     def end_of(self, f: int, i: int) -> int | None:
-        """When finger ``f`` lets go of its ``i``-th planned note: the note's end, or ``gap`` steps before the
-        finger's next note when that one was stolen from it (legato)."""
+        """When finger ``f`` lets go of its ``i``-th planned note: the note's end, or MIN_LIFT_STEPS before the
+        finger's next planned note if that comes first (a goal revealed live can lengthen a note after it)."""
         plan = self.plans[f]
         end = plan[i].end
         if i + 1 < len(plan):
-            cut = plan[i + 1].start - self.gap
+            cut = plan[i + 1].start - MIN_LIFT_STEPS
             end = cut if end is None else min(end, cut)
         return end
 
