@@ -71,51 +71,20 @@ def test_press_sustain_energy_collision_and_total(env) -> None:
     assert reward == pytest.approx(total, rel=1e-12)
 
 
-@pytest.mark.parametrize(
-    ("pressed", "want_f1"),
-    [([39, 50], 0.5), ([39], 2 / 3), ([39, 43], 1.0)],  # a miss and a false press; a miss alone; both keys
-)
-def test_step_f1_key_reward(pressed: list[int], want_f1: float) -> None:
-    """The diagnostic key term: robopianist's closeness half plus 0.5 x the step's key F1 (not its no-false half)."""
-    e = PianoEnv(task="robopianist/CMajorChordProgressionTwoHands", render_mode=None, key_reward="step_f1")
-    try:
-        task, ph = _construct(e, pressed=pressed, goal_keys=[39, 43], goal_sustain=0.0)
-        task.get_reward(ph)
-        closeness = np.mean([_gauss(0.0 if k in pressed else 1.0, 0.05, 0.5) for k in (39, 43)])
-        assert task.reward_terms["press"] == pytest.approx(0.5 * closeness + 0.5 * want_f1, rel=1e-12)
-        # robopianist's own term on the same state: the miss alone costs less there than the miss plus a false key.
-        rp1m = 0.5 * closeness + 0.5 * (50 not in pressed)
-        assert task._compute_key_press_reward(ph) == pytest.approx(rp1m, rel=1e-12)
-    finally:
-        e.close()
-
-
-def test_key_reward_must_be_known() -> None:
-    from pianoverse.env.options import EnvOptions
-
-    with pytest.raises(ValueError, match="key_reward must be one of"):
-        EnvOptions(key_reward="f2")
-
-
-@pytest.mark.parametrize(
-    ("pressed", "want_f1"),
-    [([39, 50], 0.5), ([39], 2 / 3), ([39, 43], 1.0), ([50], 0.0)],
-)
-def test_f1_key_reward_and_ot_weight(pressed: list[int], want_f1: float) -> None:
-    """key_reward="f1": r_press is the step's key F1 alone (a near press earns nothing); ot_weight scales r_OT."""
+def test_ot_and_collision_weights_scale_their_terms() -> None:
+    """ot_weight and collision_weight scale r_OT and r_collision in the reward; the terms are still reported."""
     e = PianoEnv(
         task="robopianist/CMajorChordProgressionTwoHands",
         render_mode=None,
-        key_reward="f1",
         ot_weight=0.0,
         collision_weight=0.0,
     )
     try:
-        task, ph = _construct(e, pressed=pressed, goal_keys=[39, 43], goal_sustain=0.0)
+        task, ph = _construct(e, pressed=[39], goal_keys=[39, 43], goal_sustain=0.0)
         reward = task.get_reward(ph)
         terms = task.reward_terms
-        assert terms["press"] == pytest.approx(want_f1, rel=1e-12)
-        assert terms["ot"] > 0  # still computed and reported, weighted 0 in the total
+        assert terms["ot"] > 0 and terms["collision"] == 1.0  # computed and reported, weighted 0 in the total
+        assert terms["press"] == pytest.approx(task._compute_key_press_reward(ph), rel=1e-12)
         assert reward == pytest.approx(terms["press"] + terms["sustain"] + 5e-3 * terms["energy"], rel=1e-12)
     finally:
         e.close()

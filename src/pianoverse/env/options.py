@@ -29,11 +29,6 @@ ENERGY_WEIGHT = 5e-3
 # pianoverse's own choice: an episode counts as a success when its per-step key F1 reaches this value. RP1M uses
 # F1 > 0.75 as its bar for a good specialist (79% of RP1M agents pass it) [RP1M-paper §4.3].
 SUCCESS_F1 = 0.75
-# r_press variants: "rp1m" is robopianist's key term (RP1M's reward); "step_f1" is pianoverse's diagnostic that
-# replaces its no-false-press half by the step's key F1, so a missed goal key costs about what a false press does;
-# "f1" is the step's key F1 alone, without robopianist's closeness half (a key at 90 % travel earns 98 % of that
-# half yet is not down): a reward for a learner on a prior that already reaches the keys (the residual).
-KEY_REWARDS = ("rp1m", "step_f1", "f1")
 # robopianist's randomize_hand_positions shifts both hands along the keyboard by U(-0.05, 0.05) m
 # [RP-code robopianist/suite/tasks/piano_with_shadow_hands.py _POSITION_OFFSET].
 HAND_OFFSET_RANGE = 0.05
@@ -72,7 +67,6 @@ class EnvOptions:
     ot_weight: float = OT_WEIGHT
     collision_weight: float = COLLISION_WEIGHT
     energy_weight: float = ENERGY_WEIGHT
-    key_reward: str = "rp1m"  # one of KEY_REWARDS; see PianoverseTask._press_term
     # Episode: the song (segment) ends the episode; this caps it (gymnasium truncation).
     max_episode_steps: int = RP1M_EPISODE_STEPS
     success_f1: float = SUCCESS_F1
@@ -90,8 +84,6 @@ class EnvOptions:
             raise ValueError(f"max_episode_steps must be positive, got {self.max_episode_steps}")
         if self.initial_buffer_time < 0:
             raise ValueError(f"initial_buffer_time must be >= 0, got {self.initial_buffer_time}")
-        if self.key_reward not in KEY_REWARDS:
-            raise ValueError(f"key_reward must be one of {KEY_REWARDS}, got {self.key_reward!r}")
         if isinstance(self.hand_offset, bool) or not isinstance(self.hand_offset, int | float):
             raise ValueError(f"hand_offset must be a number (m), got {self.hand_offset!r}")
         if not math.isfinite(self.hand_offset):

@@ -9,8 +9,7 @@ Reward [RP1M-paper Eq. 3, App. B.1], each term reported separately in :attr:`Pia
     r = r_OT + r_press + r_sustain + 0.5 * r_collision + 5e-3 * r_energy
 
 * ``r_press`` and ``r_sustain`` are robopianist's own ``_compute_key_press_reward`` / ``_compute_sustain_reward``
-  (``EnvOptions.key_reward="step_f1"`` swaps half of ``r_press`` for the step's key F1, ``"f1"`` all of it: not
-  RP1M's reward; ``ot_weight`` and ``collision_weight`` scale their terms, 1 and 0.5 in RP1M's).
+  (``ot_weight`` and ``collision_weight`` scale their terms, 1 and 0.5 in RP1M's).
 * ``r_collision = 1 - 1[forearm collision]`` (0 or 1), from the same contact test robopianist's forearm reward
   uses; robopianist's own forearm term already *is* ``0.5 * r_collision`` (it returns 0.5 or 0).
 * ``r_energy = -sum |actuator force| * |actuator velocity|`` over both hands. Robopianist's
@@ -111,30 +110,7 @@ class PianoverseTask(PianoWithShadowHands):
         return self._store("ot", ot.ot_reward(self._assignment))
 
     def _press_term(self, physics: mjcf.Physics) -> float:
-        if self._options.key_reward == "rp1m":
-            return self._store("press", float(self._compute_key_press_reward(physics)))
-        goal = self._goal_current[:-1] > 0
-        played = np.asarray(self.piano.activation, dtype=bool)
-        f1 = float(metrics.per_step_prf(goal[None], played[None])[2][0])
-        if self._options.key_reward == "f1":
-            # the step's key F1 alone: a key counts only when robopianist counts it down, so a near press earns
-            # nothing, unlike the closeness half of robopianist's key term
-            return self._store("press", f1)
-        return self._store(
-            "press", self._with_step_f1(float(self._compute_key_press_reward(physics)), goal, played, f1)
-        )
-
-    @staticmethod
-    def _with_step_f1(rp1m_press: float, goal: np.ndarray, played: np.ndarray, f1: float) -> float:
-        """robopianist's key term with its no-false-press half replaced by 0.5 x this step's key F1.
-
-        robopianist pays half its key term for *no* wrong key down, lost whole on one false press, and the other half
-        for the goal keys' mean closeness, so a missed key of k costs at most 0.5/k. A learner then does better to
-        skip a risky key than to risk its neighbour (docs/references.md §8). The F1 half (2TP / (2TP + FP + FN), 1 on
-        a silent step played silent) prices a miss and a false press alike, as the evaluation's F1 does.
-        """
-        no_false_half = 0.5 * (1.0 - float(played[~goal].any()))
-        return rp1m_press - no_false_half + 0.5 * f1
+        return self._store("press", float(self._compute_key_press_reward(physics)))
 
     def _sustain_term(self, physics: mjcf.Physics) -> float:
         return self._store("sustain", float(self._compute_sustain_reward(physics)))
