@@ -35,7 +35,7 @@ droq:
   batch_size: 256
   replay_size: 1000000      # 1M x 1144 float32 = 4.6 GB (next_obs implicit, see rl/replay.py)
   warmup_steps: 5000
-  tau: 0.005                # RoboPianist Table 3 / robopianist-rl; RP1M Table 4 prints "EMA 0.05" (not adopted, unmeasured)
+  tau: 0.005                # RoboPianist Table 3 / robopianist-rl; RP1M Table 4 prints "EMA 0.05" (not adopted)
   init_temperature: 1.0
   target_entropy_scale: 0.5 # target entropy = -0.5 |A|
   backup_entropy: true

@@ -59,9 +59,7 @@ IK_VERSION = "3"
 
 # Tuned constants (on the train songs and held-out segments, never on the songs results are reported on).
 # Lengths in m, heights above the key tops of the scene at rest.
-PRESS_DEPTH = (
-    0.004  # below the fully pressed key surface at the press point (a key counts as down near its stop)
-)
+PRESS_DEPTH = 0.004  # below the fully pressed key surface at the press point (a key is down near its stop)
 HOVER_HEIGHT = 0.012  # above the black key tops: what a finger moving to its next key must clear
 # Above the white key tops, over a white key's press point where that point lies in front of the black keys (a
 # finger moving between white keys there clears no black key).

@@ -28,6 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from pianoverse.env.layout import ACTION_DIM
+from pianoverse.errors import InputError
 
 BASELINES = ("zero", "random", "ik")  # named policies that need no checkpoint
 
@@ -237,6 +238,10 @@ class ResidualSpecialistAdapter:
         return np.asarray(self.specialist.act(obs, deterministic=True), dtype=np.float32).reshape(-1)
 
 
+class PolicyNotFound(InputError, FileNotFoundError):
+    """``--policy`` names no directory, Hub repo or policy config that can be found."""
+
+
 @dataclass(frozen=True)
 class PolicySpec:
     """Picklable reference to a policy: a baseline name, a local dir or a Hub repo id."""
@@ -256,30 +261,30 @@ def resolve_dir(ref: str) -> Path:
     path = Path(ref).expanduser()
     if path.exists():
         if not path.is_dir():
-            raise ValueError(f"--policy {ref}: is a file; expected a checkpoint directory (with config.json)")
+            raise InputError(f"--policy {ref}: is a file; expected a checkpoint directory (with config.json)")
         return path
     if ref.count("/") != 1 or ref.startswith((".", "/", "~")):
-        raise FileNotFoundError(f"--policy {ref}: no such directory, and not a Hub repo id (owner/name)")
+        raise PolicyNotFound(f"--policy {ref}: no such directory, and not a Hub repo id (owner/name)")
     from huggingface_hub import snapshot_download
 
     try:
         return Path(snapshot_download(repo_id=ref))
     except Exception as e:  # offline cache miss, unknown repo, ...
-        raise FileNotFoundError(f"--policy {ref}: not a local dir and the Hub download failed: {e}") from None
+        raise PolicyNotFound(f"--policy {ref}: not a local dir and the Hub download failed: {e}") from None
 
 
 def read_config(path: Path) -> dict[str, Any]:
     cfg_path = path / "config.json"
     if not cfg_path.is_file():
-        raise FileNotFoundError(
+        raise PolicyNotFound(
             f"{cfg_path}: missing; a policy dir needs config.json (LeRobot or specialist)"
         )
     try:
         cfg = json.loads(cfg_path.read_text())
     except json.JSONDecodeError as e:
-        raise ValueError(f"{cfg_path}: not valid JSON ({e})") from None
+        raise InputError(f"{cfg_path}: not valid JSON ({e})") from None
     if not isinstance(cfg, dict):
-        raise ValueError(f"{cfg_path}: expected a JSON object")
+        raise InputError(f"{cfg_path}: expected a JSON object")
     return cfg
 
 
@@ -303,11 +308,11 @@ def detect_kind(path: Path) -> str:
     if "droq" in cfg or cfg.get("kind") == "specialist":  # pianoverse.rl.SpecialistConfig has a "droq" block
         return "specialist"
     if isinstance(ptype, str):
-        raise ValueError(
+        raise InputError(
             f"{path / 'config.json'}: policy type {ptype!r} is not registered with LeRobot "
             f"(is its plugin, e.g. lerobot_policy_{ptype}, installed?)"
         )
-    raise ValueError(
+    raise InputError(
         f"{path / 'config.json'}: neither a LeRobot policy config ('type') nor a specialist config"
     )
 
