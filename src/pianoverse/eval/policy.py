@@ -276,9 +276,7 @@ def resolve_dir(ref: str) -> Path:
 def read_config(path: Path) -> dict[str, Any]:
     cfg_path = path / "config.json"
     if not cfg_path.is_file():
-        raise PolicyNotFound(
-            f"{cfg_path}: missing; a policy dir needs config.json (LeRobot or specialist)"
-        )
+        raise PolicyNotFound(f"{cfg_path}: missing; a policy dir needs config.json (LeRobot or specialist)")
     try:
         cfg = json.loads(cfg_path.read_text())
     except json.JSONDecodeError as e:
