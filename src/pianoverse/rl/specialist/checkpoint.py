@@ -193,9 +193,14 @@ def run_metrics(out: str | Path) -> dict[str, Any] | None:
 
 
 def run_status(out: str | Path) -> str | None:
-    """ "finished", "stopped" (by ``max_wall_time_s``) or None (no metrics.json: never ended, or still running)."""
-    metrics = run_metrics(out)
-    return None if metrics is None else metrics.get("status")
+    """ "finished", "stopped" (by ``max_wall_time_s``) or None (no metrics.json: never ended, or still running).
+
+    A metrics.json without ``status`` says it through ``stop_reason`` (train-many's test double writes one).
+    """
+    m = run_metrics(out)
+    if m is None:
+        return None
+    return m.get("status") or (STOPPED if m.get("stop_reason") == "max_wall_time_s" else FINISHED)
 
 
 def is_finished(out: str | Path) -> bool:
