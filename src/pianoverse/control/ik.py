@@ -366,7 +366,7 @@ class IKController:
 
     def finger_plan(self) -> list[tuple[int | None, bool]]:
         """Per fingertip, after :meth:`act`: the key it plays at this step (None: no note) and whether it was sent
-        down to press it (it is over the key and the note is due). For diagnostics (``benchmarks/ik_misses.py``)."""
+        down to press it (it is over the key and the note is due). For diagnostics (``experiments/ik_misses/ik_misses.py``)."""
         plan = []
         for f, pressing in enumerate(self._pressing):
             note = self.schedule.current(f, self._t)
