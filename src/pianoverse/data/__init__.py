@@ -2,9 +2,13 @@
 
 Submodules are imported lazily, so ``import pianoverse.data`` stays cheap (no torch, no lerobot):
 
-* :mod:`pianoverse.data.writer` — :class:`EpisodeWriter`, :func:`write_episodes`, :class:`ParquetOptions`.
+* :mod:`pianoverse.data.writer` — :class:`EpisodeWriter`, :func:`write_episodes`, :class:`ParquetOptions`;
+  with ``parquet_options`` (encodings), ``episode_stats`` (vectorised statistics), ``episodes_meta``
+  (the ``meta/episodes`` rows) and ``dataset_files`` (atomic parquet / JSON files).
 * :mod:`pianoverse.data.loader` — :class:`WindowedFrames` (map-style, memmapped) and
-  :class:`WindowedIterableDataset` (parquet streaming), both ``LeRobotDataset``-identical items.
+  :class:`WindowedIterableDataset` (parquet streaming, ``streaming``), both ``LeRobotDataset``-identical
+  items; with ``dataset_meta`` (what ``meta/`` says), ``frame_cache`` (the ``.npy`` cache), ``columns``
+  (row-addressed column storage) and ``windows`` (rows -> windows, pads and tasks).
 """
 
 from __future__ import annotations
