@@ -110,7 +110,7 @@ def test_user_catalogue_survives_a_failed_write(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(cat_mod, "atomic_write_json", boom)
+    monkeypatch.setattr("pianoverse.music.user_catalog.atomic_write_json", boom)
     with pytest.raises(OSError):
         uc.import_paths([_midi(tmp_path / "b.mid", 64)])
     assert uc.index_path.read_bytes() == before  # what was imported before is intact

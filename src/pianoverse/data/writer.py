@@ -43,13 +43,16 @@ from pianoverse.data.dataset_files import (
     atomic_parquet_df,
     schema_with_fingerprint,
 )
-from pianoverse.data.episode_stats import episode_stats
+from pianoverse.data.episode_stats import DEFAULT_QUANTILES, EDGE_PADDING, NUM_QUANTILE_BINS, episode_stats
 from pianoverse.data.episodes_meta import EpisodesMetaWriter
 from pianoverse.data.parquet_options import COMPACT_PARQUET, LEROBOT_PARQUET, ParquetOptions
 
 __all__ = [
     "COMPACT_PARQUET",
+    "DEFAULT_QUANTILES",
+    "EDGE_PADDING",
     "LEROBOT_PARQUET",
+    "NUM_QUANTILE_BINS",
     "EpisodeWriter",
     "ParquetOptions",
     "episode_stats",

@@ -25,6 +25,7 @@ import hashlib
 import io
 import os
 from pathlib import Path
+from typing import Any
 
 from pianoverse.errors import InputError
 from pianoverse.music.notes import Note, Song, notes_end, resolve_notes, sustain_from_events
@@ -72,10 +73,33 @@ def load_midi(
     max_bpm: float = MAX_BPM,
 ) -> Song:
     """Read a .mid file into a :class:`Song` (``song_id`` = ``midi:`` + content hash). Raises MidiError."""
-    import mido
-
     path = Path(path)
     data = _read_checked(path, max_bytes)
+    mf = _parse(path, data)
+    events = _timeline(mf)
+    last_tick = events[-1][0] if events else 0
+    if last_tick > max_ticks:
+        raise MidiError(path, f"{last_tick:,} ticks, over the {max_ticks:,} tick limit")
+    raw, cc64, title = _decode(path, events, mf.ticks_per_beat, max_seconds, min_bpm, max_bpm)
+    notes = resolve_notes(raw)
+    if not notes:
+        raise MidiError(path, f"no notes ({len(mf.tracks)} track(s), {len(events)} event(s))")
+    sustain = sustain_from_events(cc64, notes_end(notes))
+    digest = hashlib.sha256(data).hexdigest()[:16]
+    return Song(
+        notes=notes,
+        sustain=sustain,
+        title=title or path.stem,
+        song_id=f"midi:{digest}",
+        source="midi",
+        path=str(path),
+    )
+
+
+def _parse(path: Path, data: bytes) -> Any:
+    """The bytes as a ``mido.MidiFile``, refusing type 2 and SMPTE (or zero) time division."""
+    import mido
+
     try:
         mf = mido.MidiFile(file=io.BytesIO(data))
     except EOFError:
@@ -87,8 +111,11 @@ def load_midi(
     tpb = mf.ticks_per_beat
     if not isinstance(tpb, int) or tpb <= 0 or tpb >= 0x8000:
         raise MidiError(path, f"unsupported time division {tpb!r} (SMPTE timing or zero)")
+    return mf
 
-    # One timeline: (abs tick, track, index in track, message), sorted stably.
+
+def _timeline(mf: Any) -> list[tuple[int, int, int, Any]]:
+    """Every track on one timeline: (abs tick, track, index in track, message), sorted stably."""
     events = []
     for ti, track in enumerate(mf.tracks):
         tick = 0
@@ -96,12 +123,21 @@ def load_midi(
             tick += msg.time
             events.append((tick, ti, mi, msg))
     events.sort(key=lambda e: (e[0], e[1], e[2]))
-    last_tick = events[-1][0] if events else 0
-    if last_tick > max_ticks:
-        raise MidiError(path, f"{last_tick:,} ticks, over the {max_ticks:,} tick limit")
+    return events
 
-    # Seconds from absolute ticks, piecewise per tempo (no running sum, so no drift): the same
-    # formula pretty_midi (robopianist's loader) uses, tick scale = 60 / (bpm * ticks per beat).
+
+def _decode(
+    path: Path,
+    events: list[tuple[int, int, int, Any]],
+    tpb: int,
+    max_seconds: float,
+    min_bpm: float,
+    max_bpm: float,
+) -> tuple[list[Note], list[tuple[float, int]], str]:
+    """The timeline's notes (before the note rules), sustain pedal events (s, value) and first track name.
+
+    Seconds come from absolute ticks, piecewise per tempo (no running sum, so no drift): the same formula
+    pretty_midi (robopianist's loader) uses, tick scale = 60 / (bpm * ticks per beat)."""
     scale = 60.0 / ((6e7 / 500_000) * tpb)  # 120 bpm until the first set_tempo
     seg_tick, seg_s = 0, 0.0
     sounding: dict[tuple[int, int, int], tuple[float, int]] = {}
@@ -140,20 +176,7 @@ def load_midi(
             raise MidiError(path, f"song lasts over {max_seconds:g} s (limit)")
     for (_, _, pitch), (on, vel) in sounding.items():
         raw.append(Note(pitch, on, t_s, vel))
-
-    notes = resolve_notes(raw)
-    if not notes:
-        raise MidiError(path, f"no notes ({len(mf.tracks)} track(s), {len(events)} event(s))")
-    sustain = sustain_from_events(cc64, notes_end(notes))
-    digest = hashlib.sha256(data).hexdigest()[:16]
-    return Song(
-        notes=notes,
-        sustain=sustain,
-        title=title or path.stem,
-        song_id=f"midi:{digest}",
-        source="midi",
-        path=str(path),
-    )
+    return raw, cc64, title
 
 
 def write_midi(obj: Song, path: str | os.PathLike) -> None:
