@@ -189,7 +189,18 @@ def _check(cond: bool, src: str, fld: str, msg: str) -> None:
 
 
 def validate(spec: BuildSpec, src: str) -> BuildSpec:
-    """Semantic checks the types alone cannot express."""
+    """Semantic checks the types alone cannot express; the first mistake found is the one reported."""
+    _validate_identity(spec, src)
+    _validate_songs(spec, src)
+    _validate_specialists(spec, src)
+    _validate_rollouts(spec, src)
+    _validate_relabel(spec, src)
+    _validate_env(spec, src)
+    return spec
+
+
+def _validate_identity(spec: BuildSpec, src: str) -> None:
+    """name, version, codebase, repo, fps, parquet encoding, retries."""
     _check(
         bool(re.fullmatch(r"[a-z0-9][a-z0-9-]*", spec.name)),
         src,
@@ -217,6 +228,10 @@ def validate(spec: BuildSpec, src: str) -> BuildSpec:
         f"'compact' or 'lerobot', got {spec.parquet!r}",
     )
     _check(spec.retries >= 0, src, "retries", "must be >= 0")
+
+
+def _validate_songs(spec: BuildSpec, src: str) -> None:
+    """Exactly one of ids / select; no duplicate ids; a positive limit."""
     s = spec.songs
     _check(
         bool(s.ids) != bool(s.select),
@@ -226,6 +241,10 @@ def validate(spec: BuildSpec, src: str) -> BuildSpec:
     )
     _check(len(set(s.ids)) == len(s.ids), src, "songs.ids", "contains duplicates")
     _check(s.limit is None or s.limit >= 1, src, "songs.limit", "must be >= 1")
+
+
+def _validate_specialists(spec: BuildSpec, src: str) -> None:
+    """Exactly one specialist source, each well formed; min_f1 and checkpoint."""
     sp = spec.specialists
     sources = [n for n in ("dir", "hub", "train", "ik") if getattr(sp, n) is not None]
     _check(
@@ -251,9 +270,17 @@ def validate(spec: BuildSpec, src: str) -> BuildSpec:
            f"must be 'final' or 'best', got {sp.checkpoint!r}")  # fmt: skip
     _check(sp.checkpoint == "final" or sp.ik is None, src, "specialists.checkpoint",
            "'best' needs a trained specialist (dir / hub / train), not ik")  # fmt: skip
+
+
+def _validate_rollouts(spec: BuildSpec, src: str) -> None:
+    """Positive rollouts per song, non-negative action noise."""
     r = spec.rollouts
     _check(r.per_song >= 1, src, "rollouts.per_song", f"must be >= 1, got {r.per_song}")
     _check(r.action_noise >= 0.0, src, "rollouts.action_noise", "must be >= 0")
+
+
+def _validate_relabel(spec: BuildSpec, src: str) -> None:
+    """The DAgger rounds and the student, when relabelling is enabled."""
     rl = spec.relabel
     if rl.enabled:
         _check(rl.rounds >= 1, src, "relabel.rounds", "must be >= 1")
@@ -284,13 +311,16 @@ def validate(spec: BuildSpec, src: str) -> BuildSpec:
             "relabel.student",
             "lr > 0, batch_size >= 1 and train_steps >= 1 are required",
         )
+
+
+def _validate_env(spec: BuildSpec, src: str) -> None:
+    """The env overrides are valid EnvOptions."""
     try:
         from pianoverse.env.options import EnvOptions
 
         EnvOptions.from_dict(spec.env)
     except (ValueError, TypeError) as e:
         raise SpecError(f"{src}: env: {e}") from None
-    return spec
 
 
 def spec_from_dict(data: Any, src: str) -> BuildSpec:

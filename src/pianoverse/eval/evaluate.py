@@ -51,20 +51,10 @@ def evaluate(
 ) -> dict[str, Any]:
     """Evaluate ``policy`` on ``songs``; ``video`` / ``audio`` = how many songs get media for their episode 0;
     ``ik_options``: IKConfig fields of ``policy="ik"``."""
-    if batch_envs < 1:
-        raise ValueError(f"--batch-envs must be >= 1, got {batch_envs}")
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
-    if max_steps is not None and max_steps < 1:
-        raise ValueError(f"--max-steps must be >= 1, got {max_steps}")
+    _check_counts(episodes, max_steps, batch_envs)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if ik_options:  # a mistake fails here, before any worker starts
-        from pianoverse.control.ik import IKConfig
-
-        if policy != "ik":
-            raise ValueError(f"IK options (--ik-options, `ik:`) apply to policy ik only, not {policy!r}")
-        IKConfig.from_dict(ik_options)
+    _check_ik_options(policy, ik_options)
     spec = PolicySpec(policy, device=device, ik=tuple(sorted((ik_options or {}).items())))
     if policy not in BASELINES:
         detect_kind(resolve_dir(policy))  # a bad --policy fails here, before any worker starts
@@ -113,13 +103,37 @@ def evaluate(
         "failed": failed,
     }
     info = build_eval_info(results, eval_s, meta)
+    _write(info, out_dir, report)
+    return info
+
+
+def _check_counts(episodes: int, max_steps: int | None, batch_envs: int) -> None:
+    if batch_envs < 1:
+        raise ValueError(f"--batch-envs must be >= 1, got {batch_envs}")
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"--max-steps must be >= 1, got {max_steps}")
+
+
+def _check_ik_options(policy: str, ik_options: dict[str, Any] | None) -> None:
+    """IK options apply to policy ik only and must parse; a mistake fails here, before any worker starts."""
+    if ik_options:
+        from pianoverse.control.ik import IKConfig
+
+        if policy != "ik":
+            raise ValueError(f"IK options (--ik-options, `ik:`) apply to policy ik only, not {policy!r}")
+        IKConfig.from_dict(ik_options)
+
+
+def _write(info: dict[str, Any], out_dir: Path, report: bool) -> None:
+    """``eval_info.json`` (atomic) and, with ``report``, the report made from the file as written."""
     write_json_atomic(info, out_dir / EVAL_INFO)
     if report:
         from pianoverse.eval.aggregate import load_eval_info
         from pianoverse.eval.report import write_report
 
         write_report(load_eval_info(out_dir / EVAL_INFO), out_dir)
-    return info
 
 
 def _run(
