@@ -226,138 +226,145 @@ def main() -> None:
     try:
         log(f"generating {n_eps} synthetic episodes x {EPISODE_FRAMES} frames")
         eps = make_episodes(n_eps)
-        frames_total = n_eps * EPISODE_FRAMES
-
-        # -- writing ----------------------------------------------------------------------------------
-        log(f"lerobot add_frame: {n_ref_eps} episodes")
-        ref = write_lerobot(work / "ref", eps[:n_ref_eps]).rates(n_ref_eps * EPISODE_FRAMES)
-        log("EpisodeWriter default / compact")
-        ours = write_ours(work / "ours", eps, LEROBOT_PARQUET).rates(frames_total)
-        compact = write_ours(work / "compact", eps, COMPACT_PARQUET).rates(frames_total)
-        rows = [
-            ["LeRobotDataset.add_frame + save_episode", fmt(ref), "1.0x"],
-            ["EpisodeWriter (lerobot parquet options)", fmt(ours), f"{ours[1] / ref[1]:.0f}x"],
-            ["EpisodeWriter (COMPACT_PARQUET)", fmt(compact), f"{compact[1] / ref[1]:.0f}x"],
-        ]
-        out.append(
-            table(
-                "Writing, frames/s wall (per CPU-second)",
-                ["writer", "frames/s", "speed-up per CPU-s"],
-                rows,
-            )
-        )
-
-        # -- size -------------------------------------------------------------------------------------
-        rows = []
-        for name, opts in ENCODINGS.items():
-            root = work / f"enc-{len(rows)}"
-            r = write_ours(root, eps, opts).rates(frames_total)
-            b = data_bytes(root) / frames_total
-            rows.append([name, f"{b:,.0f}", f"{b / RAW_BYTES_PER_FRAME:.3f}", fmt(r)])
-            shutil.rmtree(root)
-        ref_b = data_bytes(work / "ref") / (n_ref_eps * EPISODE_FRAMES)
-        rows.insert(
-            0, ["lerobot add_frame (reference)", f"{ref_b:,.0f}", f"{ref_b / RAW_BYTES_PER_FRAME:.3f}", "-"]
-        )
-        out.append(
-            table(
-                f"Data parquet size (raw float32 = {RAW_BYTES_PER_FRAME} B/frame)",
-                ["encoding", "B/frame", "x raw", "write frames/s (per CPU-s)"],
-                rows,
-            )
-        )
-
-        # -- reading ----------------------------------------------------------------------------------
-        from pianoverse.data.loader import WindowedFrames
-
-        log("reading: LeRobotDataset")
-        lr_plain = rate_lerobot(work / "ours", None, secs)
-        lr_win = rate_lerobot(work / "ours", WINDOWS, secs)
-        cache = work / "cache"
-        with Clock() as build:
-            plain = WindowedFrames(work / "ours", cache_dir=cache)
-        win = WindowedFrames(work / "ours", WINDOWS, cache_dir=cache)
-        log("reading: WindowedFrames")
-        rows = [["LeRobotDataset[i]", "1", fmt(lr_plain), fmt(lr_win), "1x / 1x"]]
-        for batch in (256, 10_000):
-            for sort in (False, True):
-                a = rate_ours(plain, batch, secs, sort)
-                b = rate_ours(win, batch, secs, sort)
-                label = "WindowedFrames.get_batch" + (" (sorted batch)" if sort else "")
-                rows.append(
-                    [
-                        label,
-                        f"{batch:,}",
-                        fmt(a),
-                        fmt(b),
-                        f"{a[1] / lr_plain[1]:,.0f}x / {b[1] / lr_win[1]:,.0f}x",
-                    ]
-                )
-        s = rate_stream(work / "ours", WINDOWS, 256, secs)
-        rows.append(
-            [
-                "WindowedIterableDataset (parquet streaming)",
-                "256",
-                "-",
-                fmt(s),
-                f"- / {s[1] / lr_win[1]:,.0f}x",
-            ]
-        )
-        out.append(
-            table(
-                "Reading, random items/s wall (per CPU-second); one process; "
-                f"one-off cache build {fmt(build.rates(frames_total))} frames/s",
-                ["reader", "batch", "frames", "obs 2 + action 4", "speed-up per CPU-s"],
-                rows,
-            )
-        )
-
-        # -- memory -----------------------------------------------------------------------------------
-        rows = []
-        pool = eps[: min(len(eps), 10)]
-        for n in rss_sizes:
-            root = work / f"rss-{n}"
-            log(f"RSS: writing {n} episodes")
-            write_ours(root, pool, COMPACT_PARQUET, repeat=n // len(pool))
-            c = work / f"rss-cache-{n}"
-            WindowedFrames(root, cache_dir=c)  # build the cache outside the measurement
-            for cap in (None, rss_cap):
-                log(f"RSS: reading {n} episodes, cap {cap}")
-                r = rss_run(root, c, cap, passes=1.0)
-                rows.append(
-                    [
-                        f"{n * EPISODE_FRAMES:,}",
-                        f"{data_bytes(root) / 2**20:,.0f}",
-                        f"{dir_bytes(c) / 2**20:,.0f}",
-                        "none" if cap is None else f"{cap:.0f}",
-                        f"{r['base_mb']:,.0f}",
-                        f"{r['peak_mb']:,.0f}",
-                        f"{r['peak_mb'] - r['base_mb']:,.0f}",
-                        f"{r['items_s']:,.0f}",
-                    ]
-                )
-            shutil.rmtree(c)
-            shutil.rmtree(root)
-        out.append(
-            table(
-                "RSS of a reader subprocess reading as many random frames as the dataset holds (sorted batches of 4096, windows)",
-                [
-                    "frames",
-                    "parquet MB",
-                    "cache MB",
-                    "cap MB",
-                    "RSS after open MB",
-                    "peak RSS MB",
-                    "growth MB",
-                    "items/s",
-                ],
-                rows,
-            )
-        )
+        out.append(bench_writing(work, eps, n_ref_eps))
+        out.append(bench_size(work, eps, n_ref_eps))
+        out.append(bench_reading(work, len(eps) * EPISODE_FRAMES, secs))
+        out.append(bench_memory(work, eps, rss_sizes, rss_cap))
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
     print("\n".join(out))
+
+
+def bench_writing(work: Path, eps: list[dict], n_ref_eps: int) -> str:
+    """Frames/s written by lerobot's add_frame (into ``work/ref``) and by EpisodeWriter (``work/ours``)."""
+    frames_total = len(eps) * EPISODE_FRAMES
+    log(f"lerobot add_frame: {n_ref_eps} episodes")
+    ref = write_lerobot(work / "ref", eps[:n_ref_eps]).rates(n_ref_eps * EPISODE_FRAMES)
+    log("EpisodeWriter default / compact")
+    ours = write_ours(work / "ours", eps, LEROBOT_PARQUET).rates(frames_total)
+    compact = write_ours(work / "compact", eps, COMPACT_PARQUET).rates(frames_total)
+    rows = [
+        ["LeRobotDataset.add_frame + save_episode", fmt(ref), "1.0x"],
+        ["EpisodeWriter (lerobot parquet options)", fmt(ours), f"{ours[1] / ref[1]:.0f}x"],
+        ["EpisodeWriter (COMPACT_PARQUET)", fmt(compact), f"{compact[1] / ref[1]:.0f}x"],
+    ]
+    return table(
+        "Writing, frames/s wall (per CPU-second)",
+        ["writer", "frames/s", "speed-up per CPU-s"],
+        rows,
+    )
+
+
+def bench_size(work: Path, eps: list[dict], n_ref_eps: int) -> str:
+    """Data parquet bytes per frame of each encoding, beside lerobot's own file (``work/ref``)."""
+    frames_total = len(eps) * EPISODE_FRAMES
+    rows = []
+    for name, opts in ENCODINGS.items():
+        root = work / f"enc-{len(rows)}"
+        r = write_ours(root, eps, opts).rates(frames_total)
+        b = data_bytes(root) / frames_total
+        rows.append([name, f"{b:,.0f}", f"{b / RAW_BYTES_PER_FRAME:.3f}", fmt(r)])
+        shutil.rmtree(root)
+    ref_b = data_bytes(work / "ref") / (n_ref_eps * EPISODE_FRAMES)
+    rows.insert(
+        0, ["lerobot add_frame (reference)", f"{ref_b:,.0f}", f"{ref_b / RAW_BYTES_PER_FRAME:.3f}", "-"]
+    )
+    return table(
+        f"Data parquet size (raw float32 = {RAW_BYTES_PER_FRAME} B/frame)",
+        ["encoding", "B/frame", "x raw", "write frames/s (per CPU-s)"],
+        rows,
+    )
+
+
+def bench_reading(work: Path, frames_total: int, secs: float) -> str:
+    """Random items/s from ``work/ours``: LeRobotDataset[i], WindowedFrames batches and the streaming reader."""
+    from pianoverse.data.loader import WindowedFrames
+
+    log("reading: LeRobotDataset")
+    lr_plain = rate_lerobot(work / "ours", None, secs)
+    lr_win = rate_lerobot(work / "ours", WINDOWS, secs)
+    cache = work / "cache"
+    with Clock() as build:
+        plain = WindowedFrames(work / "ours", cache_dir=cache)
+    win = WindowedFrames(work / "ours", WINDOWS, cache_dir=cache)
+    log("reading: WindowedFrames")
+    rows = [["LeRobotDataset[i]", "1", fmt(lr_plain), fmt(lr_win), "1x / 1x"]]
+    for batch in (256, 10_000):
+        for sort in (False, True):
+            a = rate_ours(plain, batch, secs, sort)
+            b = rate_ours(win, batch, secs, sort)
+            label = "WindowedFrames.get_batch" + (" (sorted batch)" if sort else "")
+            rows.append(
+                [
+                    label,
+                    f"{batch:,}",
+                    fmt(a),
+                    fmt(b),
+                    f"{a[1] / lr_plain[1]:,.0f}x / {b[1] / lr_win[1]:,.0f}x",
+                ]
+            )
+    s = rate_stream(work / "ours", WINDOWS, 256, secs)
+    rows.append(
+        [
+            "WindowedIterableDataset (parquet streaming)",
+            "256",
+            "-",
+            fmt(s),
+            f"- / {s[1] / lr_win[1]:,.0f}x",
+        ]
+    )
+    return table(
+        "Reading, random items/s wall (per CPU-second); one process; "
+        f"one-off cache build {fmt(build.rates(frames_total))} frames/s",
+        ["reader", "batch", "frames", "obs 2 + action 4", "speed-up per CPU-s"],
+        rows,
+    )
+
+
+def bench_memory(work: Path, eps: list[dict], rss_sizes: tuple[int, ...], rss_cap: float) -> str:
+    """Peak RSS of a reader subprocess per dataset size, without and with ``max_resident_mb``."""
+    from pianoverse.data.loader import WindowedFrames
+
+    rows = []
+    pool = eps[: min(len(eps), 10)]
+    for n in rss_sizes:
+        root = work / f"rss-{n}"
+        log(f"RSS: writing {n} episodes")
+        write_ours(root, pool, COMPACT_PARQUET, repeat=n // len(pool))
+        c = work / f"rss-cache-{n}"
+        WindowedFrames(root, cache_dir=c)  # build the cache outside the measurement
+        for cap in (None, rss_cap):
+            log(f"RSS: reading {n} episodes, cap {cap}")
+            r = rss_run(root, c, cap, passes=1.0)
+            rows.append(
+                [
+                    f"{n * EPISODE_FRAMES:,}",
+                    f"{data_bytes(root) / 2**20:,.0f}",
+                    f"{dir_bytes(c) / 2**20:,.0f}",
+                    "none" if cap is None else f"{cap:.0f}",
+                    f"{r['base_mb']:,.0f}",
+                    f"{r['peak_mb']:,.0f}",
+                    f"{r['peak_mb'] - r['base_mb']:,.0f}",
+                    f"{r['items_s']:,.0f}",
+                ]
+            )
+        shutil.rmtree(c)
+        shutil.rmtree(root)
+    return table(
+        "RSS of a reader subprocess reading as many random frames as the dataset holds (sorted batches of 4096, windows)",
+        [
+            "frames",
+            "parquet MB",
+            "cache MB",
+            "cap MB",
+            "RSS after open MB",
+            "peak RSS MB",
+            "growth MB",
+            "items/s",
+        ],
+        rows,
+    )
 
 
 if __name__ == "__main__":

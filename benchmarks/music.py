@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 
 def _median_time(fn, repeat: int) -> float:
@@ -53,35 +54,39 @@ def main() -> None:
     import warnings
 
     warnings.filterwarnings("ignore")
-    from robopianist.music import library
-    from robopianist.music.midi_file import MidiFile
+    cat, rows = catalogue_rows(args.cold, args.processes)
+    rows += parse_rows(cat, args.files, args.repeat)
+    print_rows(rows)
+    print(
+        json.dumps({"segments": len(cat.segments), "two_hand": sum(s.hands_used == 2 for s in cat.segments)})
+    )
 
-    from pianoverse.music import catalog, load_midi
-    from pianoverse.music import catalog as catalog_mod  # noqa: F401
+
+def catalogue_rows(cold: bool, processes: int) -> tuple[Any, list[tuple[str, str, str, str]]]:
+    """The default catalogue, and the times to build it cold (with ``cold``), load it and look up a segment."""
+    from pianoverse.music import catalog
     from pianoverse.music.catalog import _MEMO, cache_path, load_source, read_parquet
 
     rows: list[tuple[str, str, str, str]] = []
-
-    # ---------------------------------------------------------------- catalogue build / load
     home = os.environ.get("PIANOVERSE_HOME", str(Path.home() / ".cache" / "pianoverse"))
-    if args.cold:
+    if cold:
         with tempfile.TemporaryDirectory() as tmp:
             code = (
                 "from pianoverse.music.catalog import load_source;"
-                f"load_source('robopianist'); load_source('music21', progress=False, processes={args.processes})"
+                f"load_source('robopianist'); load_source('music21', progress=False, processes={processes})"
             )
-            cold = _fresh_process(code, tmp)
+            cold_s = _fresh_process(code, tmp)
             cached = _fresh_process("from pianoverse.music import catalog; catalog(progress=False)", tmp)
         rows.append(
             (
                 "default catalogue, cold build (fresh home, new process)",
-                f"{cold:.1f} s",
+                f"{cold_s:.1f} s",
                 "",
-                f"{args.processes} processes",
+                f"{processes} processes",
             )
         )
         rows.append(("default catalogue, cached load (new process)", f"{cached:.2f} s", "", ""))
-    cat = catalog(progress=sys.stderr.isatty(), processes=args.processes)
+    cat = catalog(progress=sys.stderr.isatty(), processes=processes)
     report = cat.reports.get("music21", {})
     if report.get("build_s") is not None:
         rows.append(("music21 catalogue build (as recorded in the cache)", f"{report['build_s']:.1f} s", "",
@@ -99,13 +104,22 @@ def main() -> None:
     rows.append(
         ("load_segment(demo), new process, cached", f"{demo:.2f} s", "", "includes Python + numpy start")
     )
+    return cat, rows
 
-    # ---------------------------------------------------------------- parse times
+
+def parse_rows(cat: Any, n_files: int, repeat: int) -> list[tuple[str, str, str, str]]:
+    """MIDI parse times, ours against robopianist's loader, on ``n_files`` exported segments + the Rousseau files."""
+    from robopianist.music import library
+    from robopianist.music.midi_file import MidiFile
+
+    from pianoverse.music import load_midi
+
+    rows: list[tuple[str, str, str, str]] = []
     with tempfile.TemporaryDirectory() as tmp:
         tmpd = Path(tmp)
         rp = [s for s in cat.segments if s.source == "robopianist"]
         rest = sorted((s for s in cat.segments if s.source != "robopianist"), key=lambda s: s.id)
-        chosen = (rp + rest)[: args.files]
+        chosen = (rp + rest)[:n_files]
         files = []
         for s in chosen:
             f = tmpd / f"{s.id}.mid"
@@ -117,24 +131,23 @@ def main() -> None:
         for f in files:
             load_midi(f)  # warm both code paths once (imports, caches)
             MidiFile.from_file(f)
-            ours.append(_median_time(lambda f=f: load_midi(f), args.repeat))
-            theirs.append(_median_time(lambda f=f: MidiFile.from_file(f), args.repeat))
+            ours.append(_median_time(lambda f=f: load_midi(f), repeat))
+            theirs.append(_median_time(lambda f=f: MidiFile.from_file(f), repeat))
             n_notes += len(load_midi(f).notes)
         mo, mt = statistics.median(ours), statistics.median(theirs)
         rows.append((f"MIDI parse, median per file ({len(files)} files, {n_notes} notes)", f"{mo * 1e3:.2f} ms",
                      f"{mt * 1e3:.2f} ms", f"ours {mt / mo:.1f}x faster" if mo < mt else f"ours {mo / mt:.1f}x slower"))  # fmt: skip
         rows.append(("MIDI parse, total", f"{sum(ours) * 1e3:.1f} ms", f"{sum(theirs) * 1e3:.1f} ms", ""))
+    return rows
 
-    # ---------------------------------------------------------------- table
+
+def print_rows(rows: list[tuple[str, str, str, str]]) -> None:
     w0 = max(len(r[0]) for r in rows)
     print(f"\n{'measurement':<{w0}}  {'pianoverse (mido)':>18}  {'robopianist loader':>18}  note")
     print("-" * (w0 + 60))
     for name, a, b, note in rows:
         print(f"{name:<{w0}}  {a:>18}  {b:>18}  {note}")
     print(f"\ncpu count {os.cpu_count()}, load average {os.getloadavg()[0]:.1f} (1 min)")
-    print(
-        json.dumps({"segments": len(cat.segments), "two_hand": sum(s.hands_used == 2 for s in cat.segments)})
-    )
 
 
 if __name__ == "__main__":

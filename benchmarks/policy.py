@@ -306,7 +306,7 @@ def main() -> None:
     dev = args.device
     steps_grid = [1, 10] if args.quick else [1, 2, 5, 10]
     threads = args.threads[:1] if args.quick or dev != "cpu" else args.threads
-    rows, results = [], {"device": dev, "latency": [], "train": []}
+    results = {"device": dev, "latency": [], "train": []}
     where = (
         torch.cuda.get_device_name() if dev.startswith("cuda") else f"CPU, {torch.get_num_threads()} threads"
     )
@@ -323,6 +323,17 @@ def main() -> None:
     grid = [(p, s, g) for p in args.fmt_presets for g in args.latency_graphs for s in steps_grid]
     grid = [] if args.skip_latency else grid + [(p, 10, "-") for p in args.baselines]
     policies = {name: build(name, dev) for name in dict.fromkeys(n for n, _, _ in grid)}
+    latency_table(policies, grid, threads, dev, results["latency"])
+    train_table(args, policies, dev, where, results["train"])
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+
+
+def latency_table(
+    policies: dict, grid: list[tuple[str, int, str]], threads: list[int], dev: str, out: list[dict]
+) -> None:
+    """Per (preset, steps, graph) x batch 1 / 64: ms per control step at each thread count, against the budget."""
+    rows = []
     for name, steps, graph in grid:
         if graph != "-":
             policies[name].config.inference_graph = graph
@@ -333,7 +344,7 @@ def main() -> None:
                 min_time = 0.3 if name.endswith("small") else 0.0
                 ms = latency_ms(policies[name], b, steps, min_time, dev)
                 cells.append(ms)
-                results["latency"].append(
+                out.append(
                     {"preset": name, "graph": graph, "batch": b, "steps": steps, "threads": n_threads,
                      "ms": round(ms, 2)}
                 )  # fmt: skip
@@ -352,6 +363,10 @@ def main() -> None:
         for r in rows:
             print("| " + " | ".join(str(x).strip() for x in r) + " |")
 
+
+def train_table(args: argparse.Namespace, policies: dict, dev: str, where: str, out: list[dict]) -> None:
+    """Training samples/s (forward + backward + AdamW) of each ``--train-presets`` preset; ``where``: the
+    device line printed when not on CPU."""
     if dev == "cpu":
         torch.set_num_threads(args.train_threads)
         where = f"CPU, {args.train_threads} thread(s)"
@@ -363,12 +378,8 @@ def main() -> None:
         b = args.train_batch or (64 if name.endswith("small") else 16)
         sps = train_samples_per_s(policy, b, 1.0 if name.endswith("small") or dev != "cpu" else 0.0, dev)
         n_params = sum(p.numel() for p in policy.parameters())
-        results["train"].append(
-            {"preset": name, "batch": b, "samples_per_s": round(sps, 1), "params": n_params}
-        )
+        out.append({"preset": name, "batch": b, "samples_per_s": round(sps, 1), "params": n_params})
         print(f"| {name} | {n_params / 1e6:.1f} M | {b} | {sps:.1f} |", flush=True)
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
 
 
 if __name__ == "__main__":

@@ -191,67 +191,7 @@ def run_label(policy: Path) -> str:
 
 
 def main() -> None:
-    pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument(
-        "--recipe", type=Path, help="YAML with any of the flags below as keys (flags override it)"
-    )
-    known, _ = pre.parse_known_args()
-    defaults: dict[str, Any] = {}
-    if known.recipe is not None:
-        from pianoverse.config import ConfigError, read_mapping
-
-        keys = (
-            "policy",
-            "labels",
-            "songs",
-            "out",
-            "variants",
-            "episodes",
-            "seed",
-            "workers",
-            "max_steps",
-            "dataset",
-            "frames",
-        )
-        try:
-            defaults = read_mapping(known.recipe, "fmt_steps recipe", allowed=(*keys, "description"))
-        except ConfigError as e:
-            pre.error(str(e))
-        defaults.pop("description", None)
-        for key in ("out", "dataset"):
-            if key in defaults:
-                defaults[key] = Path(defaults[key])
-        if "policy" in defaults:
-            policies = defaults["policy"]
-            defaults["policy"] = [Path(p) for p in (policies if isinstance(policies, list) else [policies])]
-        if "variants" in defaults:
-            defaults["variants"] = [parse_variant(str(v)) for v in defaults["variants"]]
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], parents=[pre])
-    ap.add_argument("--policy", type=Path, nargs="+", help="FMT pretrained_model dir(s)")
-    ap.add_argument("--labels", nargs="+", help="one name per --policy (default: its run directory's name)")
-    ap.add_argument("--songs", help="pianoverse eval song selector (same for every variant)")
-    ap.add_argument("--out", type=Path)
-    ap.add_argument(
-        "--variants", nargs="+", type=parse_variant, default=[parse_variant(v) for v in DEFAULT_GRID]
-    )
-    ap.add_argument("--episodes", type=int, default=2, help="per song; episode i is seeded with seed + i")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--max-steps", type=int, default=None)
-    ap.add_argument("--skip-eval", action="store_true", help="latency (and offline errors) only")
-    ap.add_argument("--dataset", type=Path, help="LeRobot dataset dir: also measure offline sampler errors")
-    ap.add_argument("--frames", type=int, default=512, help="dataset windows for the offline errors")
-    ap.set_defaults(**defaults)
-    args = ap.parse_args()
-    missing = [k for k in ("policy", "songs", "out") if getattr(args, k) is None]
-    if missing:
-        ap.error(f"missing --{', --'.join(missing)} (flags or --recipe keys)")
-    for policy in args.policy:
-        if not (policy / "config.json").is_file():
-            ap.error(f"--policy {policy}: no config.json there (expected an FMT pretrained_model dir)")
-    labels = args.labels or [run_label(p) for p in args.policy]
-    if len(labels) != len(args.policy) or len(set(labels)) != len(labels):
-        ap.error(f"--labels {labels}: need one distinct label per --policy ({len(args.policy)})")
+    ap, args, labels = parse_args()
 
     import torch
 
@@ -284,6 +224,77 @@ def main() -> None:
     print_table(rows, several)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps({"load_avg": load, "rows": rows}, indent=2))
+
+
+def parse_args() -> tuple[argparse.ArgumentParser, argparse.Namespace, list[str]]:
+    """The parser, the flags (over ``--recipe`` keys) checked, and one label per policy."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument(
+        "--recipe", type=Path, help="YAML with any of the flags below as keys (flags override it)"
+    )
+    known, _ = pre.parse_known_args()
+    defaults = recipe_defaults(pre, known.recipe) if known.recipe is not None else {}
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], parents=[pre])
+    ap.add_argument("--policy", type=Path, nargs="+", help="FMT pretrained_model dir(s)")
+    ap.add_argument("--labels", nargs="+", help="one name per --policy (default: its run directory's name)")
+    ap.add_argument("--songs", help="pianoverse eval song selector (same for every variant)")
+    ap.add_argument("--out", type=Path)
+    ap.add_argument(
+        "--variants", nargs="+", type=parse_variant, default=[parse_variant(v) for v in DEFAULT_GRID]
+    )
+    ap.add_argument("--episodes", type=int, default=2, help="per song; episode i is seeded with seed + i")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--max-steps", type=int, default=None)
+    ap.add_argument("--skip-eval", action="store_true", help="latency (and offline errors) only")
+    ap.add_argument("--dataset", type=Path, help="LeRobot dataset dir: also measure offline sampler errors")
+    ap.add_argument("--frames", type=int, default=512, help="dataset windows for the offline errors")
+    ap.set_defaults(**defaults)
+    args = ap.parse_args()
+    missing = [k for k in ("policy", "songs", "out") if getattr(args, k) is None]
+    if missing:
+        ap.error(f"missing --{', --'.join(missing)} (flags or --recipe keys)")
+    for policy in args.policy:
+        if not (policy / "config.json").is_file():
+            ap.error(f"--policy {policy}: no config.json there (expected an FMT pretrained_model dir)")
+    labels = args.labels or [run_label(p) for p in args.policy]
+    if len(labels) != len(args.policy) or len(set(labels)) != len(labels):
+        ap.error(f"--labels {labels}: need one distinct label per --policy ({len(args.policy)})")
+    return ap, args, labels
+
+
+def recipe_defaults(pre: argparse.ArgumentParser, recipe: Path) -> dict[str, Any]:
+    """The ``--recipe`` YAML's keys as argparse defaults (paths and variants parsed as the flags would be)."""
+    from pianoverse.config import ConfigError, read_mapping
+
+    keys = (
+        "policy",
+        "labels",
+        "songs",
+        "out",
+        "variants",
+        "episodes",
+        "seed",
+        "workers",
+        "max_steps",
+        "dataset",
+        "frames",
+    )
+    defaults: dict[str, Any] = {}
+    try:
+        defaults = read_mapping(recipe, "fmt_steps recipe", allowed=(*keys, "description"))
+    except ConfigError as e:
+        pre.error(str(e))
+    defaults.pop("description", None)
+    for key in ("out", "dataset"):
+        if key in defaults:
+            defaults[key] = Path(defaults[key])
+    if "policy" in defaults:
+        policies = defaults["policy"]
+        defaults["policy"] = [Path(p) for p in (policies if isinstance(policies, list) else [policies])]
+    if "variants" in defaults:
+        defaults["variants"] = [parse_variant(str(v)) for v in defaults["variants"]]
+    return defaults
 
 
 def print_table(rows: list[dict[str, Any]], with_policy: bool) -> None:

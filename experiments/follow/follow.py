@@ -301,7 +301,27 @@ def main() -> None:
         f"{len(pieces)} pieces, {n_solos} solo parts, {args.seeds} seeds; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}"
     )
 
-    follow_rows = bench_followers(pieces, args.methods.split(","), args.seeds)
+    follow_rows = print_followers(pieces, args.methods.split(","), args.seeds)
+    ext_rows = print_external(args.methods.split(","))
+    tempo_rows = print_tempo_models(pieces, args.seeds, args.method)
+    acc_rows = []
+    players = [p for p in args.players.split(",") if p]
+    if players:
+        acc_rows = print_accompanist(pieces, players, args)
+    load = os.getloadavg()
+    print(f"\nload average at the end: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
+    if args.out:
+        from pianoverse.atomic import atomic_write_json
+
+        atomic_write_json(
+            args.out,
+            {"follower": follow_rows, "external": ext_rows, "tempo": tempo_rows, "accompanist": acc_rows},
+        )
+
+
+def print_followers(pieces: list, methods: list[str], seeds: int) -> list[dict]:
+    """The follower table (each method, plus ACCompanion's published figure beside it); returns its rows."""
+    follow_rows = bench_followers(pieces, methods, seeds)
     follow_rows.append(
         {
             "method": "ACCompanion OLTW (published, own data)",
@@ -327,8 +347,12 @@ def main() -> None:
             ],
         )
     )
+    return follow_rows
 
-    ext_rows = bench_external(args.methods.split(","))
+
+def print_external(methods: list[str]) -> list[dict]:
+    """The external check on parangonar's bundled aligned performance; returns its rows."""
+    ext_rows = bench_external(methods)
     print("\n## External check: parangonar's bundled aligned performance (Mozart K.265 Var. 1), both hands\n")
     print(
         table(
@@ -339,9 +363,13 @@ def main() -> None:
             ],
         )
     )
+    return ext_rows
 
-    tempo_rows = bench_tempo_models(pieces, args.seeds, args.method)
-    print(f"\n## Tempo models: next-onset prediction error (ms), follower {args.method}\n")
+
+def print_tempo_models(pieces: list, seeds: int, method: str) -> list[dict]:
+    """The tempo-model table (next-onset prediction error); returns its rows."""
+    tempo_rows = bench_tempo_models(pieces, seeds, method)
+    print(f"\n## Tempo models: next-onset prediction error (ms), follower {method}\n")
     print(
         table(
             tempo_rows,
@@ -353,49 +381,40 @@ def main() -> None:
             ],
         )
     )
+    return tempo_rows
 
-    acc_rows = []
-    players = [p for p in args.players.split(",") if p]
-    if players:
-        acc_rows = bench_accompanist(
-            pieces,
-            players,
-            args.acc_seeds,
-            args.method,
-            args.tempo_models.split(","),
-            args.acc_pieces,
-            args.lead_steps,
-        )
-        print(
-            f"\n## Accompanist: robot asynchrony (ms), follower {args.method}, {args.acc_pieces} solo parts\n"
-        )
-        print(
-            table(
-                acc_rows,
-                [
-                    ("player", "player", ""),
-                    ("tempo_model", "tempo model", ""),
-                    ("median_ms", "median", ".1f"),
-                    ("mean_ms", "mean", ".1f"),
-                    ("p90_ms", "p90", ".1f"),
-                    ("within_50ms_pct", "% ≤50 ms", ".1f"),
-                    ("within_100ms_pct", "% ≤100 ms", ".1f"),
-                    ("matched_pct", "% notes matched", ".1f"),
-                    ("key_press_f1", "key F1", ".3f"),
-                    ("runs", "runs", ""),
-                    ("s_per_run", "s / run", ".1f"),
-                ],
-            )
-        )
-    load = os.getloadavg()
-    print(f"\nload average at the end: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
-    if args.out:
-        from pianoverse.atomic import atomic_write_json
 
-        atomic_write_json(
-            args.out,
-            {"follower": follow_rows, "external": ext_rows, "tempo": tempo_rows, "accompanist": acc_rows},
+def print_accompanist(pieces: list, players: list[str], args: argparse.Namespace) -> list[dict]:
+    """The accompanist table (robot asynchrony per player and tempo model); returns its rows."""
+    acc_rows = bench_accompanist(
+        pieces,
+        players,
+        args.acc_seeds,
+        args.method,
+        args.tempo_models.split(","),
+        args.acc_pieces,
+        args.lead_steps,
+    )
+    print(f"\n## Accompanist: robot asynchrony (ms), follower {args.method}, {args.acc_pieces} solo parts\n")
+    print(
+        table(
+            acc_rows,
+            [
+                ("player", "player", ""),
+                ("tempo_model", "tempo model", ""),
+                ("median_ms", "median", ".1f"),
+                ("mean_ms", "mean", ".1f"),
+                ("p90_ms", "p90", ".1f"),
+                ("within_50ms_pct", "% ≤50 ms", ".1f"),
+                ("within_100ms_pct", "% ≤100 ms", ".1f"),
+                ("matched_pct", "% notes matched", ".1f"),
+                ("key_press_f1", "key F1", ".3f"),
+                ("runs", "runs", ""),
+                ("s_per_run", "s / run", ".1f"),
+            ],
         )
+    )
+    return acc_rows
 
 
 if __name__ == "__main__":
