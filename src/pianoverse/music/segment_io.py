@@ -70,7 +70,7 @@ def write_parquet(path: Path, segments: Sequence[Segment], report: dict[str, Any
 
 def _arrow_np(arr: Any) -> np.ndarray:
     """A null-free numeric Arrow array as numpy, straight from its buffer (pyarrow's own to_numpy
-    imports pandas, 1 s, which would put robopianist's demo segments over a second)."""
+    imports pandas, which would dominate the load of robopianist's demo segments)."""
     dtype = _ARROW_NP[str(arr.type)]
     if len(arr) == 0:
         return np.empty(0, dtype)
@@ -84,7 +84,7 @@ def read_parquet(path: Path) -> tuple[list[Segment], dict[str, Any]]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pq.ParquetFile(path).read()  # not read_table: that imports pyarrow.dataset and pandas (1 s)
+    table = pq.ParquetFile(path).read()  # not read_table: that imports pyarrow.dataset and pandas
     report = json.loads((table.schema.metadata or {}).get(b"pianoverse", b"{}"))
     names = set(table.schema.names)  # a pre-version-3 file has no stretch (cut unstretched)
     cols = {k: table.column(k).to_pylist() if k in names else [1.0] * table.num_rows for k in META_FIELDS}
