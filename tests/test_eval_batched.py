@@ -6,6 +6,7 @@ and a small untrained FMT (stochastic sampler noise) are both checked, plus the 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -29,6 +30,7 @@ SAME = (
     "precision",
     "recall",
     "sustain_f1",
+    "onset_f1",
 )
 
 
@@ -84,6 +86,55 @@ def test_fmt_batched_equals_unbatched(tmp_path):
         assert ma["f1"] == mb["f1"]
     # and the two episodes of a song differ (their noise differs), so the check above is not vacuous
     assert a[1][1]["sum_rewards"][0] != a[1][1]["sum_rewards"][1]
+
+
+def test_a_batched_episode_records_the_serial_trace(tmp_path, monkeypatch):
+    """A policy that presses notes (the IK's actions of one episode, replayed): the batched traces carry the
+    substep key-down times and score onsets as the serial ones do, so every metric (onset F1 too) agrees."""
+    from pianoverse.control import IKController
+    from pianoverse.eval import lockstep
+    from pianoverse.eval import rollout as serial
+    from pianoverse.eval.policy import PolicySpec
+
+    env = serial.make_env(SHORT, {}, 60)
+    ik, (obs, _), actions, done = IKController.from_env(env.unwrapped), env.reset(seed=3), [], False
+    while not done:
+        actions.append(ik.act(obs))
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        done = terminated or truncated
+    env.close()
+
+    class Replay:
+        name = "replay"
+
+        def reset(self, seed: int) -> None:
+            self.t = 0
+
+        def act(self, obs):
+            self.t += 1
+            return actions[self.t - 1]
+
+        def reset_batch(self, seeds, tasks) -> None:
+            self.t = 0
+
+        def act_batch(self, obs):
+            self.t += 1
+            return np.stack([actions[self.t - 1]] * len(obs["agent_pos"]))
+
+    for module in (serial, lockstep):
+        monkeypatch.setattr(module, "_policy", lambda spec: Replay())
+    job = serial.SongJob("songs", SHORT, PolicySpec("zero"), str(tmp_path / "one"), episodes=2, seed=3,
+                         max_steps=60)  # fmt: skip
+    one = serial.evaluate_song(job)
+    (many,), failed = lockstep.evaluate_songs_lockstep(
+        [dataclasses.replace(job, out_dir=str(tmp_path / "many"))], 2
+    )
+    assert not failed and one[0].metrics["onset_f1"] > 0
+    assert json.dumps([r.metrics for r in many]) == json.dumps([r.metrics for r in one])
+    for r in one:
+        a, b = np.load(tmp_path / "one" / r.rollout_path), np.load(tmp_path / "many" / r.rollout_path)
+        assert sorted(a.files) == sorted(b.files) and "key_downs" in a.files
+        assert all(np.array_equal(a[k], b[k]) for k in a.files)
 
 
 def test_batched_mode_on_two_workers(tmp_path):

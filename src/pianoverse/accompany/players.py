@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from pianoverse.env.rollout import Rollout
 from pianoverse.music.notes import NUM_KEYS
 
 
@@ -85,25 +86,28 @@ class OraclePlayer:
 
 
 class EnvPlayer:
-    """A policy (``reset(seed)`` / ``act(obs)``) playing the live goal in the piano env."""
+    """A policy (``reset(seed)`` / ``act(obs)``) playing the live goal in the piano env.
+
+    The session's loop owns the steps (it writes the goal between them), so the episode is a
+    :class:`pianoverse.env.rollout.Rollout` stepped once per :meth:`step`; after the env's episode has ended the
+    robot plays nothing.
+    """
 
     def __init__(self, env: Any, policy: Any, name: str) -> None:
         self.env = env
         self.policy = policy
         self.name = name
+        self._run = Rollout(env)
 
     def begin(self, goal: LiveGoal, seed: int) -> None:
         self.env.unwrapped.piano_task.use_live_goal(goal.notes, goal.sustains)
-        self._obs, _ = self.env.reset(seed=seed)
+        self._run.reset(seed)
         self.policy.reset(seed)
-        self._done = False
 
     def step(self, k: int) -> np.ndarray:
-        if self._done:
+        if self._run.done:
             return np.zeros(NUM_KEYS, dtype=bool)
-        action = self.policy.act(self._obs)
-        self._obs, _, terminated, truncated, info = self.env.step(action)
-        self._done = terminated or truncated
+        info = self._run.step(self.policy.act(self._run.obs)).info
         return np.asarray(info["key_activation"], dtype=bool)
 
     def played_messages(self) -> list:

@@ -3,6 +3,10 @@
 Below :mod:`~pianoverse.data.build`, :mod:`~pianoverse.data.relabel`, :mod:`~pianoverse.data.experts` and
 :mod:`~pianoverse.data.merge`, so none of them imports another to get these.
 
+A rollout is :func:`pianoverse.env.rollout.rollout` (the project's one episode loop) with this module's
+:class:`FrameColumns` recorder: the dataset's frame columns, with the executed action (``act`` plus the rollout's
+action noise, :func:`noisy`) and the stored one (the labeller's) told apart.
+
 A shard is one episode as a compressed ``.npz``: the frame arrays of :mod:`pianoverse.data.features` plus
 a :class:`ShardMeta` (JSON under the key ``__meta__``). Shards are written atomically, so a build killed at any
 moment leaves whole episodes only.
@@ -23,6 +27,7 @@ import numpy as np
 
 from pianoverse.atomic import atomic_write_bytes
 from pianoverse.data import features as F
+from pianoverse.env.rollout import EpisodeStats, Recorder, Transition, rollout
 
 FAIL_AFTER_ENV = "PIANOVERSE_BUILD_FAIL_AFTER"  # test hook: raise after this many new shards in a process
 SHARD_META = "__meta__"
@@ -154,6 +159,52 @@ class Expert:
     env_kwargs: dict[str, Any]
 
 
+class FrameColumns(Recorder):
+    """The frame arrays of one episode (features.py layout), gathered from the loop's hooks.
+
+    Each frame holds the observation, the executed action and the stored ``action``: ``label(obs)`` (the
+    expert's mean action, asked before the env executes the step) or, without a labeller, the executed one;
+    then the step's reward, done flag, reward terms and OT assignment.
+    """
+
+    def __init__(self, label: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None) -> None:
+        self.label = label
+        self.cols: dict[str, list[np.ndarray]] = {}
+
+    def on_reset(self, obs: Any, info: dict[str, Any]) -> None:
+        self.cols = {k: [] for k in F.dataset_features()}
+
+    def on_act(self, obs: Any, action: Any) -> None:
+        stored = action if self.label is None else np.asarray(self.label(obs), dtype=np.float32)
+        self.cols[F.STATE].append(np.asarray(obs["agent_pos"], np.float32))
+        self.cols[F.ENV_STATE].append(np.asarray(obs["environment_state"], np.float32))
+        self.cols[F.ACTION].append(stored)
+        self.cols[F.EXECUTED_ACTION].append(action)
+
+    def on_step(self, step: Transition) -> None:
+        info = step.info
+        self.cols[F.REWARD].append(np.float32(step.reward))
+        self.cols[F.DONE].append(np.bool_(step.done))
+        self.cols[F.REWARD_TERMS_KEY].append(np.array([info[f"r_{t}"] for t in F.REWARD_TERMS], np.float32))
+        self.cols[F.OT_ASSIGNMENT].append(np.asarray(info["ot_assignment"]).astype(np.int16))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        spec = F.episode_arrays_spec()
+        return {k: np.asarray(v, dtype=spec[k][0]).reshape(len(v), *spec[k][1]) for k, v in self.cols.items()}
+
+
+def noisy(act: Policy, rng: np.random.Generator, action_noise: float) -> Callable[[Any], np.ndarray]:
+    """``act(obs, rng)`` as float32, plus Gaussian ``action_noise`` from the same ``rng`` clipped to [-1, 1]."""
+
+    def executed(obs: Any) -> np.ndarray:
+        a = np.asarray(act(obs, rng), dtype=np.float32)
+        if action_noise > 0:
+            a = np.clip(a + rng.normal(0.0, action_noise, a.shape), -1.0, 1.0).astype(np.float32)
+        return a
+
+    return executed
+
+
 def run_episode(
     env: Any,
     act: Policy,
@@ -167,29 +218,9 @@ def run_episode(
     [-1, 1]) and stored as ``executed_action``. The stored ``action`` is ``label(obs)`` (the expert's mean
     action: the build passes it for expert rollouts and DAgger alike), or the executed one without a labeller.
     """
-    rng = np.random.default_rng(seed)
-    obs, _ = env.reset(seed=seed)
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in F.dataset_features()}
-    ret, done, info = 0.0, False, {}
-    while not done:
-        a = np.asarray(act(obs, rng), dtype=np.float32)
-        if action_noise > 0:
-            a = np.clip(a + rng.normal(0.0, action_noise, a.shape), -1.0, 1.0).astype(np.float32)
-        stored = a if label is None else np.asarray(label(obs), dtype=np.float32)
-        cols[F.STATE].append(np.asarray(obs["agent_pos"], np.float32))
-        cols[F.ENV_STATE].append(np.asarray(obs["environment_state"], np.float32))
-        cols[F.ACTION].append(stored)
-        cols[F.EXECUTED_ACTION].append(a)
-        obs, r, term, trunc, info = env.step(a)
-        done = bool(term or trunc)
-        ret += float(r)
-        cols[F.REWARD].append(np.float32(r))
-        cols[F.DONE].append(np.bool_(done))
-        cols[F.REWARD_TERMS_KEY].append(np.array([info[f"r_{t}"] for t in F.REWARD_TERMS], np.float32))
-        cols[F.OT_ASSIGNMENT].append(np.asarray(info["ot_assignment"]).astype(np.int16))
-    spec = F.episode_arrays_spec()
-    arrays = {k: np.asarray(v, dtype=spec[k][0]).reshape(len(v), *spec[k][1]) for k, v in cols.items()}
-    metrics = {k: float(v) for k, v in info.get("episode_metrics", {}).items()}
-    metrics["return"] = ret
-    metrics["length"] = float(len(cols[F.ACTION]))
-    return arrays, metrics
+    stats, columns = EpisodeStats(), FrameColumns(label)
+    rollout(env, noisy(act, np.random.default_rng(seed), action_noise), seed, [stats, columns])
+    metrics = {k: float(v) for k, v in stats.metrics.items()}
+    metrics["return"] = stats.total_reward
+    metrics["length"] = float(stats.steps)
+    return columns.arrays(), metrics

@@ -9,8 +9,12 @@ resets its envs with their own episode seeds and the policy with one seed per ro
 (:meth:`pianoverse.eval.policy.BatchPolicy.reset_batch`), then steps until every episode has ended. An
 episode that ends early is no longer stepped; its row keeps its last observation in the batch (a policy's
 action queues are per batch, so rows cannot be refilled with a new episode mid-wave) and its action is
-dropped. Each episode then gets exactly what :func:`pianoverse.eval.rollout.evaluate_song` writes (trace,
-media, :class:`~pianoverse.eval.aggregate.EpisodeResult`), so ``eval_info.json`` is the same either way.
+dropped. Each episode is one :class:`pianoverse.env.rollout.Rollout` (the project's one episode loop, stepped
+by the wave) recorded by the serial eval's :class:`~pianoverse.eval.rollout.TraceRecorder`, and then gets
+exactly what :func:`pianoverse.eval.rollout.evaluate_song` writes (trace, media,
+:class:`~pianoverse.eval.aggregate.EpisodeResult`), so ``eval_info.json`` is the same either way. The wave
+loop itself stays here: N episodes share one policy call per step, which :func:`~pianoverse.env.rollout.rollout`
+(one env, one ``act`` per step) does not express.
 
 A list of envs rather than ``gymnasium.vector.SyncVectorEnv``: the vector env autoresets finished envs and
 keeps stepping them, which is wasted physics here, and its per-env seeding is the same ``reset(seed=...)``.
@@ -19,30 +23,27 @@ keeps stepping them, which is wasted physics here, and its per-env seeding is th
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from pianoverse.env.layout import CONTROL_HZ, N_KEYS
+from pianoverse.env.rollout import Rollout
 from pianoverse.eval.aggregate import EpisodeResult
 from pianoverse.eval.policy import as_batch_policy
-from pianoverse.eval.rollout import EpisodeTrace, SongJob, _policy, episode_result, make_env
+from pianoverse.eval.rollout import EpisodeTrace, SongJob, TraceRecorder, _policy, episode_result, make_env
 
 
 @dataclass
 class _Slot:
-    """One episode of one song, and what it has recorded so far."""
+    """One episode of one song: its env, stepped through :class:`~pianoverse.env.rollout.Rollout` with the
+    serial eval's :class:`~pianoverse.eval.rollout.TraceRecorder`."""
 
     job: SongJob
     episode: int
     env: Any = None
-    obs: dict[str, np.ndarray] | None = None
-    done: bool = False
-    success: bool = False
-    rewards: list[float] = field(default_factory=list)
-    frames: list[np.ndarray] | None = None
-    recorder: Any = None
+    run: Rollout | None = None
+    recorder: TraceRecorder | None = None
     busy_s: float = 0.0  # env time of this episode + its share of each batched policy call
 
     @property
@@ -54,22 +55,18 @@ class _Slot:
         return self.episode < self.job.video_episodes
 
     @property
-    def dt(self) -> float:
-        opts = getattr(self.env.unwrapped, "options", None)
-        return float(getattr(opts, "control_timestep", 1.0 / CONTROL_HZ))
+    def done(self) -> bool:
+        return self.run is not None and self.run.done
+
+    def reset(self) -> None:
+        t0 = time.perf_counter()
+        self.recorder = TraceRecorder(self.env, self.render)
+        self.run = Rollout(self.env, [self.recorder])
+        self.run.reset(self.seed)
+        self.busy_s += time.perf_counter() - t0
 
     def trace(self) -> EpisodeTrace:
-        a = self.recorder.arrays()
-        return EpisodeTrace(
-            played_keys=a["key_activation"].reshape(-1, N_KEYS),
-            target_keys=a["goal_keys"].reshape(-1, N_KEYS),
-            played_sustain=a["sustain_activation"],
-            target_sustain=a["goal_sustain"],
-            rewards=np.asarray(self.rewards, dtype=np.float64),
-            success=self.success,
-            frames=self.frames,
-            control_hz=1.0 / self.dt,
-        )
+        return self.recorder.trace()
 
 
 def _stack(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -78,31 +75,19 @@ def _stack(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
 
 def _run_wave(slots: list[_Slot], policy: Any) -> None:
     """Reset every slot's env with its seed, then step all of them until each episode has ended."""
-    from pianoverse.metrics import RolloutRecorder
-
     tasks = [getattr(s.env.unwrapped, "task_description", s.job.task_id) for s in slots]
     policy.reset_batch([s.seed for s in slots], tasks)
     for s in slots:
-        t0 = time.perf_counter()
-        s.obs, _ = s.env.reset(seed=s.seed)
-        s.recorder = RolloutRecorder(dt=s.dt)
-        s.frames = [s.env.render()] if s.render else None
-        s.busy_s += time.perf_counter() - t0
+        s.reset()
     while not all(s.done for s in slots):
         t0 = time.perf_counter()
-        actions = policy.act_batch(_stack([s.obs for s in slots]))
+        actions = policy.act_batch(_stack([s.run.obs for s in slots]))
         active = [i for i, s in enumerate(slots) if not s.done]
         share = (time.perf_counter() - t0) / len(active)
         for i in active:
             s = slots[i]
             t0 = time.perf_counter()
-            s.obs, reward, terminated, truncated, info = s.env.step(actions[i])
-            s.recorder.add_info(info)
-            s.rewards.append(float(reward))
-            if s.frames is not None:
-                s.frames.append(s.env.render())
-            if terminated or truncated:
-                s.done, s.success = True, bool(info.get("is_success", False))
+            s.run.step(actions[i])
             s.busy_s += time.perf_counter() - t0 + share
 
 

@@ -5,7 +5,8 @@ both write each episode through :func:`episode_result`.
 
 Per step we record which keys the piano reports as pressed and which keys the score asks for (the goal row
 the step is scored against), exactly the two arrays RoboPianist's ``MidiEvaluationWrapper`` compares
-(docs/references.md §1.5). The metrics themselves come from :mod:`pianoverse.metrics`; this module only collects.
+(docs/references.md §1.5). The metrics themselves come from :mod:`pianoverse.metrics`; this module only collects,
+through :class:`TraceRecorder` on the project's one episode loop (:mod:`pianoverse.env.rollout`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 
 from pianoverse.atomic import atomic_file
 from pianoverse.env.layout import CONTROL_HZ, N_KEYS
+from pianoverse.env.rollout import Frames, Recorder, Rollout, Transition, rollout
 from pianoverse.eval.aggregate import EpisodeResult
 from pianoverse.eval.policy import PolicyAdapter, PolicySpec, load_policy
 
@@ -96,42 +98,62 @@ def make_env(
     return make(task, options=options, render_mode="rgb_array" if render else None)
 
 
-def run_episode(env: Any, policy: PolicyAdapter, seed: int, render: bool = False) -> EpisodeTrace:
-    """One episode until terminated / truncated, recording the env's per-step key activations and goal."""
-    from pianoverse.metrics import RolloutRecorder
+class TraceRecorder(Recorder):
+    """Builds one episode's :class:`EpisodeTrace` from the loop's hooks: the env's per-step key activations and
+    goal (through :class:`pianoverse.metrics.RolloutRecorder`, with the task's score onsets), the rewards, and
+    the success flag of the last step; with ``render``, the frames too."""
 
+    def __init__(self, env: Any, render: bool = False) -> None:
+        self.env = env
+        opts = getattr(env.unwrapped, "options", None)
+        self.dt = float(getattr(opts, "control_timestep", 1.0 / CONTROL_HZ))
+        self.frames = Frames(env) if render else None
+        self.keys: Any = None
+        self.rewards: list[float] = []
+        self.success = False
+
+    def on_reset(self, obs: Any, info: dict[str, Any]) -> None:
+        from pianoverse.metrics import RolloutRecorder
+
+        self.keys = RolloutRecorder(dt=self.dt)
+        task = getattr(self.env.unwrapped, "piano_task", None)
+        self.keys.reset(task.score_onsets() if task is not None else None)
+        self.rewards, self.success = [], False
+        if self.frames is not None:
+            self.frames.on_reset(obs, info)
+
+    def on_step(self, step: Transition) -> None:
+        self.keys.add_info(step.info)
+        self.rewards.append(float(step.reward))
+        if self.frames is not None:
+            self.frames.on_step(step)
+
+    def on_end(self, run: Rollout) -> None:
+        self.success = bool(run.info.get("is_success", False))
+
+    def trace(self) -> EpisodeTrace:
+        a = self.keys.arrays()
+        return EpisodeTrace(
+            played_keys=a["key_activation"].reshape(-1, N_KEYS),
+            target_keys=a["goal_keys"].reshape(-1, N_KEYS),
+            played_sustain=a["sustain_activation"],
+            target_sustain=a["goal_sustain"],
+            rewards=np.asarray(self.rewards, dtype=np.float64),
+            success=self.success,
+            frames=self.frames.frames if self.frames is not None else None,
+            control_hz=1.0 / self.dt,
+            score_onsets=self.keys.score_onsets,
+            key_downs=self.keys.key_downs(),
+        )
+
+
+def run_episode(env: Any, policy: PolicyAdapter, seed: int, render: bool = False) -> EpisodeTrace:
+    """One episode until terminated / truncated (:func:`pianoverse.env.rollout.rollout`), recording the env's
+    per-step key activations and goal."""
     policy.reset(seed)
-    obs, _ = env.reset(seed=seed)
-    dt = float(getattr(getattr(env.unwrapped, "options", None), "control_timestep", 1.0 / CONTROL_HZ))
-    recorder = RolloutRecorder(dt=dt)
-    task = getattr(env.unwrapped, "piano_task", None)
-    recorder.reset(task.score_onsets() if task is not None else None)
-    frames = [env.render()] if render else None
-    rewards: list[float] = []
-    success = False
-    while True:
-        action = policy.act(obs)
-        obs, reward, terminated, truncated, info = env.step(action)
-        recorder.add_info(info)
-        rewards.append(float(reward))
-        if frames is not None:
-            frames.append(env.render())
-        if terminated or truncated:
-            success = bool(info.get("is_success", False))
-            break
-    a = recorder.arrays()
-    return EpisodeTrace(
-        played_keys=a["key_activation"].reshape(-1, N_KEYS),
-        target_keys=a["goal_keys"].reshape(-1, N_KEYS),
-        played_sustain=a["sustain_activation"],
-        target_sustain=a["goal_sustain"],
-        rewards=np.asarray(rewards, dtype=np.float64),
-        success=success,
-        frames=frames,
-        control_hz=1.0 / dt,
-        score_onsets=recorder.score_onsets,
-        key_downs=recorder.key_downs(),
-    )
+    recorder = TraceRecorder(env, render)
+    rollout(env, policy.act, seed, [recorder])
+    return recorder.trace()
 
 
 def episode_metrics(trace: EpisodeTrace) -> dict[str, float]:

@@ -37,6 +37,7 @@ import torch
 
 from pianoverse.atomic import atomic_dir, atomic_write_json
 from pianoverse.env import layout
+from pianoverse.env.rollout import Recorder, rollout
 from pianoverse.errors import InputError
 
 Batch = dict[str, torch.Tensor]
@@ -78,20 +79,32 @@ def labelled_env(song: str, max_steps: int, options: dict[str, Any] | None = Non
     return env, IKController.from_env(env.unwrapped, options)
 
 
+class LabelledStates(Recorder):
+    """The states one episode visits and the labeller's action for each (asked before the env steps)."""
+
+    def __init__(self, labeller: Any) -> None:
+        self.labeller = labeller
+        self.states: list[np.ndarray] = []
+        self.envs: list[np.ndarray] = []
+        self.labels: list[np.ndarray] = []
+
+    def on_act(self, obs: Any, action: Any) -> None:
+        self.states.append(obs[layout.AGENT_POS.key])
+        self.envs.append(obs[layout.ENVIRONMENT_STATE.key])
+        self.labels.append(self.labeller.act(obs))
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        return tuple(np.asarray(x, dtype=np.float32) for x in (self.states, self.envs, self.labels))
+
+
 def relabelled_episode(adapter: Any, env: Any, labeller: Any, seed: int) -> tuple[np.ndarray, ...]:
-    """The policy plays one episode of ``env``; returns its states (T, 76), (T, 1068) and the labeller's labels
-    (T, 39)."""
-    obs, _ = env.reset(seed=seed)
+    """The policy plays one episode of ``env`` (:func:`pianoverse.env.rollout.rollout`); returns its states
+    (T, 76), (T, 1068) and the labeller's labels (T, 39)."""
     adapter.reset(seed)
     labeller.reset(seed)
-    states, envs, labels, done = [], [], [], False
-    while not done:
-        states.append(obs[layout.AGENT_POS.key])
-        envs.append(obs[layout.ENVIRONMENT_STATE.key])
-        labels.append(labeller.act(obs))
-        obs, _, terminated, truncated, _ = env.step(adapter.act(obs))
-        done = terminated or truncated
-    return tuple(np.asarray(x, dtype=np.float32) for x in (states, envs, labels))
+    recorder = LabelledStates(labeller)
+    rollout(env, adapter.act, seed, [recorder])
+    return recorder.arrays()
 
 
 # In a rollout worker: its envs and labellers by song, its adapter and the dir of that adapter's weights.

@@ -54,7 +54,6 @@ from pianoverse.rl.specialist.evaluation import (
     evaluate_on_offsets,
     evaluate_start,
     key_metrics,
-    reward_term_sums,
     summarise,
 )
 from pianoverse.rl.specialist.fanout import MANIFEST, song_dirname, train_many, train_song_task
@@ -105,7 +104,6 @@ __all__ = [
     "make_env",
     "obs_dim_of",
     "offset_env",
-    "reward_term_sums",
     "route_for",
     "run_status",
     "save_model",

@@ -23,6 +23,7 @@ import torch
 
 from pianoverse.env.factory import ENV_ID
 from pianoverse.env.options import offset_grid
+from pianoverse.env.rollout import EpisodeStats, Recorder, Transition, rollout
 from pianoverse.errors import InputError
 from pianoverse.rl.droq import DroQ
 from pianoverse.rl.observation import flatten_obs, obs_dim_of
@@ -57,35 +58,31 @@ def key_metrics(infos: list[dict[str, Any]]) -> dict[str, float]:
     return {k: float(m[k]) for k in ("precision", "recall", "f1", "sustain_f1", "onset_f1") if k in m}
 
 
-def reward_term_sums(infos: list[dict[str, Any]]) -> dict[str, float]:
-    """Episode sums of the unweighted reward terms the piano env reports (``info["r_ot"]``, ...) as ``eval_r_*``.
+class InfoLog(Recorder):
+    """Every step's info of one episode (what :func:`key_metrics` reads)."""
 
-    Why: a return can rise while key F1 falls (a gain in one term, e.g. fewer forearm contacts, while fewer keys
-    are pressed), so every evaluation row says which term its return came from.
-    """
-    sums: dict[str, float] = {}
-    for info in infos:
-        for k, v in info.items():
-            if k.startswith("r_"):
-                sums[f"eval_{k}"] = sums.get(f"eval_{k}", 0.0) + float(v)
-    return sums
+    def __init__(self) -> None:
+        self.infos: list[dict[str, Any]] = []
+
+    def on_step(self, step: Transition) -> None:
+        self.infos.append(step.info)
 
 
 def evaluate(policy: Policy, env, episodes: int, seed: int) -> dict[str, float]:
-    """Roll out ``policy`` (flat obs -> env action) for ``episodes``; mean return, length, key P/R/F1 and the
-    episode sums of the reward terms (:func:`reward_term_sums`)."""
+    """Roll out ``policy`` (flat obs -> env action) for ``episodes`` (:func:`pianoverse.env.rollout.rollout`,
+    seeds ``seed``, ``seed + 1``, ...); mean return, length, key P/R/F1 and the episode sums of the unweighted
+    reward terms the piano env reports, as ``eval_r_*``.
+
+    Why the terms: a return can rise while key F1 falls (a gain in one term, e.g. fewer forearm contacts, while
+    fewer keys are pressed), so every evaluation row says which term its return came from.
+    """
     rets, lens, mets = [], [], []
     for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        infos, ret, done = [], 0.0, False
-        while not done:
-            obs, r, term, trunc, info = env.step(policy(flatten_obs(obs)))
-            ret += float(r)
-            infos.append(info)
-            done = term or trunc
-        rets.append(ret)
-        lens.append(len(infos))
-        mets.append(key_metrics(infos) | reward_term_sums(infos))
+        stats, log = EpisodeStats(), InfoLog()
+        rollout(env, lambda obs: policy(flatten_obs(obs)), seed + k, [stats, log])
+        rets.append(stats.total_reward)
+        lens.append(stats.steps)
+        mets.append(key_metrics(log.infos) | {f"eval_{t}": v for t, v in stats.reward_terms.items()})
     out = {"eval_return": float(np.mean(rets)), "eval_length": float(np.mean(lens))}
     for name in mets[0]:
         out[name] = float(np.mean([m[name] for m in mets]))

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from pianoverse.atomic import atomic_write_json
+from pianoverse.env.rollout import Rollout
 from pianoverse.errors import InputError
 from pianoverse.rl.observation import flatten_obs, obs_dim_of
 from pianoverse.rl.replay import ReplayBuffer
@@ -126,21 +127,24 @@ class _Run:
         return time.monotonic() - self.t0
 
     def play_episode(self) -> float:
-        """One training episode: act (warm-up actions first), store, update, evaluate on schedule; its return."""
+        """One training episode: act (warm-up actions first), store, update, evaluate on schedule; its return.
+
+        The episode is a :class:`pianoverse.env.rollout.Rollout` stepped here, since updates and evaluations
+        run between its steps and the run's step budget can end it early."""
         cfg, st, droq = self.cfg, self.state, self.cfg.droq
-        obs, _ = self.env.reset(seed=episode_seed(cfg.seed, st.episode))
-        obs = flatten_obs(obs)
+        run = Rollout(self.env)
+        obs = flatten_obs(run.reset(episode_seed(cfg.seed, st.episode)))
         ep_ret, done = 0.0, False
         while not done:
             if st.step < droq.warmup_steps:
                 a = self.route.warmup_action(self.act_dim, self.rng)
             else:
                 a = self.agent.act(torch.from_numpy(obs)[None], deterministic=False)[0].numpy()
-            next_obs, r, term, trunc, _info = self.env.step(self.scale(a))
-            next_obs = flatten_obs(next_obs)
+            moved = run.step(self.scale(a))
+            next_obs, r = flatten_obs(moved.next_obs), moved.reward
             st.step += 1
-            done = bool(term or trunc) or st.step >= cfg.steps
-            self.replay.add(obs, a, float(r), next_obs, bool(term) and not cfg.bootstrap_terminal, done)
+            done = moved.done or st.step >= cfg.steps
+            self.replay.add(obs, a, float(r), next_obs, moved.terminated and not cfg.bootstrap_terminal, done)
             obs, ep_ret = next_obs, ep_ret + float(r)
             if st.step >= droq.warmup_steps and st.step % droq.update_interval == 0:
                 for _ in range(droq.updates_per_interval):
