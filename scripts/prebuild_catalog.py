@@ -1,7 +1,7 @@
 """Refresh the catalogue builds the package ships (``src/pianoverse/music/prebuilt/``).
 
 Run after a change to the segment / split settings, CATALOG_VERSION or the pinned music21 / robopianist
-versions (``tests/test_music_catalog.py`` fails until it is run)::
+versions (``tests/music/test_music_catalog.py`` fails until it is run)::
 
     .venv/bin/python scripts/prebuild_catalog.py
 

@@ -5,7 +5,7 @@ and their cross-attention keys/values (every layer) are computed once per chunk;
 the solver's times, and their keys/values, in one batched call. Each ODE step then runs the action tokens
 through the decoder with ``scaled_dot_product_attention`` on plain tensors -- the same arithmetic as
 ``nn.TransformerDecoder`` (pre-norm, GELU, eval mode) without its per-call checks and the recomputed memory
-projections. ``tests/test_policy_fmt.py`` checks it against :class:`VelocityTransformer` to float tolerance.
+projections. ``tests/policies/test_policy_fmt.py`` checks it against :class:`VelocityTransformer` to float tolerance.
 
 Weights can be held in ``float32``, ``bfloat16`` (half the bytes every step streams at batch 1), ``float16``
 (fbgemm's packed half-precision weights with float32 activations and accumulation, CPU only: at the few rows of
@@ -247,7 +247,7 @@ class CachedVelocity:
 
         ``graph="eager"`` runs :meth:`prepare` and the solver step by step in Python; ``"trace"`` and
         ``"compile"`` run the same arithmetic as one graph (same result to float tolerance;
-        ``tests/test_policy_fmt_inference.py``).
+        ``tests/policies/test_policy_fmt_inference.py``).
         """
         if graph not in INFERENCE_GRAPHS:
             raise ValueError(f"fmt: inference_graph must be one of {INFERENCE_GRAPHS}, got {graph!r}")

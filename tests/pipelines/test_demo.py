@@ -10,7 +10,7 @@ import pytest
 from pianoverse.pipelines.demo import DemoConfig, DemoError, DemoFailed, demo_songs, stage_dataset
 from pianoverse.resources import demo_recipe
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

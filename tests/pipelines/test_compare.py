@@ -23,7 +23,7 @@ from pianoverse.pipelines.compare import (
     write_cell_recipe,
 )
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BY_SONG = {"s1": [0, 1], "s2": [2], "s3": [3, 4, 5]}
 FRAMES = {0: 50, 1: 50, 2: 40, 3: 100, 4: 100, 5: 100}  # episode -> frames
 

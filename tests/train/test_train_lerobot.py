@@ -1,7 +1,7 @@
 """``lerobot-train`` end to end on a tiny RP1M-layout dataset: fmt trains, resumes, reloads and acts.
 
 Runs the console script in subprocesses (the plugin dist is found by LeRobot's own plugin scan). The baselines
-run the same lerobot-train flags in-process, through ``pianoverse train`` (tests/test_train_recipe.py).
+run the same lerobot-train flags in-process, through ``pianoverse train`` (tests/train/test_train_recipe.py).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ from pianoverse.data.hub import HubError, pull, push
 from pianoverse.data.verify import verify
 from pianoverse.testing import synthetic_dataset
 
-CARD = Path(__file__).resolve().parents[1] / "dataset_cards" / "rp1m-plus-plus-tiny"
+CARD = Path(__file__).resolve().parents[2] / "dataset_cards" / "rp1m-plus-plus-tiny"
 REPO = "pianoverse/rp1m-plus-plus-tiny"
 TAG = "rp1m-plus-plus-tiny-v1.4.0"
 

@@ -23,7 +23,7 @@ from pianoverse.data import features as F
 from pianoverse.data.build import FAIL_AFTER_ENV, BuildError, InjectedFailure, build
 from pianoverse.data.verify import verify
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SONGS = [
     "robopianist/CMajorChordProgressionTwoHands"
 ]  # several songs: see the resume test and test_dataset_verify

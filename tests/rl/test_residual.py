@@ -26,7 +26,7 @@ from pianoverse.rl.specialist import (
     train_many,
 )
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 EP = 40  # MountainCarContinuous-v0 (actions in [-1, 1], like the piano's) cut to 40-step episodes
 SONGS = ["robopianist/CMajorScaleTwoHands", "robopianist/TwinkleTwinkleRousseau"]
 

@@ -205,7 +205,7 @@ def test_readme_names_the_source_of_each_droq_default() -> None:
     """Item 14 of issue 12: every DroQ default the README's table lists is the code's, with its source named."""
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     table = readme.split("## DroQ specialists: where each default comes from", 1)[1].split("\n## ", 1)[0]
     rows = {r.split("|")[1].strip(): r for r in table.splitlines() if r.startswith("| ") and "---" not in r}
     c = DroQConfig()

@@ -9,7 +9,7 @@ import yaml
 
 from pianoverse.data.spec import SpecError, load_card, load_spec
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 CARDS = REPO / "dataset_cards"
 GOOD = {
     "name": "t",

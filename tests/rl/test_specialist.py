@@ -27,7 +27,7 @@ from pianoverse.rl.specialist import (
     train,
 )
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 EP = 50  # Pendulum-v1 episodes cut to 50 steps (gymnasium TimeLimit) to keep the tests fast
 
 

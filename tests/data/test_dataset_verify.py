@@ -23,7 +23,7 @@ from pianoverse.data import features as F
 from pianoverse.data.verify import verify, write_checksums
 from pianoverse.testing import synthetic_dataset
 
-CARD = Path(__file__).resolve().parents[1] / "dataset_cards" / "rp1m-plus-plus-tiny"
+CARD = Path(__file__).resolve().parents[2] / "dataset_cards" / "rp1m-plus-plus-tiny"
 SONGS = ["robopianist/CMajorScaleOneHand", "robopianist/TwinkleTwinkleLittleStar"]
 DATA_FILE = "data/chunk-000/file-000.parquet"
 
