@@ -21,7 +21,7 @@ app = typer.Typer(
 )
 
 # Order = the pipeline order shown by --help.
-_GROUPS = ["songs", "env", "specialist", "dataset", "train", "policy", "eval", "follow", "demo"]
+_GROUPS = ["songs", "env", "specialist", "dataset", "train", "policy", "eval", "follow", "harmony", "demo"]
 
 
 def _version(value: bool) -> None:
