@@ -31,6 +31,7 @@ from pianoverse.harmony.models import ChordModel, ChordModelConfig
 from pianoverse.harmony.predictor import ChordPredictor
 from pianoverse.harmony.train import TrainConfig, train_model
 
+WANG_ACC7_GOAL = 0.90  # issue goal; Wang, Zhang & Iida (T-RO 2024) report 92.87% on their own data
 ARCH_NAMES = {"lstm": "LSTM (2 x 80)", "transformer": "Transformer"}
 
 
@@ -91,6 +92,15 @@ def goal_lines(results: dict, base: dict, protocols: list[str]) -> list[str]:
             verdict = "beats both baselines by more than the spread" if margin > spread else "does not"
             out.append(f"- {p}, {ARCH_NAMES[arch]}, {'augmented' if aug else 'not augmented'}, {label}: "
                        f"{margin:+.3f} over the better baseline, spread {spread:.3f}: {verdict}")  # fmt: skip
+    for p in protocols:
+        best = max(
+            (float(np.mean([r["acc7"] for r in runs])), arch)
+            for (q, arch, _), runs in results.items()
+            if q == p
+        )
+        verdict = "reached" if best[0] >= WANG_ACC7_GOAL else "not reached"
+        out.append(f"- {p}: best 7-class accuracy {best[0]:.3f} ({ARCH_NAMES[best[1]]}) against the goal of "
+                   f"{WANG_ACC7_GOAL:.2f} (Wang et al.: 0.9287 on their data): {verdict}")  # fmt: skip
     return out
 
 
@@ -145,7 +155,10 @@ def main(argv: list[str] | None = None) -> None:
            f"Models over seeds {', '.join(map(str, args.seeds))}: mean (min-max); {args.steps} updates of 32 "
            "pieces each, the validation tunes picking the checkpoint. Chords chosen by each system itself "
            "(free running). `given-melody`: per beat, the melody's score up to the end of the beat and the rest "
-           "of its bar; `next-bar` (Wang et al.): per bar, the melody up to the end of the bar before.", "",
+           "of its bar; `next-bar` (Wang et al.): per bar, the melody up to the end of the bar before. Duration: "
+           "beats the chord lasts from the step (regression); keystrokes: chord onsets in the bar, rounded. The "
+           "features count pitch classes from the tonic and the models answer in the key, so the augmentation "
+           "(12 transpositions of every training tune) changes only the register the models see.", "",
            *accuracy_table(results, base, args.protocols), "", *goal_lines(results, base, args.protocols), "",
            "## The generated harmony against Bach's (held-out tunes, block chords)", "",
            "Per beat with a label: the chord each system plays there against the composer's; a clash is a voiced "

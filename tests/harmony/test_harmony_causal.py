@@ -102,3 +102,13 @@ def test_the_transformer_window_slides_over_a_long_melody():
     predictor = ChordPredictor(tiny_model("transformer", GIVEN_MELODY))
     pred = predictor.predict(mel)
     assert len(pred.full) == mel.n_beats
+
+
+def test_bars_are_streamed_in_order():
+    full = melody(5)
+    stream = ChordPredictor(tiny_model("lstm", GIVEN_MELODY)).stream(full)
+    first = stream.predict_bar(0)
+    assert stream.predict_bar(0) == first  # asked again: the same chords, nothing decoded twice
+    with pytest.raises(ValueError, match="in order"):
+        stream.predict_bar(2)
+    assert [c.bar for c in stream.predict_bar(1)] == [1] * BEATS

@@ -4,8 +4,8 @@
 * :mod:`~pianoverse.harmony.labels`: the full chord vocabulary and Wang et al.'s 7 triad classes.
 * :mod:`~pianoverse.harmony.melody`: a melody's notes, beats, key and tempo, from MIDI / MusicXML.
 * :mod:`~pianoverse.harmony.features`: what a model sees at each step, under the two causal protocols.
-* :mod:`~pianoverse.harmony.models`, :mod:`~pianoverse.harmony.train`, :mod:`~pianoverse.harmony.hub`: the LSTM
-  and the Transformer, their training, their files and the Hub.
+* :mod:`~pianoverse.harmony.models`, :mod:`~pianoverse.harmony.train`, :mod:`~pianoverse.harmony.hub`,
+  :mod:`~pianoverse.harmony.publish`: the LSTM and the Transformer, their training, their files and the Hub.
 * :mod:`~pianoverse.harmony.baselines`, :mod:`~pianoverse.harmony.evaluate`: the two baselines and the scoring.
 * :mod:`~pianoverse.harmony.predictor`: causal decoding, whole pieces or bar by bar (the duet's entry point).
 * :mod:`~pianoverse.harmony.voicing`, :mod:`~pianoverse.harmony.harmonize`: chords to notes one hand plays, and

@@ -129,16 +129,15 @@ class ChordModel(nn.Module):
 
     def save_pretrained(self, folder: str | Path) -> Path:
         """Write ``config.json`` and ``model.safetensors`` into ``folder`` (atomically, file by file)."""
-        from safetensors.torch import save_file
+        from safetensors.torch import save
 
-        from pianoverse.atomic import atomic_file, atomic_write_json
+        from pianoverse.atomic import atomic_write_bytes, atomic_write_json
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         atomic_write_json(folder / CONFIG_FILE, self.config.to_dict())
-        with atomic_file(folder / WEIGHTS_FILE) as tmp:
-            state = {k: v.detach().contiguous().cpu() for k, v in self.state_dict().items()}
-            save_file(state, str(tmp), metadata={"model_type": MODEL_TYPE})
+        state = {k: v.detach().contiguous().cpu() for k, v in self.state_dict().items()}
+        atomic_write_bytes(folder / WEIGHTS_FILE, save(state, metadata={"model_type": MODEL_TYPE}))
         return folder
 
     @classmethod

@@ -124,7 +124,7 @@ def train_model(config: ChordModelConfig, train: Sequence[Piece], val: Sequence[
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=tc.steps)
     window = config.context if config.arch == "transformer" else None
-    best, best_state, t0, total = -1.0, None, time.time(), 0.0
+    best, best_state, t0, total, since = -1.0, None, time.time(), 0.0, 0
     for step, idx in enumerate(_batches(len(steps), tc.batch_size, rng), start=1):
         model.train()
         loss = _loss(model, _batch(steps, idx, rng, window, torch), rng, tc, torch)
@@ -133,7 +133,7 @@ def train_model(config: ChordModelConfig, train: Sequence[Piece], val: Sequence[
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         sched.step()
-        total += float(loss.detach())
+        total, since = total + float(loss.detach()), since + 1
         if step % tc.eval_every == 0 or step == tc.steps:
             model.eval()
             res = score_steps(ChordPredictor(model), val, val_steps)
@@ -142,9 +142,9 @@ def train_model(config: ChordModelConfig, train: Sequence[Piece], val: Sequence[
                 best, best_state = metric, copy.deepcopy(model.state_dict())
                 config.train["best_step"] = step
             if log:
-                log(f"step {step}/{tc.steps} loss {total / tc.eval_every:.3f} val acc7 {res['acc7']:.3f} "
+                log(f"step {step}/{tc.steps} loss {total / since:.3f} val acc7 {res['acc7']:.3f} "
                     f"full {res['acc_full']:.3f} ({time.time() - t0:.0f} s)")  # fmt: skip
-            total = 0.0
+            total, since = 0.0, 0
         if step >= tc.steps:
             break
     if best_state is not None:
