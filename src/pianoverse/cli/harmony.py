@@ -121,7 +121,7 @@ def push_command(
     private: Annotated[bool, Opt("--private", help="Create the repo private.")] = False,
 ) -> None:
     """Push a chord model with a filled model card."""
-    from pianoverse.harmony.hub import push_model
+    from pianoverse.harmony.publish import push_model
 
     with reported():
         oid = push_model(folder, repo_id, revision=revision, tag=tag, private=private)
