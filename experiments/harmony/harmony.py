@@ -31,7 +31,9 @@ from pianoverse.harmony.models import ChordModel, ChordModelConfig
 from pianoverse.harmony.predictor import ChordPredictor
 from pianoverse.harmony.train import TrainConfig, train_model
 
-WANG_ACC7_GOAL = 0.90  # issue goal; Wang, Zhang & Iida (T-RO 2024) report 92.87% on their own data
+WANG_ACC7_GOAL = (
+    0.90  # the 7-class goal checked here; Wang, Zhang & Iida (T-RO 2024) report 92.87% on their own data
+)
 ARCH_NAMES = {"lstm": "LSTM (2 x 80)", "transformer": "Transformer"}
 
 

@@ -29,18 +29,16 @@ import numpy as np
 from pianoverse.harmony.labels import split_full_id
 from pianoverse.music.notes import MAX_PITCH, MIN_PITCH, Note
 
-WHITE_KEY_PITCH_M = (
-    0.0225 + 0.001
-)  # robopianist piano_constants: WHITE_KEY_WIDTH + SPACING_BETWEEN_WHITE_KEYS
+# robopianist piano_constants: WHITE_KEY_WIDTH + SPACING_BETWEEN_WHITE_KEYS
+WHITE_KEY_PITCH_M = 0.0225 + 0.001
 VOICING_SPAN_M = 0.14  # pianoverse.control.ik.IKConfig.reach (under IKConfig.span = 0.18 m)
 LOWEST_PITCH = 36  # C2: lower, close-position chords turn to mud
 CENTRE_BELOW = 9  # semitones: the voicing's mean sits about a sixth under the melody
 CLASH_COST = 4.0
 REGISTER_COST = 0.15
 OMIT_COST = 1.0
-RELEASE_S = (
-    0.05  # one control step: a held block chord lifts before the next one, so a repeated key sounds again
-)
+# one control step: a held block chord lifts before the next one, so a repeated key sounds again
+RELEASE_S = 0.05
 HARMONY_VELOCITY = 64  # under the melody's 80 (pianoverse's default velocity)
 STYLES = ("block", "broken")
 QUALITY_INTERVALS = {
