@@ -21,7 +21,19 @@ app = typer.Typer(
 )
 
 # Order = the pipeline order shown by --help.
-_GROUPS = ["songs", "env", "specialist", "dataset", "train", "policy", "eval", "compare", "follow", "demo"]
+_GROUPS = [
+    "songs",
+    "env",
+    "specialist",
+    "dataset",
+    "train",
+    "policy",
+    "eval",
+    "compare",
+    "follow",
+    "harmony",
+    "demo",
+]
 
 
 def _version(value: bool) -> None:
