@@ -26,10 +26,10 @@ from pianoverse.harmony.voicing import (
 def test_the_constants_are_the_simulators_and_the_iks():
     from robopianist.models.piano import piano_constants as pc
 
-    from pianoverse.control.ik import IKConfig
+    from pianoverse.control import schedule
 
     assert WHITE_KEY_PITCH_M == pytest.approx(pc.WHITE_KEY_WIDTH + pc.SPACING_BETWEEN_WHITE_KEYS)
-    assert VOICING_SPAN_M == pytest.approx(IKConfig().reach) and VOICING_SPAN_M <= IKConfig().span
+    assert VOICING_SPAN_M == pytest.approx(schedule.REACH) and VOICING_SPAN_M <= schedule.SPAN
     assert key_x(72) - key_x(60) == pytest.approx(7 * WHITE_KEY_PITCH_M)  # an octave: 7 white-key steps
     assert key_x(61) - key_x(60) == pytest.approx(WHITE_KEY_PITCH_M / 2)  # C#: halfway between C and D
 

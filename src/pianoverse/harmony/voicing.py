@@ -2,8 +2,8 @@
 melody, near the previous voicing, as block chords or broken (Alberti) figures.
 
 **Reach.** A voicing's lowest and highest keys lie at most :data:`VOICING_SPAN_M` apart, centre to centre across
-the keyboard. That is the IK's ``reach`` (``pianoverse.control.ik.IKConfig.reach`` = 0.14 m, the window inside
-which a hand plays every new note without skipping one), under its hand span (``IKConfig.span`` = 0.18 m). Key
+the keyboard. That is the IK's ``reach`` (``pianoverse.control.schedule.REACH`` = 0.14 m, the window inside
+which a hand plays every new note without skipping one), under its hand span (``schedule.SPAN`` = 0.18 m). Key
 centres: white keys :data:`WHITE_KEY_PITCH_M` = 23.5 mm apart (robopianist ``piano_constants``:
 ``WHITE_KEY_WIDTH`` 0.0225 m + ``SPACING_BETWEEN_WHITE_KEYS`` 0.001 m); a black key halfway between its two
 white neighbours (robopianist puts it within 0.5 mm of that). So a voicing spans at most five and a half
@@ -31,7 +31,7 @@ from pianoverse.music.notes import MAX_PITCH, MIN_PITCH, Note
 
 # robopianist piano_constants: WHITE_KEY_WIDTH + SPACING_BETWEEN_WHITE_KEYS
 WHITE_KEY_PITCH_M = 0.0225 + 0.001
-VOICING_SPAN_M = 0.14  # pianoverse.control.ik.IKConfig.reach (under IKConfig.span = 0.18 m)
+VOICING_SPAN_M = 0.14  # pianoverse.control.schedule.REACH (under schedule.SPAN = 0.18 m)
 LOWEST_PITCH = 36  # C2: lower, close-position chords turn to mud
 CENTRE_BELOW = 9  # semitones: the voicing's mean sits about a sixth under the melody
 CLASH_COST = 4.0
