@@ -15,16 +15,9 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.accompany.metrics import Targets, accompaniment_metrics, asynchrony
 from pianoverse.accompany.players import EnvPlayer, OraclePlayer
-from pianoverse.accompany.session import (
-    DT,
-    EventSource,
-    SessionResult,
-    accompaniment_metrics,
-    accompany,
-    asynchrony,
-    n_steps_for,
-)
+from pianoverse.accompany.session import DT, EventSource, SessionResult, accompany, n_steps_for
 from pianoverse.atomic import atomic_write_bytes, atomic_write_json
 from pianoverse.follow.followers import Estimate, make_follower
 from pianoverse.follow.io import NoteEvent
@@ -84,7 +77,7 @@ def make_player(policy: str, part: Score, n_steps: int, workdir: Path, device: s
         except ImportError as err:
             env.close()
             raise ValueError(f"--policy ik: the IK controller is not available here ({err})") from None
-        return EnvPlayer(env, IKController.from_env(env), "ik")
+        return EnvPlayer(env, IKController.from_env(env, live_goal=True), "ik")
     from pianoverse.eval.policy import PolicySpec, load_policy
 
     try:
@@ -130,14 +123,18 @@ def run_accompany(
     seed: int = 0,
     audio: bool = False,
     perf_time: Callable[[np.ndarray], np.ndarray] | None = None,
+    targets: Targets | None = None,
     realtime: bool = False,
     n_steps: int | None = None,
     device: str = "cpu",
+    recover: bool = True,
 ) -> AccompanyRun:
     """Accompany the ``solo_hand`` part of ``score``; writes the outputs of the module doc.
 
-    ``perf_time`` is the true score -> performance map when it is known (synthetic performances); otherwise the
-    accompaniment's place comes from parangonar's offline matching of the heard solo (needs a finished source).
+    Where the accompaniment belongs: ``targets`` when given (a synthetic performance with jumps), else the part
+    through ``perf_time``, the true score -> performance map when it is known (a synthetic performance), else
+    through parangonar's offline matching of the heard solo (needs a finished source). ``recover``: the
+    follower finds a soloist who jumps (:mod:`pianoverse.follow.followers`).
     """
     if solo_hand not in HANDS:
         raise ValueError(f"--solo must be rh or lh, got {solo_hand!r}")
@@ -153,19 +150,21 @@ def run_accompany(
     out.mkdir(parents=True, exist_ok=True)
     if n_steps is None:
         n_steps = n_steps_for(solo, part, source.last_s)
-    follower = make_follower(method, solo, tempo_model)
+    follower = make_follower(method, solo, tempo_model, recover)
     player = make_player(policy, part, n_steps, out, device)
     result = accompany(
         follower, part, source, player, n_steps, lead_steps=lead_steps, seed=seed, realtime=realtime
     )
     if not result.solo_events:
         raise ValueError("no solo note was heard: nothing to accompany")
-    if perf_time is None:
+    if targets is None and perf_time is None:
         from pianoverse.follow.evaluate import reference_map
 
         perf_time = linear_map(*reference_map(solo, result.solo_events))
-    metrics = accompaniment_metrics(part, result, perf_time)
-    asyn = asynchrony(part, result, perf_time)
+    if targets is None:
+        targets = Targets.mapped(part, perf_time)
+    metrics = accompaniment_metrics(targets, result.activation, result.robot_onsets, result.dt)
+    asyn = asynchrony(targets, result.robot_onsets)
     metrics.update(
         {
             "policy": player.name,

@@ -10,6 +10,10 @@ the step before its new onset, as robopianist's own goal roll does.
 An accompaniment note that sounds *with* a solo onset waits for it: it starts as soon as the follower has heard
 that onset, or ``patience_steps`` after its predicted step if the soloist is later than that. A prediction is
 tens of ms off (onset jitter, tempo drift), a heard note is at most one control step old.
+
+When the soloist jumps (the tempo model is re-based, :meth:`pianoverse.follow.tempo.TempoModel.rebase`), the
+notes from the new place on are planned again (a restarted phrase is accompanied again), the unplayed ones
+behind it are dropped (a skipped passage is not), and what sounds at that moment is let finish.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ class AccompanimentSchedule:
         self.with_solo = np.array(
             [solo.size > 0 and np.abs(solo - t).min() <= SYNC_TOLERANCE_S for t in self.on_s], dtype=bool
         )
+        self._epoch = tempo.epoch
 
     @property
     def finished(self) -> bool:
@@ -79,6 +84,9 @@ class AccompanimentSchedule:
         """Start the notes that are due at step ``k`` (needs a tempo anchor; before that nothing is due)."""
         if not self.tempo.n_anchors:
             return
+        if self.tempo.epoch != self._epoch:
+            self._epoch = self.tempo.epoch
+            self._replan(k)
         on, off = self._predicted()
         for i, p in enumerate(self.notes):
             if p.start is not None or p.dropped:
@@ -92,6 +100,19 @@ class AccompanimentSchedule:
                 p.dropped = True  # would already be over: too late to play
                 continue
             p.start, p.end = k, k + int(off[i] - on[i])
+
+    def _replan(self, k: int) -> None:
+        """The soloist jumped to the tempo model's last anchor: plan the notes from there on again, drop the
+        unplayed ones behind it; a note sounding at step ``k`` finishes."""
+        anchor = self.tempo.last_anchor
+        at = anchor[1] - SYNC_TOLERANCE_S
+        for i, p in enumerate(self.notes):
+            if p.start is not None and p.start <= k < (p.end or 0):
+                continue
+            if self.on_s[i] >= at:
+                p.start, p.end, p.dropped = None, None, False
+            elif p.start is None:
+                p.dropped = True
 
     def rows(self, k: int, n: int) -> np.ndarray:
         """(n, 88) bool goal for steps ``k .. k + n - 1``: the fixed notes plus the current prediction."""

@@ -11,12 +11,7 @@ One control step ``k`` (``dt`` = 50 ms) of :func:`accompany`:
 A file performance and a live MIDI port go through the same loop: both are an :class:`EventSource`; the live
 one is polled against the wall clock and the loop is paced to real time.
 
-Metrics (``metrics.json``): for each accompaniment note, *where it belongs* is its score onset mapped to
-performance time by the true tempo map (a synthetic performance) or by parangonar's offline note matching of the
-whole performance (a real one, :func:`pianoverse.follow.evaluate.reference_map`). The robot's actual onsets
-(the piano's MIDI note-ons) are matched one-to-one per key within :data:`MATCH_TOLERANCE_S`; the asynchrony
-statistics are over the matched notes, and the key-press F1 is robopianist's per-step F1 of the robot's keys
-against the accompaniment placed where it belongs.
+The figures a session is scored by are :mod:`pianoverse.accompany.metrics`'.
 """
 
 from __future__ import annotations
@@ -31,18 +26,15 @@ from typing import Any
 
 import numpy as np
 
+from pianoverse.accompany.metrics import onsets_of
 from pianoverse.accompany.players import LiveGoal
 from pianoverse.accompany.schedule import AccompanimentSchedule
-from pianoverse.follow.evaluate import error_stats
 from pianoverse.follow.followers import Estimate, Follower
 from pianoverse.follow.io import NoteEvent, port_events
 from pianoverse.follow.score import Score
-from pianoverse.metrics import match_onsets, per_step_prf
-from pianoverse.music.notes import MIN_PITCH, Note, goal_roll
 
 DT = 0.05  # robopianist's control step
 LOOKAHEAD = 10  # goal rows after the current one (the env's n_steps_lookahead)
-MATCH_TOLERANCE_S = 0.25  # a robot onset further than this from a note's place is not that note
 TAIL_S = 1.0  # steps after the last accompaniment note ends
 
 
@@ -145,11 +137,7 @@ class SessionResult:
 
     @property
     def robot_onsets(self) -> tuple[np.ndarray, np.ndarray]:
-        from robopianist.music import midi_message as mm
-
-        ons = [(m.time, m.note - MIN_PITCH) for m in self.messages if isinstance(m, mm.NoteOn)]
-        arr = np.array(ons, dtype=np.float64).reshape(-1, 2)
-        return arr[:, 0], arr[:, 1].astype(int)
+        return onsets_of(self.messages)
 
 
 def n_steps_for(
@@ -206,51 +194,3 @@ def accompany(
     result = SessionResult(estimates, rows, np.array(played, dtype=bool), player.played_messages(), dt, heard)
     player.close()
     return result
-
-
-def asynchrony(
-    part: Score, result: SessionResult, perf_time: Callable[[np.ndarray], np.ndarray]
-) -> np.ndarray:
-    """Robot onset minus where it belongs (s), for every accompaniment note matched to a robot onset."""
-    target_on = np.asarray(perf_time(np.array([n.onset_s for n in part.notes])), dtype=np.float64)
-    keys = np.array([n.pitch - MIN_PITCH for n in part.notes], dtype=int)
-    pairs = match_onsets((target_on, keys), result.robot_onsets, MATCH_TOLERANCE_S)
-    return pairs[:, 1] - pairs[:, 0] if len(pairs) else np.zeros(0)
-
-
-def accompaniment_metrics(
-    part: Score, result: SessionResult, perf_time: Callable[[np.ndarray], np.ndarray]
-) -> dict:
-    """Asynchrony of the robot's onsets against where the accompaniment belongs, and its key-press F1."""
-    target_on = np.asarray(perf_time(np.array([n.onset_s for n in part.notes])), dtype=np.float64)
-    target_off = np.asarray(perf_time(np.array([n.offset_s for n in part.notes])), dtype=np.float64)
-    keys = np.array([n.pitch - MIN_PITCH for n in part.notes], dtype=int)
-    r_times, r_keys = result.robot_onsets
-    asyn = asynchrony(part, result, perf_time)
-    st = error_stats(asyn)
-    out = {
-        "asynchrony_median_ms": st["median_ms"],
-        "asynchrony_mean_ms": st["mean_ms"],
-        "asynchrony_p90_ms": st["p90_ms"],
-        "within_50ms_pct": st["within_50ms_pct"],
-        "within_100ms_pct": st["within_100ms_pct"],
-        "asynchrony_signed_mean_ms": float(np.mean(asyn) * 1000) if len(asyn) else float("nan"),
-        "n_accompaniment_notes": len(part.notes),
-        "n_matched": len(asyn),
-        "n_robot_onsets": len(r_times),
-    }
-    truth_notes = [
-        Note(n.pitch, float(max(a, 0.0)), float(max(b, a + 1e-3)))
-        for n, a, b in zip(part.notes, target_on, target_off, strict=True)
-    ]
-    T = len(result.activation)
-    truth = goal_roll(truth_notes, fps=1.0 / result.dt)[:, :-1] > 0.5
-    truth = np.vstack([truth, np.zeros((max(0, T - len(truth)), truth.shape[1]), bool)])[:T]
-    p, r, f1 = per_step_prf(truth, result.activation)
-    out["key_press_precision"] = float(p.mean()) if T else float("nan")
-    out["key_press_recall"] = float(r.mean()) if T else float("nan")
-    out["key_press_f1"] = float(f1.mean()) if T else float("nan")
-    hit = len(match_onsets((target_on, keys), (r_times, r_keys), 0.1))
-    n_all = len(target_on) + len(r_times)
-    out["onset_f1_100ms"] = 2 * hit / n_all if n_all else 1.0
-    return out

@@ -129,9 +129,9 @@ def accompany_command(
             run = run_accompany(sc, solo, EventSource(events), out, **kw)
     m = run.metrics
     typer.echo(
-        f"robot ({m['policy']}) asynchrony: median {m['asynchrony_median_ms']:.1f} ms, mean {m['asynchrony_mean_ms']:.1f}, "
-        f"p90 {m['asynchrony_p90_ms']:.1f}, {m['within_50ms_pct']:.1f}% within 50 ms, {m['within_100ms_pct']:.1f}% "
-        f"within 100 ms ({m['n_matched']}/{m['n_accompaniment_notes']} notes matched); key-press F1 {m['key_press_f1']:.3f}"
+        f"robot ({m['policy']}): {m['within_50ms_pct']:.1f}% of its {m['n_accompaniment_notes']} notes within 50 ms, "
+        f"{m['within_100ms_pct']:.1f}% within 100 ms ({m['n_unplayed']} never played); played notes' asynchrony "
+        f"median {m['asynchrony_median_ms']:.1f} ms, p90 {m['asynchrony_p90_ms']:.1f}; key-press F1 {m['key_press_f1']:.3f}"
     )
     typer.echo(f"wrote {Path(out) / 'metrics.json'} and {Path(out) / 'accompaniment.mid'}")
 

@@ -81,3 +81,20 @@ def reference_map(score: Score, events: Sequence[NoteEvent]) -> tuple[np.ndarray
     s = np.array(sorted(pairs))
     p = np.maximum.accumulate(np.array([pairs[x] for x in s]))
     return s, p
+
+
+RECOVERY_RUN = 5  # notes in a row within RECOVERY_TOLERANCE_S: the follower has found the player again
+RECOVERY_TOLERANCE_S = 0.1
+
+
+def recovery_s(errors_s: np.ndarray, perf_s: np.ndarray, restart_s: float, run: int = RECOVERY_RUN) -> float:
+    """Seconds from ``restart_s`` (the player starts again after a jump) to the first of ``run`` notes in a row
+    with ``|error| <= RECOVERY_TOLERANCE_S``; inf if that never happens. Pass the score's notes only: an extra
+    note's true position is interpolated, not played."""
+    err, t = np.abs(np.asarray(errors_s)), np.asarray(perf_s)
+    after = np.flatnonzero(t >= restart_s - 1e-9)
+    ok = err[after] <= RECOVERY_TOLERANCE_S
+    for i in range(len(after) - run + 1):
+        if ok[i : i + run].all():
+            return float(t[after[i]] - restart_s)
+    return float("inf")

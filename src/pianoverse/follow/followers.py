@@ -16,6 +16,14 @@ Methods (``make_follower(name, score)``):
 All three share the output rule: a note whose pitch is in the located onset reports that onset's score time and
 (when it is the first note heard there) becomes a tempo anchor; any other note reports where the tempo model
 says the performance is (``TempoModel.score_at``). ``tempo`` is the tempo model's speed relative to the score.
+
+Jumps (``recover``, on by default): players restart a phrase after a slip or skip ahead. The HMM gives a little
+probability to a move anywhere within :attr:`HMMFollower.JUMP_RANGE_S` of score, back or ahead, more after a
+pause, so a few notes that fit elsewhere move its belief there. When a follower locates a matched note that does
+not continue the tempo model's anchors (:meth:`TempoModel.continues`: back in the score, or at a pace far from
+the tempo), it takes that as a jump: the tempo model is re-based there (:meth:`TempoModel.rebase`, the tempo
+kept, no slope measured across the jump) and the onsets from there on may be heard again.
+parangonar's OLTW and T-OLTW only move forward, so they find a restarted player only when it catches up.
 """
 
 from __future__ import annotations
@@ -59,9 +67,10 @@ class Follower:
 
     name = "base"
 
-    def __init__(self, score: Score, tempo_model: str = "moving-average") -> None:
+    def __init__(self, score: Score, tempo_model: str = "moving-average", recover: bool = True) -> None:
         if not score.notes:
             raise ValueError(f"{score.name}: the score part to follow has no notes")
+        self.recover = recover
         self.score = score
         self.onsets = score.onsets
         self.times = score.onset_times
@@ -85,6 +94,8 @@ class Follower:
         """Take one performed note-on (in time order) and return the estimate after it."""
         j = int(np.clip(self._locate(event), 0, len(self.onsets) - 1))
         matched = event.pitch in self.onsets[j].pitches
+        if matched and self.recover and not self.tempo.continues(event.perf_s, float(self.times[j])):
+            self._jumped(j, event.perf_s)
         if matched and j in self._anchored and event.perf_s - self._anchored[j] > CHORD_SPREAD_S:
             matched = False  # that onset was heard a while ago: this is an extra (repeated) note
         if matched:
@@ -98,6 +109,12 @@ class Follower:
             score_s = float(self.times[j])
         self._last_perf_s = event.perf_s
         return Estimate(event.perf_s, event.pitch, score_s, self.tempo.tempo, j, matched)
+
+    def _jumped(self, j: int, perf_s: float) -> None:
+        """The player jumped to onset ``j``: re-base the tempo there; the onsets from ``j`` on may be heard again."""
+        self._anchored = {i: t for i, t in self._anchored.items() if i < j}
+        self._anchored[j] = perf_s
+        self.tempo.rebase(perf_s, float(self.times[j]))
 
     def follow(self, events: list[NoteEvent]) -> list[Estimate]:
         """Every estimate of a whole performance, each computed from the notes up to it only."""
@@ -133,10 +150,12 @@ class ParangonarOLTW(Follower):
     WINDOW = 40  # onsets either side of the current position (parangonar's default)
     MAX_RUN = 10  # at most this many onsets forward per note (parangonar's default)
 
-    def __init__(self, score: Score, tempo_model: str = "moving-average", timed: bool = False) -> None:
+    def __init__(
+        self, score: Score, tempo_model: str = "moving-average", timed: bool = False, recover: bool = True
+    ) -> None:
         self.timed = timed
         self.name = "toltw" if timed else "oltw"
-        super().__init__(score, tempo_model)
+        super().__init__(score, tempo_model, recover)
 
     def reset(self) -> None:
         super().reset()
@@ -180,12 +199,19 @@ class HMMFollower(Follower):
     WIDE0_S, WIDE_REL = 0.3, 0.5
     JUMP_FLOOR = 1e-6  # a little mass to any onset up to JUMP_AHEAD ahead, so a lost follower can recover
     JUMP_AHEAD = 16
+    # With ``recover``: a move to any onset within JUMP_RANGE_S of score (back or ahead), this likely per note,
+    # and JUMP_AFTER_PAUSE after a silence of PAUSE_S beyond the predicted next onset (a player restarting).
+    JUMP_RANGE_S = 8.0
+    JUMP_WEIGHT = 1e-3
+    JUMP_AFTER_PAUSE = 0.05
+    PAUSE_S = 0.3
     START_S = 2.0  # the performance starts within about this much of the score's start
     PRUNE = 1e-9
 
     def reset(self) -> None:
         super().reset()
         self._belief: np.ndarray | None = None
+        self._last_match: tuple[int, float] | None = None  # (onset, perf time) of the last note that fit
         hit = np.zeros((len(self.onsets), 128), dtype=bool)
         for j, onset in enumerate(self.onsets):
             hit[j, sorted(onset.pitches)] = True
@@ -194,8 +220,8 @@ class HMMFollower(Follower):
             near |= np.roll(hit, d, axis=1)
         self._lik = np.where(hit, self.P_HIT, np.where(near, self.P_NEAR, self.P_MISS))  # (onsets, pitch)
 
-    def _predict(self, dt: float) -> np.ndarray:
-        """The belief moved forward by ``dt`` performance seconds at the current tempo."""
+    def _predict(self, dt: float, now: float) -> np.ndarray:
+        """The belief moved forward by ``dt`` performance seconds (to ``now``) at the current tempo."""
         b = self._belief
         active = np.flatnonzero(b > self.PRUNE * b.max())
         delta = max(dt, 0.0) / self.tempo.slope  # predicted advance in score seconds
@@ -209,24 +235,42 @@ class HMMFollower(Follower):
         steps = np.arange(len(self.times))[None, :] - active[:, None]
         trans += self.JUMP_FLOOR * ((steps >= -1) & (steps <= self.JUMP_AHEAD))
         trans /= trans.sum(axis=1, keepdims=True)
+        if self.recover:
+            near = np.abs(gap) <= self.JUMP_RANGE_S
+            w = self.JUMP_AFTER_PAUSE if self._paused(now) else self.JUMP_WEIGHT
+            trans = (1 - w) * trans + w * near / near.sum(axis=1, keepdims=True)
         return b[active] @ trans
+
+    def _paused(self, now: float) -> bool:
+        """Whether the player has been silent (but for notes that fit nowhere) for PAUSE_S past the onset due
+        after the last matched note."""
+        if self._last_match is None:
+            return False
+        j, t = self._last_match
+        due = self.times[min(j + 1, len(self.times) - 1)] - self.times[j]
+        return now - t - due * self.tempo.slope > self.PAUSE_S
 
     def _locate(self, event: NoteEvent) -> int:
         if self._belief is None:
             prior = np.exp(-self.times / self.START_S)
         else:
-            prior = self._predict(event.perf_s - self._last_perf_s)
+            prior = self._predict(event.perf_s - self._last_perf_s, event.perf_s)
         post = prior * self._lik[:, event.pitch]
         self._belief = post / post.sum()
-        return int(np.argmax(self._belief))
+        j = int(np.argmax(self._belief))
+        if event.pitch in self.onsets[j].pitches:
+            self._last_match = (j, event.perf_s)
+        return j
 
 
-def make_follower(method: str, score: Score, tempo_model: str = "moving-average") -> Follower:
-    """A follower of ``score`` by ``method`` (one of :data:`METHODS`)."""
+def make_follower(
+    method: str, score: Score, tempo_model: str = "moving-average", recover: bool = True
+) -> Follower:
+    """A follower of ``score`` by ``method`` (one of :data:`METHODS`); ``recover``: find a player who jumps."""
     if method == "oltw":
-        return ParangonarOLTW(score, tempo_model, timed=False)
+        return ParangonarOLTW(score, tempo_model, timed=False, recover=recover)
     if method == "toltw":
-        return ParangonarOLTW(score, tempo_model, timed=True)
+        return ParangonarOLTW(score, tempo_model, timed=True, recover=recover)
     if method == "hmm":
-        return HMMFollower(score, tempo_model)
+        return HMMFollower(score, tempo_model, recover)
     raise ValueError(f"unknown follower method {method!r}; choose one of {', '.join(METHODS)}")

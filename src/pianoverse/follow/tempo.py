@@ -21,6 +21,10 @@ TEMPO_MODELS = ("reactive", "moving-average", "linear")
 WINDOW = 4  # anchors: the tempo can move 10% within a second; a short memory follows it
 MIN_SLOPE, MAX_SLOPE = 0.5, 2.0  # half to double the written tempo
 MIN_SCORE_GAP_S = 0.1  # a slope spans at least this much score time
+# A pair at least JUMP_GAP_S of score from the last anchor whose slope from it is more than JUMP_RATIO off the
+# tempo (or that lies that far back) does not continue the anchors: the player jumped or paused.
+JUMP_GAP_S = 0.3
+JUMP_RATIO = 1.4
 
 
 class TempoModel:
@@ -37,15 +41,43 @@ class TempoModel:
         self._anchors: deque[tuple[float, float]] = deque(maxlen=4 * window)
         self._slopes: deque[float] = deque(maxlen=window)
         self.slope = self.initial_slope
+        self.epoch = 0  # counts :meth:`rebase` calls: a schedule built on the anchors re-reads them
 
     def reset(self) -> None:
         self._anchors.clear()
         self._slopes.clear()
         self.slope = self.initial_slope
+        self.epoch = 0
+
+    def continues(self, perf_s: float, score_s: float) -> bool:
+        """Whether the pair goes on from the last anchor at about the current tempo (see :data:`JUMP_RATIO`): a
+        player does not change tempo that much from one note to the next, a jump or a pause does."""
+        if not self._anchors:
+            return True
+        p0, s0 = self._anchors[-1]
+        gap = score_s - s0
+        if gap < -JUMP_GAP_S:
+            return False
+        if gap < JUMP_GAP_S:
+            return True
+        ratio = (perf_s - p0) / gap / self.slope
+        return 1.0 / JUMP_RATIO <= ratio <= JUMP_RATIO
+
+    def rebase(self, perf_s: float, score_s: float) -> None:
+        """The player jumped (restarted a phrase, skipped ahead): forget the old anchors but keep the tempo, and
+        start again from this pair, so no slope is measured across the jump."""
+        self._anchors.clear()
+        self._anchors.append((float(perf_s), float(score_s)))
+        self.epoch += 1
 
     @property
     def n_anchors(self) -> int:
         return len(self._anchors)
+
+    @property
+    def last_anchor(self) -> tuple[float, float] | None:
+        """The latest (performance, score) time pair, or None before the first."""
+        return self._anchors[-1] if self._anchors else None
 
     @property
     def tempo(self) -> float:
