@@ -113,3 +113,25 @@ def accompaniment_metrics(
     n_all = len(targets) + len(robot_onsets[0])
     out["onset_f1_100ms"] = 2 * hit / n_all if n_all else 1.0
     return out
+
+
+def matched_onsets(targets: Targets, robot_onsets: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Per target note, the robot onset matched to it (s), NaN where none is (the same one-to-one per-key
+    matching as :func:`pianoverse.metrics.match_onsets`)."""
+    times, keys = (np.asarray(a) for a in robot_onsets)
+    out = np.full(len(targets), np.nan)
+    for key in np.intersect1d(targets.keys, keys):
+        ti = np.flatnonzero(targets.keys == key)
+        ti = ti[np.argsort(targets.onset_s[ti], kind="stable")]
+        p = np.sort(times[keys == key])
+        i = j = 0
+        while i < len(ti) and j < len(p):
+            s = targets.onset_s[ti[i]]
+            if abs(s - p[j]) <= MATCH_TOLERANCE_S + 1e-9:
+                out[ti[i]] = p[j]
+                i, j = i + 1, j + 1
+            elif p[j] < s:
+                j += 1
+            else:
+                i += 1
+    return out

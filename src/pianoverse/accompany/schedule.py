@@ -18,14 +18,14 @@ behind it are dropped (a skipped passage is not), and what sounds at that moment
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from pianoverse.follow.score import Score
 from pianoverse.follow.tempo import TempoModel
-from pianoverse.music.notes import MIN_PITCH, NUM_KEYS
+from pianoverse.music.notes import MIN_PITCH, NUM_KEYS, Note
 
 SYNC_TOLERANCE_S = 0.025  # an accompaniment note this close to a solo onset sounds with it
 PATIENCE_STEPS = 2  # wait this long past the prediction for a late soloist
@@ -56,16 +56,24 @@ class AccompanimentSchedule:
         self.tempo = tempo
         self.dt = float(dt)
         self.lead_steps = int(lead_steps)
-        self.on_s = np.array([n.onset_s for n in part.notes])
-        self.off_s = np.array([n.offset_s for n in part.notes])
-        self.notes = [_Planned(n.pitch - MIN_PITCH) for n in part.notes]
         self.heard = heard
         self.patience_steps = int(patience_steps)
-        solo = np.asarray(solo_onsets if solo_onsets is not None else [], dtype=np.float64)
-        self.with_solo = np.array(
-            [solo.size > 0 and np.abs(solo - t).min() <= SYNC_TOLERANCE_S for t in self.on_s], dtype=bool
-        )
+        self._solo = np.asarray(solo_onsets if solo_onsets is not None else [], dtype=np.float64)
+        self.on_s, self.off_s = np.zeros(0), np.zeros(0)
+        self.with_solo = np.zeros(0, dtype=bool)
+        self.notes: list[_Planned] = []
         self._epoch = tempo.epoch
+        self.add(part.notes)
+
+    def add(self, notes: Sequence[Note]) -> None:
+        """More notes of the part (score seconds), planned from now on like the others (a duet's next bar)."""
+        on = np.array([n.onset_s for n in notes], dtype=np.float64)
+        solo = self._solo
+        with_solo = [solo.size > 0 and np.abs(solo - t).min() <= SYNC_TOLERANCE_S for t in on]
+        self.on_s = np.concatenate([self.on_s, on])
+        self.off_s = np.concatenate([self.off_s, [n.offset_s for n in notes]])
+        self.with_solo = np.concatenate([self.with_solo, np.array(with_solo, dtype=bool)])
+        self.notes += [_Planned(n.pitch - MIN_PITCH) for n in notes]
 
     @property
     def finished(self) -> bool:

@@ -163,12 +163,18 @@ def accompany(
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
     on_step: Callable[[int], None] | None = None,
+    extend: Callable[[AccompanimentSchedule, Follower, float], None] | None = None,
 ) -> SessionResult:
-    """Run the loop of the module doc for ``n_steps`` (or until the music is over); see :class:`SessionResult`."""
+    """Run the loop of the module doc for ``n_steps`` (or until the music is over); see :class:`SessionResult`.
+
+    ``extend(schedule, follower, t)`` is called before the first step and after the follower has heard the notes
+    before each step's end ``t``: it may add notes to the schedule (a duet's harmony, planned bar by bar)."""
     follower.reset()
     schedule = AccompanimentSchedule(
         part, follower.tempo, dt, lead_steps, solo_onsets=follower.times, heard=follower.heard
     )
+    if extend is not None:
+        extend(schedule, follower, 0.0)
     goal = LiveGoal(n_steps)
     player.begin(goal, seed)
     estimates: list[Estimate] = []
@@ -183,6 +189,8 @@ def accompany(
         for ev in source.poll((k + 1) * dt):
             heard.append(ev)
             estimates.append(follower.update(ev))
+        if extend is not None:
+            extend(schedule, follower, (k + 1) * dt)
         schedule.advance(k + 1)
         goal.write(k + 1, schedule.rows(k + 1, lookahead + 1))
         played.append(player.step(k))

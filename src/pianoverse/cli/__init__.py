@@ -32,6 +32,7 @@ _GROUPS = [
     "compare",
     "follow",
     "harmony",
+    "duet",
     "demo",
 ]
 

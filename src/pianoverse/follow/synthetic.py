@@ -253,3 +253,28 @@ def uniform(score: Score, tempo: float, lead_in_s: float = 0.0) -> SyntheticPerf
     return SyntheticPerformance(
         events, np.array([truth[k] for k in range(len(events))]), ["note"] * len(events), map_s, map_p
     )
+
+
+def piecewise(
+    score: Score, changes: list[tuple[float, float]], lead_in_s: float = 0.5
+) -> SyntheticPerformance:
+    """The score played exactly, at ``speed`` from each ``(score_s, speed)`` of ``changes`` on (a constructed
+    tempo change: ``[(0, 1.0), (8, 0.75)]`` slows to three quarters of the written speed at score 8 s)."""
+    grid, _ = tempo_map(score.end_s, 1.0, lead_in_s)
+    speed = np.ones_like(grid)
+    for at, v in sorted(changes):
+        speed[grid >= at] = v
+    map_s, map_p = tempo_map(score.end_s, speed, lead_in_s)
+    truth = _onset_time_of(score)
+    events = [
+        NoteEvent(
+            float(np.interp(n.onset_s, map_s, map_p)),
+            n.pitch,
+            n.velocity,
+            float(np.interp(n.offset_s, map_s, map_p)),
+        )
+        for n in score.notes
+    ]
+    return SyntheticPerformance(
+        events, np.array([truth[k] for k in range(len(events))]), ["note"] * len(events), map_s, map_p
+    )

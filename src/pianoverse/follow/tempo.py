@@ -21,9 +21,11 @@ TEMPO_MODELS = ("reactive", "moving-average", "linear")
 WINDOW = 4  # anchors: the tempo can move 10% within a second; a short memory follows it
 MIN_SLOPE, MAX_SLOPE = 0.5, 2.0  # half to double the written tempo
 MIN_SCORE_GAP_S = 0.1  # a slope spans at least this much score time
-# A pair at least JUMP_GAP_S of score from the last anchor whose slope from it is more than JUMP_RATIO off the
-# tempo (or that lies that far back) does not continue the anchors: the player jumped or paused.
+# A pair that lies more than JUMP_GAP_S of score back from the last anchor, or more than JUMP_MIN_S of score from
+# where the tempo puts the player with a slope from the last anchor more than JUMP_RATIO off the tempo, does not
+# continue the anchors: the player jumped or paused (a tempo change moves the place by less than that per note).
 JUMP_GAP_S = 0.3
+JUMP_MIN_S = 0.5
 JUMP_RATIO = 1.4
 
 
@@ -58,7 +60,7 @@ class TempoModel:
         gap = score_s - s0
         if gap < -JUMP_GAP_S:
             return False
-        if gap < JUMP_GAP_S:
+        if gap < JUMP_GAP_S or abs(score_s - self.score_at(perf_s)) <= JUMP_MIN_S:
             return True
         ratio = (perf_s - p0) / gap / self.slope
         return 1.0 / JUMP_RATIO <= ratio <= JUMP_RATIO

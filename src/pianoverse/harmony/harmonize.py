@@ -24,7 +24,14 @@ import numpy as np
 from pianoverse.harmony.labels import DEGREE_NAMES, chord_name, key_name, music21_key, split_full_id
 from pianoverse.harmony.melody import EPS, Melody
 from pianoverse.harmony.predictor import BeatChord, ChordSystem, beat_chords
-from pianoverse.harmony.voicing import HARMONY_VELOCITY, Voicing, chord_pitch_classes, voice
+from pianoverse.harmony.voicing import (
+    HARMONY_VELOCITY,
+    LOWEST_PITCH,
+    RELEASE_S,
+    Voicing,
+    chord_pitch_classes,
+    voice,
+)
 from pianoverse.music.notes import DEFAULT_VELOCITY, LEFT, RIGHT, Note
 
 FALLBACK_CEILING = 67  # G4: the top of a voicing when no melody note sounds with it (a rest)
@@ -76,10 +83,12 @@ def sounding_with(melody: Melody, start_q: float, end_q: float) -> np.ndarray:
 
 
 class BarVoicer:
-    """Voices struck chords one after another, each near the voicing before it (the duet calls it bar by bar)."""
+    """Voices struck chords one after another, each near the voicing before it (the duet calls it bar by bar);
+    ``floor`` and ``release_s`` as in :mod:`pianoverse.harmony.voicing` (for a robot hand)."""
 
-    def __init__(self, style: str = "block", velocity: int = HARMONY_VELOCITY) -> None:
-        self.style, self.velocity = style, velocity
+    def __init__(self, style: str = "block", velocity: int = HARMONY_VELOCITY, floor: int = LOWEST_PITCH,
+                 release_s: float = RELEASE_S) -> None:  # fmt: skip
+        self.style, self.velocity, self.floor, self.release_s = style, velocity, floor, release_s
         self.previous: Voicing | None = None
 
     def voice(self, melody: Melody, chords: list[BeatChord]) -> list[ChordEvent]:
@@ -97,7 +106,7 @@ class BarVoicer:
             beat_s = float(melody.seconds(start_q + melody.beat_dur_q[c.beat]) - start_s)
             notes, v = voice(c.full, start_s, end_s, ceiling=ceiling, previous=self.previous,
                              avoid=frozenset(int(p) % 12 for p in with_melody), style=self.style, beat_s=beat_s,
-                             velocity=self.velocity)  # fmt: skip
+                             velocity=self.velocity, floor=self.floor, release_s=self.release_s)  # fmt: skip
             if v.pitches:
                 self.previous = v
             events.append(ChordEvent(c.bar, int(melody.beat_pos[c.beat]), start_q, end_q, start_s, end_s, c.full,

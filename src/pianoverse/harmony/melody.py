@@ -8,7 +8,8 @@ tempo map turns them into seconds (:meth:`Melody.seconds`).
   in 3/2, a dotted quarter in 6/8), bar by bar from the first part's measures; a pickup bar has only the beats
   it holds, numbered from the end (its last beat has position ``beats_per_bar - 1``).
 * **Top line**: a file with several notes at once (chords, two hands, several tracks) becomes its skyline, the
-  highest note at each onset, each cut where the next one starts.
+  highest note at each onset unless a higher one of the line still sounds (a held melody note over moving inner
+  voices), each cut where the next one starts.
 * **Key**: music21's Krumhansl-Schmuckler estimate (``analyze('key')``). Where the file has a key signature the
   estimate is restricted to its two keys (major and relative minor), the better correlated one: an unaided
   estimate on a melody alone often lands on a neighbouring key.
@@ -99,8 +100,9 @@ class Melody:
 
 
 def skyline(notes: list[tuple[int, float, float]]) -> np.ndarray:
-    """The top line of possibly overlapping notes: the highest pitch at each onset, each note cut at the next
-    kept onset. Returns (N, 3) float: pitch, onset_q, offset_q."""
+    """The top line of possibly overlapping notes: at each onset the highest new pitch, unless a higher note of
+    the line is still sounding (a held melody note over moving inner voices goes on); each kept note is cut at
+    the next kept onset. Returns (N, 3) float: pitch, onset_q, offset_q."""
     by_onset: dict[float, tuple[int, float]] = {}
     for p, on, off in notes:
         if off - on <= EPS:
@@ -108,13 +110,14 @@ def skyline(notes: list[tuple[int, float, float]]) -> np.ndarray:
         key = round(on, 6)
         if key not in by_onset or p > by_onset[key][0]:
             by_onset[key] = (p, off)
-    onsets = sorted(by_onset)
-    out = []
-    for i, on in enumerate(onsets):
+    out: list[list[float]] = []
+    for on in sorted(by_onset):
         p, off = by_onset[on]
-        if i + 1 < len(onsets):
-            off = min(off, onsets[i + 1])
-        out.append((p, on, off))
+        if out and out[-1][2] > on + EPS and out[-1][0] >= p:
+            continue  # the line's note sounds on above this onset
+        if out:
+            out[-1][2] = min(out[-1][2], on)
+        out.append([p, on, off])
     return np.asarray(out, dtype=float).reshape(-1, 3)
 
 

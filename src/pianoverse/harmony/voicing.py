@@ -17,6 +17,11 @@ of the other voicing, both ways, in semitones), plus :data:`CLASH_COST` for each
 note it sounds with, plus :data:`REGISTER_COST` per semitone of its mean away from :data:`CENTRE_BELOW` under
 the melody, plus :data:`OMIT_COST` for a missing fifth. No candidate at all (a melody in the bass) gives an
 empty voicing: the beat has no harmony.
+
+**For a robot hand** (the duet): ``floor`` raises the lowest pitch of a voicing (where no chord fits between it
+and the melody, the chord's root alone, the highest one below the melody; none if that is under ``floor`` too),
+and ``release_s`` lifts a block chord earlier before the next beat, so a key struck again has come up: a
+simulated hand plays a low register and a one-step re-strike badly.
 """
 
 from __future__ import annotations
@@ -118,11 +123,17 @@ def _candidates(cls: int) -> _Candidates:
 
 
 def choose_voicing(cls: int, ceiling: int, previous: Voicing | None = None, avoid: frozenset[int] = frozenset(),
-                   span_limit_m: float = VOICING_SPAN_M) -> Voicing:  # fmt: skip
+                   span_limit_m: float = VOICING_SPAN_M, floor: int = LOWEST_PITCH) -> Voicing:  # fmt: skip
     """The cheapest playable voicing of chord ``cls`` wholly below ``ceiling`` (the lowest melody pitch it
-    sounds with), ``avoid`` being the melody's pitch classes there (see the module doc for the cost)."""
+    sounds with), ``avoid`` being the melody's pitch classes there, at or above ``floor`` where one fits (see
+    the module doc for the cost)."""
     c = _candidates(cls)
-    ok = (c.high < ceiling) & (c.low >= LOWEST_PITCH) & (c.span <= span_limit_m + 1e-9)
+    fits = (c.high < ceiling) & (c.span <= span_limit_m + 1e-9)
+    ok = fits & (c.low >= max(floor, LOWEST_PITCH))
+    if not ok.any() and floor > LOWEST_PITCH:
+        root = split_full_id(cls)[0]
+        top = ceiling - 1 - (ceiling - 1 - root) % 12  # the highest root below the melody
+        return Voicing((top,)) if top >= floor else Voicing()
     if not ok.any():
         return Voicing()
     p, valid, size = c.pitches[ok], c.pitches[ok] >= 0, c.size[ok]
@@ -145,15 +156,16 @@ def choose_voicing(cls: int, ceiling: int, previous: Voicing | None = None, avoi
 
 
 def realise(voicing: Voicing, start_s: float, end_s: float, style: str = "block", beat_s: float = 0.5,
-            velocity: int = HARMONY_VELOCITY) -> list[Note]:  # fmt: skip
-    """The voicing's notes over [start_s, end_s): one block chord, or an Alberti figure in half beats."""
+            velocity: int = HARMONY_VELOCITY, release_s: float = RELEASE_S) -> list[Note]:  # fmt: skip
+    """The voicing's notes over [start_s, end_s): one block chord (lifted ``release_s`` before its end when it
+    lasts over twice that), or an Alberti figure in half beats."""
     if style not in STYLES:
         raise ValueError(f"style {style!r}: choose one of {', '.join(STYLES)}")
     pitches = voicing.pitches
     if not pitches or end_s <= start_s:
         return []
     if style == "block":
-        end = end_s - RELEASE_S if end_s - start_s > 2 * RELEASE_S else end_s
+        end = end_s - release_s if end_s - start_s > 2 * release_s else end_s
         return [Note(p, start_s, end, velocity) for p in pitches]
     low, high = pitches[0], pitches[-1]
     pattern = [low, high, pitches[len(pitches) // 2], high] if len(pitches) > 2 else list(pitches)
@@ -167,7 +179,9 @@ def realise(voicing: Voicing, start_s: float, end_s: float, style: str = "block"
 
 def voice(cls: int, start_s: float, end_s: float, *, ceiling: int, previous: Voicing | None = None,
           avoid: frozenset[int] = frozenset(), style: str = "block", beat_s: float = 0.5,
-          velocity: int = HARMONY_VELOCITY) -> tuple[list[Note], Voicing]:  # fmt: skip
-    """Chord ``cls`` over [start_s, end_s) as notes, and the voicing chosen (pass it as the next ``previous``)."""
-    v = choose_voicing(cls, ceiling, previous, avoid)
-    return realise(v, start_s, end_s, style, beat_s, velocity), v
+          velocity: int = HARMONY_VELOCITY, floor: int = LOWEST_PITCH,
+          release_s: float = RELEASE_S) -> tuple[list[Note], Voicing]:  # fmt: skip
+    """Chord ``cls`` over [start_s, end_s) as notes, and the voicing chosen (pass it as the next ``previous``);
+    ``floor`` and ``release_s`` as in the module doc."""
+    v = choose_voicing(cls, ceiling, previous, avoid, floor=floor)
+    return realise(v, start_s, end_s, style, beat_s, velocity, release_s), v
