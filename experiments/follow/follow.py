@@ -1,6 +1,7 @@
 """Score following and accompaniment benchmark: offline, seeded, synthetic ground truth.
 
-    python experiments/follow/follow.py                 # follower + tempo models + accompanist (oracle, ik)
+    python experiments/follow/follow.py                 # follower + tempo models + accompanist (oracle, ik) + jumps
+    python experiments/follow/follow.py --held-out seg-439fcbb85d7d,seg-24d5fea830a2   # + the IK on held-out segments
     python experiments/follow/follow.py --seeds 5 --players oracle --out runs/bench_follow.json
 
 Pieces: robopianist's two-hand catalogue segments (Nocturne, Twinkle, scales, chord progression) plus the first
@@ -16,7 +17,13 @@ within ±30%, onset jitter σ = 20 ms, chords spread over up to 30 ms, 5% missed
   accompanist's job; ACCompanion reports 23 ms RMSE at best, on its data).
 * Accompanist: asynchrony of the played accompaniment onsets against where they belong (the true tempo map),
   with the oracle (plays the schedule exactly: following + scheduling error only) and the IK controller in the
-  MuJoCo env (adds the playing error).
+  MuJoCo env (adds the playing error). The shares within 50 / 100 ms are over every note of the part (a note never
+  played is a miss); the median and p90 are of the played notes.
+* Every follower row is printed with and without the followers' jump handling (``recover``), in the same run.
+* Jumps (``cases.py``): players who restart a phrase or skip ahead; the followers' recovery time and the oracle
+  accompanist's share of the part within 100 ms over the whole performance.
+* Held out (``--held-out``, ``cases.py``): the IK accompanist on held-out segments against the IK on the same
+  part with the score's own timing.
 """
 
 from __future__ import annotations
@@ -79,22 +86,23 @@ def bench_followers(pieces, methods, seeds) -> list[dict]:
 
     rows = []
     for method in methods:
-        errs, kinds, t_total, n_total = [], [], 0.0, 0
-        for _, _, solo, _ in solos(pieces):
-            follower = make_follower(method, solo)
-            for seed in range(seeds):
-                perf = synthesize(solo, seed)
-                t0 = time.perf_counter()
-                est = follower.follow(perf.events)
-                t_total += time.perf_counter() - t0
-                n_total += len(est)
-                errs.append(alignment_errors(est, perf.truth_score_s, perf.perf_time))
-                kinds += perf.kinds
-        e, k = np.concatenate(errs), np.array(kinds)
-        row = {"method": method, **error_stats(e)}
-        row["notes_only_within_100ms_pct"] = error_stats(e[k == "note"])["within_100ms_pct"]
-        row["ms_per_note"] = 1000 * t_total / max(n_total, 1)
-        rows.append(row)
+        for recover in (False, True):
+            errs, kinds, t_total, n_total = [], [], 0.0, 0
+            for _, _, solo, _ in solos(pieces):
+                follower = make_follower(method, solo, recover=recover)
+                for seed in range(seeds):
+                    perf = synthesize(solo, seed)
+                    t0 = time.perf_counter()
+                    est = follower.follow(perf.events)
+                    t_total += time.perf_counter() - t0
+                    n_total += len(est)
+                    errs.append(alignment_errors(est, perf.truth_score_s, perf.perf_time))
+                    kinds += perf.kinds
+            e, k = np.concatenate(errs), np.array(kinds)
+            row = {"method": method if recover else f"{method} (no jump handling)", **error_stats(e)}
+            row["notes_only_within_100ms_pct"] = error_stats(e[k == "note"])["within_100ms_pct"]
+            row["ms_per_note"] = 1000 * t_total / max(n_total, 1)
+            rows.append(row)
     return rows
 
 
@@ -104,10 +112,10 @@ def bench_tempo_models(pieces, seeds, method: str) -> list[dict]:
     from pianoverse.follow.tempo import TEMPO_MODELS
 
     rows = []
-    for model in TEMPO_MODELS:
+    for model, recover in [(m, r) for m in TEMPO_MODELS for r in (False, True)]:
         errs = []
         for _, _, solo, _ in solos(pieces):
-            follower = make_follower(method, solo, model)
+            follower = make_follower(method, solo, model, recover)
             for seed in range(seeds):
                 perf = synthesize(solo, seed)
                 follower.reset()
@@ -120,7 +128,7 @@ def bench_tempo_models(pieces, seeds, method: str) -> list[dict]:
         e = np.asarray(errs)
         rows.append(
             {
-                "tempo_model": model,
+                "tempo_model": model if recover else f"{model} (no jump handling)",
                 "rmse_ms": float(np.sqrt(np.mean(e**2)) * 1000),
                 "median_abs_ms": float(np.median(np.abs(e)) * 1000),
                 "n": len(e),
@@ -141,49 +149,35 @@ def bench_accompanist(
 
     rows = []
     cases = [c for c in solos(pieces) if len(c[3].notes) >= MIN_SOLO_NOTES][:max_pieces]
-    for player in players:
-        for model in tempo_models if player == "oracle" else tempo_models[:1]:
-            asyn, f1, matched, total, t_total = [], [], 0, 0, 0.0
-            for sc, hand, solo, _ in cases:
-                for seed in range(seeds):
-                    perf = synthesize(solo, seed)
-                    t0 = time.perf_counter()
-                    with tempfile.TemporaryDirectory() as tmp:
-                        run = run_accompany(
-                            sc,
-                            hand,
-                            EventSource(perf.events),
-                            Path(tmp),
-                            policy=player,
-                            method=method,
-                            tempo_model=model,
-                            perf_time=perf.perf_time,
-                            seed=seed,
-                            lead_steps=lead_steps,
-                        )
-                    t_total += time.perf_counter() - t0
-                    asyn.append(run.asynchrony_s)
-                    f1.append(run.metrics["key_press_f1"])
-                    matched += run.metrics["n_matched"]
-                    total += run.metrics["n_accompaniment_notes"]
-                    print(
-                        f"  {player} {model} {sc.name} solo={hand} seed={seed}: "
-                        f"median {run.metrics['asynchrony_median_ms']:.1f} ms, F1 {run.metrics['key_press_f1']:.3f}",
-                        file=sys.stderr,
-                        flush=True,
-                    )
-            st = error_stats(np.concatenate(asyn))
-            rows.append(
-                {
-                    "player": player,
-                    "tempo_model": model,
-                    **st,
-                    "matched_pct": 100 * matched / max(total, 1),
-                    "key_press_f1": float(np.mean(f1)),
-                    "runs": len(f1),
-                    "s_per_run": t_total / max(len(f1), 1),
-                }
-            )
+    variants = [(p, m, True) for p in players for m in (tempo_models if p == "oracle" else tempo_models[:1])]
+    variants += [(p, tempo_models[0], False) for p in players]
+    for player, model, recover in variants:
+        asyn, metrics, t_total = [], [], 0.0
+        for sc, hand, solo, _ in cases:
+            for seed in range(seeds):
+                perf = synthesize(solo, seed)
+                t0 = time.perf_counter()
+                with tempfile.TemporaryDirectory() as tmp:
+                    run = run_accompany(sc, hand, EventSource(perf.events), Path(tmp), policy=player, method=method,
+                                        tempo_model=model, perf_time=perf.perf_time, seed=seed,
+                                        lead_steps=lead_steps, recover=recover)  # fmt: skip
+                t_total += time.perf_counter() - t0
+                asyn.append(run.asynchrony_s)
+                metrics.append(run.metrics)
+                print(f"  {player} {model} {sc.name} solo={hand} seed={seed}: {run.metrics['within_100ms_pct']:.1f}% "
+                      f"of the part within 100 ms, F1 {run.metrics['key_press_f1']:.3f}", file=sys.stderr, flush=True)  # fmt: skip
+        st = error_stats(np.concatenate(asyn))
+        n_notes = sum(m["n_accompaniment_notes"] for m in metrics)
+        a = np.abs(np.concatenate(asyn))
+        rows.append({
+            "player": player, "tempo_model": model if recover else f"{model} (no jump handling)",
+            "median_ms": st["median_ms"], "p90_ms": st["p90_ms"],
+            "part_within_50ms_pct": 100 * float(np.sum(a <= 0.05 + 1e-9)) / max(n_notes, 1),
+            "part_within_100ms_pct": 100 * float(np.sum(a <= 0.1 + 1e-9)) / max(n_notes, 1),
+            "matched_within_100ms_pct": st["within_100ms_pct"], "played_pct": 100 * len(a) / max(n_notes, 1),
+            "key_press_f1": float(np.mean([m["key_press_f1"] for m in metrics])), "runs": len(metrics),
+            "s_per_run": t_total / max(len(metrics), 1),
+        })  # fmt: skip
     return rows
 
 
@@ -291,6 +285,13 @@ def main() -> None:
     ap.add_argument("--acc-seeds", type=int, default=1)
     ap.add_argument("--lead-steps", type=int, default=0)
     ap.add_argument("--segments", default="", help="extra catalogue segment ids, comma-separated")
+    ap.add_argument(
+        "--jumps", action=argparse.BooleanOptionalAction, default=True, help="the restart / skip tables"
+    )
+    ap.add_argument(
+        "--held-out", default="", help="held-out segment ids for the IK accompanist table ('' skips it)"
+    )
+    ap.add_argument("--held-out-seeds", type=int, default=3)
     ap.add_argument("--out", type=Path, default=None, help="also write the rows as JSON here")
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -304,10 +305,14 @@ def main() -> None:
     follow_rows = print_followers(pieces, args.methods.split(","), args.seeds)
     ext_rows = print_external(args.methods.split(","))
     tempo_rows = print_tempo_models(pieces, args.seeds, args.method)
-    acc_rows = []
+    acc_rows, jump_rows, jump_acc, held_rows = [], [], [], []
     players = [p for p in args.players.split(",") if p]
     if players:
         acc_rows = print_accompanist(pieces, players, args)
+    if args.jumps:
+        jump_rows, jump_acc = print_jumps(pieces, args)
+    if args.held_out:
+        held_rows = print_held_out(args)
     load = os.getloadavg()
     print(f"\nload average at the end: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
     if args.out:
@@ -315,7 +320,15 @@ def main() -> None:
 
         atomic_write_json(
             args.out,
-            {"follower": follow_rows, "external": ext_rows, "tempo": tempo_rows, "accompanist": acc_rows},
+            {
+                "follower": follow_rows,
+                "external": ext_rows,
+                "tempo": tempo_rows,
+                "accompanist": acc_rows,
+                "jumps": jump_rows,
+                "jump_accompanist": jump_acc,
+                "held_out": held_rows,
+            },  # fmt: skip
         )
 
 
@@ -395,19 +408,19 @@ def print_accompanist(pieces: list, players: list[str], args: argparse.Namespace
         args.acc_pieces,
         args.lead_steps,
     )
-    print(f"\n## Accompanist: robot asynchrony (ms), follower {args.method}, {args.acc_pieces} solo parts\n")
+    print(f"\n## Accompanist: robot asynchrony, follower {args.method}, {args.acc_pieces} solo parts\n")
     print(
         table(
             acc_rows,
             [
                 ("player", "player", ""),
                 ("tempo_model", "tempo model", ""),
-                ("median_ms", "median", ".1f"),
-                ("mean_ms", "mean", ".1f"),
-                ("p90_ms", "p90", ".1f"),
-                ("within_50ms_pct", "% ≤50 ms", ".1f"),
-                ("within_100ms_pct", "% ≤100 ms", ".1f"),
-                ("matched_pct", "% notes matched", ".1f"),
+                ("median_ms", "median (played)", ".1f"),
+                ("p90_ms", "p90 (played)", ".1f"),
+                ("part_within_50ms_pct", "% of the part ≤50 ms", ".1f"),
+                ("part_within_100ms_pct", "% of the part ≤100 ms", ".1f"),
+                ("matched_within_100ms_pct", "% ≤100 ms (played only)", ".1f"),
+                ("played_pct", "% notes played", ".1f"),
                 ("key_press_f1", "key F1", ".3f"),
                 ("runs", "runs", ""),
                 ("s_per_run", "s / run", ".1f"),
@@ -415,6 +428,76 @@ def print_accompanist(pieces: list, players: list[str], args: argparse.Namespace
         )
     )
     return acc_rows
+
+
+def print_jumps(pieces: list, args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
+    """The restart / skip tables (followers' recovery; the oracle accompanist over the whole performance)."""
+    from cases import RECOVERY_GOAL_S, bench_jump_accompanist, bench_jumps, jump_solos
+
+    cases = jump_solos(list(solos(pieces)))
+    rows = bench_jumps(cases, args.methods.split(","), args.seeds)
+    print(f"\n## A player who restarts or skips: recovery, {len(cases)} solo parts x {args.seeds} seeds\n")
+    print(
+        table(
+            rows,
+            [
+                ("jump", "jump", ""),
+                ("method", "follower", ""),
+                ("recovery_median_s", "recovery median (s)", ".2f"),
+                ("recovery_p90_s", "p90 (s)", ".2f"),
+                ("within_goal_pct", f"% ≤{RECOVERY_GOAL_S:.0f} s", ".1f"),
+                ("never_pct", "% never", ".1f"),
+                ("within_100ms_pct", "% notes ≤100 ms (whole performance)", ".1f"),
+                ("performances", "performances", ""),
+            ],
+        )
+    )
+    acc = bench_jump_accompanist(cases[: args.acc_pieces], args.acc_seeds, args.method)
+    print(
+        f"\n## The oracle accompanist with a player who jumps, {min(len(cases), args.acc_pieces)} solo parts\n"
+    )
+    print(
+        table(
+            acc,
+            [
+                ("jump", "jump", ""),
+                ("follower", "follower", ""),
+                ("within_100ms_pct", "% of the part ≤100 ms (whole performance)", ".1f"),
+                ("key_press_f1", "key F1", ".3f"),
+                ("runs", "runs", ""),
+            ],
+        )
+    )
+    return rows, acc
+
+
+def print_held_out(args: argparse.Namespace) -> list[dict]:
+    """The IK accompanist on held-out segments against the IK with the score's own timing."""
+    from cases import bench_held_out
+
+    segs = [s for s in args.held_out.split(",") if s]
+    rows = bench_held_out(segs, args.held_out_seeds, (0, 1, 2, 3, 4), args.method)
+    print(f"\n## The IK accompanist on held-out segments (right hand solo, {args.held_out_seeds} performances each) "
+          "against the IK on the left hand with the score's own timing (5 start offsets)\n")  # fmt: skip
+    print(
+        table(
+            rows,
+            [
+                ("segment", "segment", ""),
+                ("notes", "left-hand notes", ""),
+                ("base_key_press_f1", "key F1, score's timing", ".3f"),
+                ("base_f1_range", "(range)", ""),
+                ("acc_key_press_f1", "key F1, accompanist", ".3f"),
+                ("acc_f1_range", "(range)", ""),
+                ("before_key_press_f1", "key F1, accompanist, IK re-planning (before)", ".3f"),
+                ("base_within_100ms_pct", "% ≤100 ms, score's timing", ".1f"),
+                ("acc_within_100ms_pct", "% ≤100 ms, accompanist", ".1f"),
+                ("acc_within_50ms_pct", "% ≤50 ms, accompanist", ".1f"),
+                ("before_within_100ms_pct", "% ≤100 ms, before", ".1f"),
+            ],
+        )
+    )
+    return rows
 
 
 if __name__ == "__main__":

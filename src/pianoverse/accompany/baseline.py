@@ -23,24 +23,32 @@ LEAD_IN_S = 0.5  # silence before the part's first note
 OFFSET_STEPS = (0, 1, 2, 3, 4)  # start offsets (control steps) averaged over
 
 
-def score_timed_once(part: Score, policy: str, lead_in_s: float, seed: int = 0, device: str = "cpu") -> dict:
-    """One episode of ``policy`` playing ``part`` at its own timing after ``lead_in_s`` of silence."""
+def play_score_timed(
+    part: Score, policy: str, lead_in_s: float, seed: int = 0, device: str = "cpu"
+) -> tuple[Targets, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """One episode of ``policy`` playing ``part`` at its own timing after ``lead_in_s`` of silence: where the notes
+    belong, the robot's keys (T, 88) and its onsets."""
     from pianoverse.accompany.run import make_player
 
     targets = Targets.mapped(part, lambda s: np.asarray(s) + lead_in_s)
     n = int(np.ceil((part.end_s + lead_in_s + TAIL_S) / DT))
-    roll = targets.roll(n, DT)
     with tempfile.TemporaryDirectory() as tmp:
         player = make_player(policy, part, n, Path(tmp), device)
         goal = LiveGoal(n)
-        goal.write(0, roll)
+        goal.write(0, targets.roll(n, DT))
         player.begin(goal, seed)
         try:
             activation = np.array([player.step(k) for k in range(n)], dtype=bool)
             messages = player.played_messages()
         finally:
             player.close()
-    return accompaniment_metrics(targets, activation, onsets_of(messages), DT)
+    return targets, activation, onsets_of(messages)
+
+
+def score_timed_once(part: Score, policy: str, lead_in_s: float, seed: int = 0, device: str = "cpu") -> dict:
+    """The figures of :func:`play_score_timed`'s episode."""
+    targets, activation, onsets = play_score_timed(part, policy, lead_in_s, seed, device)
+    return accompaniment_metrics(targets, activation, onsets, DT)
 
 
 def score_timed(

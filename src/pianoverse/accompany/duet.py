@@ -77,12 +77,13 @@ class _PrefixStream:
 class HarmonyPlanner:
     """The ``extend`` hook of the session: plans, voices and schedules the bars as the player reaches them."""
 
-    def __init__(self, melody: Any, system: Any, style: str = "block", ahead_bars: int = AHEAD_BARS) -> None:
+    def __init__(self, melody: Any, system: Any, style: str = "block", ahead_bars: int = AHEAD_BARS,
+                 floor: int = ROBOT_FLOOR, release_s: float = ROBOT_RELEASE_S) -> None:  # fmt: skip
         from pianoverse.harmony.harmonize import BarVoicer
 
         self.melody, self.ahead = melody, int(ahead_bars)
         self.stream = system.stream(melody) if hasattr(system, "stream") else _PrefixStream(system, melody)
-        self.voicer = BarVoicer(style, floor=ROBOT_FLOOR, release_s=ROBOT_RELEASE_S)
+        self.voicer = BarVoicer(style, floor=floor, release_s=release_s)
         starts_q = [melody.bar_span_q(b)[0] for b in range(melody.n_bars)]
         self.bar_start_s = np.asarray(melody.seconds(np.asarray(starts_q, dtype=float)), dtype=float)
         self.chords: list[PlannedChord] = []
@@ -195,12 +196,14 @@ def run_duet(
     device: str = "cpu",
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
+    voicing: dict | None = None,
 ) -> DuetRun:
     """Play a duet with the melody ``source`` (see the module doc); writes :func:`write_duet` 's files.
 
     ``perf_time`` is the true score -> performance map of a synthetic performance; without it, where the chords
     belong comes from parangonar's offline matching of the heard melody (needs a finished source). ``clock`` and
-    ``sleep`` pace a ``realtime`` (live) run.
+    ``sleep`` pace a ``realtime`` (live) run; ``voicing`` overrides :class:`HarmonyPlanner`'s ``floor`` /
+    ``release_s`` (the robot's defaults).
     """
     from pianoverse.accompany.run import make_player
 
@@ -210,7 +213,7 @@ def run_duet(
     if n_steps is None:
         n_steps = n_steps_for(solo, solo, source.last_s)
     follower = make_follower(method, solo, tempo_model)
-    planner = HarmonyPlanner(melody, system, style)
+    planner = HarmonyPlanner(melody, system, style, **(voicing or {}))
     with tempfile.TemporaryDirectory() as tmp:
         player = make_player(policy, solo, n_steps, Path(tmp), device)
         result = accompany(
