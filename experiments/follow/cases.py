@@ -107,22 +107,6 @@ def bench_jump_accompanist(solos: list, seeds: int, method: str) -> list[dict]:
     return rows
 
 
-class _ReplanningIK:
-    """For the "before" column: the accompanist's IK built as it was, re-planning from scratch whenever the live
-    look-ahead is not the previous one shifted by a step (``IKController(live_goal=False)``)."""
-
-    def __enter__(self):
-        from pianoverse.control import ik
-
-        self.ik, self.orig = ik, ik.IKController.from_env
-        orig = self.orig.__func__
-        ik.IKController.from_env = classmethod(lambda cls, env, config=None, **_: orig(cls, env, config))
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.ik.IKController.from_env = self.orig
-
-
 def _accompany_runs(sc, seeds: int, method: str) -> list[dict]:
     from pianoverse.accompany.run import run_accompany
     from pianoverse.accompany.session import EventSource
@@ -138,9 +122,8 @@ def _accompany_runs(sc, seeds: int, method: str) -> list[dict]:
 
 
 def bench_held_out(segments: list[str], seeds: int, offsets: tuple[int, ...], method: str) -> list[dict]:
-    """Per held-out segment (right hand solo): the IK accompanying synthetic performances (and the same with the
-    IK re-planning on every changed look-ahead, as before) against the IK on the left hand with the score's own
-    timing; the last row is the mean."""
+    """Per held-out segment (right hand solo): the IK accompanying synthetic performances against the IK on the
+    left hand with the score's own timing; the last row is the mean."""
     from pianoverse.accompany.baseline import score_timed
     from pianoverse.follow.io import load_score
 
@@ -151,13 +134,10 @@ def bench_held_out(segments: list[str], seeds: int, offsets: tuple[int, ...], me
         t0 = time.perf_counter()
         base = score_timed(part, "ik", offsets)
         acc = _accompany_runs(sc, seeds, method)
-        with _ReplanningIK():
-            before = _accompany_runs(sc, seeds, method)
         row = {"segment": seg, "notes": len(part.notes)}
         for key in ("key_press_f1", "within_50ms_pct", "within_100ms_pct"):
             row[f"base_{key}"] = base[key]
             row[f"acc_{key}"] = float(np.mean([m[key] for m in acc]))
-            row[f"before_{key}"] = float(np.mean([m[key] for m in before]))
         row["base_f1_range"] = f"{base['key_press_f1_min']:.2f}-{base['key_press_f1_max']:.2f}"
         row["acc_f1_range"] = (
             f"{min(m['key_press_f1'] for m in acc):.2f}-{max(m['key_press_f1'] for m in acc):.2f}"
@@ -172,6 +152,6 @@ def bench_held_out(segments: list[str], seeds: int, offsets: tuple[int, ...], me
         "acc_f1_range": "",
     }
     for key in rows[0]:
-        if key.startswith(("base_", "acc_", "before_")) and not key.endswith("range"):
+        if key.startswith(("base_", "acc_")) and not key.endswith("range"):
             mean[key] = float(np.mean([r[key] for r in rows]))
     return [*rows, mean]

@@ -489,11 +489,9 @@ def print_held_out(args: argparse.Namespace) -> list[dict]:
                 ("base_f1_range", "(range)", ""),
                 ("acc_key_press_f1", "key F1, accompanist", ".3f"),
                 ("acc_f1_range", "(range)", ""),
-                ("before_key_press_f1", "key F1, accompanist, IK re-planning (before)", ".3f"),
                 ("base_within_100ms_pct", "% ≤100 ms, score's timing", ".1f"),
                 ("acc_within_100ms_pct", "% ≤100 ms, accompanist", ".1f"),
                 ("acc_within_50ms_pct", "% ≤50 ms, accompanist", ".1f"),
-                ("before_within_100ms_pct", "% ≤100 ms, before", ".1f"),
             ],
         )
     )

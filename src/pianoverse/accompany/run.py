@@ -77,7 +77,7 @@ def make_player(policy: str, part: Score, n_steps: int, workdir: Path, device: s
         except ImportError as err:
             env.close()
             raise ValueError(f"--policy ik: the IK controller is not available here ({err})") from None
-        return EnvPlayer(env, IKController.from_env(env, live_goal=True), "ik")
+        return EnvPlayer(env, IKController.from_env(env), "ik")
     from pianoverse.eval.policy import PolicySpec, load_policy
 
     try:

@@ -33,9 +33,7 @@ Each call (``t`` = calls since ``reset``):
 
 Deterministic: no randomness at all; ``reset(seed)`` only clears the plan. An observation that does not follow
 the previous one (its look-ahead is not the previous look-ahead shifted by a step) starts a new plan, so a
-labeller that is never reset still labels each episode as if it had been. A goal revealed live (``live_goal``:
-the accompanist re-times the notes ahead at every step) changes its look-ahead by design; that controller keeps
-its plan, which the schedule re-reads every step anyway.
+labeller that is never reset still labels each episode as if it had been.
 """
 
 from __future__ import annotations
@@ -244,17 +242,9 @@ class IKController:
 
     name = "ik"
 
-    def __init__(
-        self,
-        env_options: Any = None,
-        config: IKConfig | dict[str, Any] | None = None,
-        task=None,
-        *,
-        live_goal: bool = False,
-    ):
+    def __init__(self, env_options: Any = None, config: IKConfig | dict[str, Any] | None = None, task=None):
         """``env_options``: EnvOptions / dict of the env the actions are for; ``task``: its PianoverseTask, if
-        one exists already (else a scene with those options is built); ``live_goal``: every call is the next
-        step of one episode whose look-ahead may change (never re-plan from scratch on a changed look-ahead)."""
+        one exists already (else a scene with those options is built)."""
         from pianoverse.env.options import EnvOptions
 
         if isinstance(env_options, dict) or env_options is None:
@@ -263,7 +253,6 @@ class IKController:
             raise InputError("the IK controller needs the reduced 39-d action and a goal look-ahead >= 1")
         self.env_options = env_options
         self.config = config if isinstance(config, IKConfig) else IKConfig.from_dict(config)
-        self.live_goal = bool(live_goal)
         if task is None:
             task = _scene_task(env_options)
         from dm_control import mjcf
@@ -284,12 +273,10 @@ class IKController:
         self._solution: list[tuple[np.ndarray, np.ndarray]] = []
 
     @classmethod
-    def from_env(
-        cls, env: Any, config: IKConfig | dict[str, Any] | None = None, *, live_goal: bool = False
-    ) -> IKController:
+    def from_env(cls, env: Any, config: IKConfig | dict[str, Any] | None = None) -> IKController:
         """The controller for a built ``pianoverse/Piano-v0`` env (reuses its task's entities)."""
         base = getattr(env, "unwrapped", env)
-        return cls(base.options, config, task=base.piano_task, live_goal=live_goal)
+        return cls(base.options, config, task=base.piano_task)
 
     # Geometry.
 
@@ -340,11 +327,7 @@ class IKController:
         agent = np.asarray(obs[layout.AGENT_POS.key], dtype=np.float64)
         env_state = np.asarray(obs[layout.ENVIRONMENT_STATE.key], dtype=np.float64)
         goal = env_state[: self._rows * layout.GOAL_ROW_SIZE].reshape(self._rows, layout.GOAL_ROW_SIZE)
-        if (
-            self._last_goal is not None
-            and not self.live_goal
-            and not np.array_equal(goal[:-1], self._last_goal[1:])
-        ):
+        if self._last_goal is not None and not np.array_equal(goal[:-1], self._last_goal[1:]):
             self.reset()  # not the next step of the episode we were playing: plan afresh
         elif self._last_goal is not None:
             self._t += 1

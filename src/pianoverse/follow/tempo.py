@@ -24,6 +24,7 @@ MIN_SCORE_GAP_S = 0.1  # a slope spans at least this much score time
 # A pair that lies more than JUMP_GAP_S of score back from the last anchor, or more than JUMP_MIN_S of score from
 # where the tempo puts the player with a slope from the last anchor more than JUMP_RATIO off the tempo, does not
 # continue the anchors: the player jumped or paused (a tempo change moves the place by less than that per note).
+# The pair after a re-base continues it unless it lies back: two leaps ahead in a row say the tempo is wrong.
 JUMP_GAP_S = 0.3
 JUMP_MIN_S = 0.5
 JUMP_RATIO = 1.4
@@ -44,12 +45,14 @@ class TempoModel:
         self._slopes: deque[float] = deque(maxlen=window)
         self.slope = self.initial_slope
         self.epoch = 0  # counts :meth:`rebase` calls: a schedule built on the anchors re-reads them
+        self._rebased = False  # the last anchor is a re-base
 
     def reset(self) -> None:
         self._anchors.clear()
         self._slopes.clear()
         self.slope = self.initial_slope
         self.epoch = 0
+        self._rebased = False
 
     def continues(self, perf_s: float, score_s: float) -> bool:
         """Whether the pair goes on from the last anchor at about the current tempo (see :data:`JUMP_RATIO`): a
@@ -60,7 +63,7 @@ class TempoModel:
         gap = score_s - s0
         if gap < -JUMP_GAP_S:
             return False
-        if gap < JUMP_GAP_S or abs(score_s - self.score_at(perf_s)) <= JUMP_MIN_S:
+        if self._rebased or gap < JUMP_GAP_S or abs(score_s - self.score_at(perf_s)) <= JUMP_MIN_S:
             return True
         ratio = (perf_s - p0) / gap / self.slope
         return 1.0 / JUMP_RATIO <= ratio <= JUMP_RATIO
@@ -71,6 +74,7 @@ class TempoModel:
         self._anchors.clear()
         self._anchors.append((float(perf_s), float(score_s)))
         self.epoch += 1
+        self._rebased = True
 
     @property
     def n_anchors(self) -> int:
@@ -99,6 +103,7 @@ class TempoModel:
             slope = (perf_s - ref[0]) / (score_s - ref[1])
             self._slopes.append(float(np.clip(slope, MIN_SLOPE, MAX_SLOPE)))
         self._anchors.append((float(perf_s), float(score_s)))
+        self._rebased = False
         self.slope = self._estimate_slope()
 
     def _estimate_slope(self) -> float:
