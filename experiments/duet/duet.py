@@ -22,6 +22,10 @@ with ``pianoverse harmonize``'s default voicing (down to C2, lifted one step bef
 * key F1: robopianist's per-step key-press F1 of the robot against its own voiced notes where they belong;
   ``% ≤100 ms``: the share of its notes whose onset sounded within 100 ms (an unplayed note is a miss);
 * plan: chord prediction plus voicing per bar (ms, one core).
+
+A probe first (``--restrike``): the IK at the score's own timing on one C major triad struck eight times, lifted
+1, 2 or 3 control steps before each re-strike, and on C-F-G-C: how many of its onsets sound (a key held through
+a one-step gap never sounds again), which is why the robot's voicing lifts three steps early.
 """
 
 from __future__ import annotations
@@ -110,6 +114,28 @@ def score_timed_rows(mels: list, system, offsets: tuple[int, ...]) -> dict[tuple
     return runs
 
 
+def restrike_probe() -> None:
+    """The IK on repeated and changing triads with 1-3 steps of release (see the module doc)."""
+    from pianoverse.accompany.baseline import score_timed
+    from pianoverse.follow.score import Score
+    from pianoverse.music.notes import LEFT, Note
+
+    c, f, g = (48, 52, 55), (48, 53, 57), (47, 50, 55)
+    print(
+        "| chords (a beat of 0.5 s each) | lifted before the next | key F1 | % onsets ≤100 ms | never sounded |"
+    )
+    print("|---|---|---|---|---|")
+    for name, chords in (("C x 8", [c] * 8), ("C F G C x 2", [c, f, g, c] * 2)):
+        for steps in (1, 2, 3):
+            notes = [
+                Note(p, 0.5 * i, 0.5 * (i + 1) - 0.05 * steps) for i, ch in enumerate(chords) for p in ch
+            ]
+            m = score_timed(Score("probe", notes, [LEFT] * len(notes)), "ik", offsets=(0, 1))
+            print(f"| {name} | {steps} step{'s' if steps > 1 else ''} | {m['key_press_f1']:.3f} | "
+                  f"{m['within_100ms_pct']:.1f} | {m['n_unplayed']:.1f} of {len(notes)} |")  # fmt: skip
+    print()
+
+
 def summary(runs: list[dict]) -> dict:
     def mean(key: str) -> float:
         return float(np.nanmean([r[key] for r in runs]))
@@ -147,12 +173,19 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2, help="synthetic performances per melody")
     ap.add_argument("--offsets", default="0,2", help="start offsets (steps) of the score-timed IK")
     ap.add_argument("--out", type=Path, default=None, help="also write the rows as JSON here")
+    ap.add_argument(
+        "--restrike", action=argparse.BooleanOptionalAction, default=True, help="the re-strike probe"
+    )
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from pianoverse.harmony.systems import load_system
 
     system, about = load_system(None)
     t0 = time.perf_counter()
+    if args.restrike:
+        restrike_probe()
+    if not args.chorales + args.midi:
+        return
     with tempfile.TemporaryDirectory() as tmp:
         mels = melodies(args.chorales, args.midi, Path(tmp))
     load = os.getloadavg()
