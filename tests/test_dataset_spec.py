@@ -21,7 +21,10 @@ GOOD = {
 }
 
 
-@pytest.mark.parametrize("name", ["rp1m", "rp1m-plus-plus", "rp1m-plus-plus-tiny"])
+@pytest.mark.parametrize(
+    "name",
+    ["rp1m", "rp1m-plus-plus", "rp1m-plus-plus-tiny", "rp1m-plus-plus-100", "rp1m-plus-plus-300", "rp1m-300"],
+)
 def test_shipped_cards_load(name: str) -> None:
     card = load_card(CARDS / name)
     assert card.spec.name == name
@@ -65,7 +68,11 @@ def test_fingerprint_of_an_ik_expert_is_its_resolved_config(
 
     def fp(options: dict) -> str:
         path = tmp_path / "ik.yaml"
-        path.write_text(yaml.safe_dump({**GOOD, "specialists": {"ik": options}}))
+        path.write_text(
+            yaml.safe_dump(
+                {**GOOD, "specialists": {"ik": options}, "rollouts": {"per_song": 2, "action_noise": 0.05}}
+            )
+        )
         return load_spec(path).fingerprint()
 
     default = fp({})

@@ -2,7 +2,7 @@
 # tests use it. Same pipeline as the paper-scale cards, with every count cut down:
 #   pianoverse dataset build dataset_cards/rp1m-plus-plus-tiny --out runs/rp1m-plus-plus-tiny --workers 2
 name: rp1m-plus-plus-tiny
-version: 1.4.0
+version: 1.5.0
 codebase_version: v3.0
 repo_id: pianoverse/rp1m-plus-plus-tiny
 description: >-

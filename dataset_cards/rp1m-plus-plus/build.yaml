@@ -41,5 +41,6 @@ relabel:
   stop_return_fraction: 0.9       # "until the student's return approaches the expert's"
   train_on_expert: true
   seed: 0
+  action_noise: 0.05              # pianoverse's: the deterministic student's 20 rollouts of a round differ by it
 retries: 2
 parquet: compact

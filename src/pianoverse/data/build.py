@@ -73,11 +73,41 @@ def expert_seed(spec: BuildSpec, song: str, k: int) -> int:
     return derive_seed(spec.rollouts.seed, song_key(song), k)
 
 
+def _expert_rollouts(spec: BuildSpec, song: str, sdir: Path, env: Any, expert: Any) -> list[dict[str, float]]:
+    """The song's ``rollouts.per_song`` expert episodes (resumed: a shard that exists is read, not rerun)."""
+    metrics = []
+    for k in range(spec.rollouts.per_song):
+        path = sdir / "expert" / f"ep-{k:05d}.npz"
+        if path.is_file():
+            metrics.append(load_shard(path)[1].metrics)
+            continue
+        seed = expert_seed(spec, song, k)
+        arrays, m = run_episode(env, expert.act, seed, spec.rollouts.action_noise, label=expert.label)
+        meta = ShardMeta(
+            song_id=song,
+            specialist_id=expert.specialist_id,
+            label_source="expert",
+            relabel_round=-1,
+            rollout_index=k,
+            rollout_seed=seed,
+            action_noise=spec.rollouts.action_noise,
+            metrics=m,
+        )
+        save_shard(path, arrays, meta)
+        metrics.append(m)
+    return metrics
+
+
 def build_song(task: dict[str, Any]) -> dict[str, Any]:
-    """Picklable per-song job: expert rollouts (+ relabelling); returns the song summary (also song.json)."""
+    """Picklable per-song job: expert rollouts (+ relabelling); returns the song summary (also song.json).
+
+    The summary's ``cost`` is what this call spent: CPU seconds of its process (expert, env and student
+    included) and the frames it wrote, so a build reports its frames per CPU-second (a song resumed after a kill
+    counts only its last run)."""
     import torch
 
     torch.set_num_threads(1)
+    cpu0, frames0 = time.process_time(), episodes.new_frame_count()
     card = load_card(task["card_dir"])
     work, song = Path(task["work"]), task["song_id"]
     sdir = song_dir(work, song)
@@ -91,26 +121,7 @@ def build_song(task: dict[str, Any]) -> dict[str, Any]:
     expert = get_expert(card, song, work)
     env = make(song, options=expert.env_kwargs)
     try:
-        metrics = []
-        for k in range(spec.rollouts.per_song):
-            path = sdir / "expert" / f"ep-{k:05d}.npz"
-            if path.is_file():
-                metrics.append(load_shard(path)[1].metrics)
-                continue
-            seed = expert_seed(spec, song, k)
-            arrays, m = run_episode(env, expert.act, seed, spec.rollouts.action_noise, label=expert.label)
-            meta = ShardMeta(
-                song_id=song,
-                specialist_id=expert.specialist_id,
-                label_source="expert",
-                relabel_round=-1,
-                rollout_index=k,
-                rollout_seed=seed,
-                action_noise=spec.rollouts.action_noise,
-                metrics=m,
-            )
-            save_shard(path, arrays, meta)
-            metrics.append(m)
+        metrics = _expert_rollouts(spec, song, sdir, env, expert)
         summary: dict[str, Any] = {
             "song_id": song,
             "specialist_id": expert.specialist_id,
@@ -131,6 +142,10 @@ def build_song(task: dict[str, Any]) -> dict[str, Any]:
             summary["relabel"] = relabel_song(spec, song, sdir, env, expert, summary["expert_return"])
     finally:
         env.close()
+    summary["cost"] = {
+        "cpu_s": time.process_time() - cpu0,
+        "frames": episodes.new_frame_count() - frames0,
+    }
     _write_json(done_file, summary)
     return summary
 
@@ -318,12 +333,16 @@ def build(
     for stale in leftovers(out):  # a merge killed mid-way: redo it from the shards
         shutil.rmtree(stale, ignore_errors=True)
     # the dataset appears whole at out, and a published build there stays until the new one is complete
+    cpu0 = time.process_time()
     with atomic_dir(out, create=False) as tmp:  # EpisodeWriter.create makes the folder
         write_dataset(card, tmp, work, built, skipped)
         problems = verify(tmp)
         if problems:
             raise BuildError(f"the merged dataset failed verification: {problems}")
-        rep = build_report(card, tmp, work, built, skipped, wall_s=time.monotonic() - t0)
+        merge_cpu_s = time.process_time() - cpu0
+        rep = build_report(
+            card, tmp, work, built, skipped, wall_s=time.monotonic() - t0, merge_cpu_s=merge_cpu_s
+        )
         write_report(tmp, rep)
     if clean_work:
         shutil.rmtree(work, ignore_errors=True)

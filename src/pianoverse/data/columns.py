@@ -18,6 +18,14 @@ MIN_PACKED_RUN = 32
 _ONE_F32 = np.float32(1.0).view(np.uint32)
 
 
+def column_array(table: pa.Table, name: str) -> np.ndarray:
+    """A parquet column as a numpy array; fixed-size list columns become (rows, size)."""
+    col = table.column(name).combine_chunks()
+    if pa.types.is_fixed_size_list(col.type):
+        return col.flatten().to_numpy(zero_copy_only=False).reshape(len(col), col.type.list_size)
+    return col.to_numpy(zero_copy_only=False)
+
+
 class Column:
     """One column of one file: a dense array, or its 0/1 dims as packed bits plus the other dims dense."""
 

@@ -27,6 +27,7 @@ from pianoverse.data import features as F
 FAIL_AFTER_ENV = "PIANOVERSE_BUILD_FAIL_AFTER"  # test hook: raise after this many new shards in a process
 SHARD_META = "__meta__"
 _new_shards = 0
+_new_frames = 0
 
 Policy = Callable[[dict[str, np.ndarray], np.random.Generator], np.ndarray]
 """``act(obs, rng) -> action``: what a rollout executes."""
@@ -109,18 +110,27 @@ def reset_shard_counter() -> None:
     _new_shards = 0
 
 
+_new_frames = 0
+
+
 def new_shard_count() -> int:
     """Shards written since the last :func:`reset_shard_counter` (what a resumed build had left to do)."""
     return _new_shards
 
 
+def new_frame_count() -> int:
+    """Frames of the shards this process has written (never reset: callers take differences)."""
+    return _new_frames
+
+
 def save_shard(path: Path, arrays: dict[str, np.ndarray], meta: ShardMeta) -> None:
     """One episode as a compressed npz (frame arrays + JSON metadata), written atomically."""
-    global _new_shards
+    global _new_shards, _new_frames
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays, **{SHARD_META: np.array(json.dumps(meta.to_dict(), sort_keys=True))})
     atomic_write_bytes(path, buf.getvalue())
     _new_shards += 1
+    _new_frames += len(arrays[F.ACTION])
     limit = os.environ.get(FAIL_AFTER_ENV)
     if limit and _new_shards >= int(limit):
         raise InjectedFailure(f"{FAIL_AFTER_ENV}={limit}: stopping after {_new_shards} new episodes ({path})")

@@ -1,10 +1,10 @@
 """RP1M++ relabelling: DAgger with a freshly initialised BC student per song (OmniPianist; docs/references.md).
 
 Per song, round ``r = 0, 1, ...``: the current student rolls out (``episodes_per_round`` episodes, its own
-actions executed), the song's specialist labels every visited state with its mean action, and those episodes
-(``label_source = "relabel"``: student states, expert actions) are stored. If the student's mean return reached
-``stop_return_fraction`` of the expert's, or ``rounds`` rounds are done, stop; otherwise train the student on
-the union (the expert rollouts if ``train_on_expert``, plus every relabelled round so far) and go on.
+actions executed, with seeded Gaussian action noise and the env's seeded start), the song's specialist labels
+every visited state with its mean action, and those episodes (``label_source = "relabel"``: student states,
+expert actions) are stored. If the student's mean return reached ``stop_return_fraction`` of the expert's, or
+``rounds`` rounds are done, stop; otherwise train the student on the union (the expert rollouts if ``train_on_expert``, plus every relabelled round so far) and go on.
 
 Why: RP1M's 500 rollouts per song are nearly identical; the student's mistakes visit states the expert never
 does, so the union covers more of the state space. Resumable and deterministic like the rest of the build: each
@@ -35,7 +35,9 @@ from pianoverse.data.episodes import (
 from pianoverse.data.spec import BuildSpec, StudentSpec
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "gelu": nn.GELU, "tanh": nn.Tanh}
-_STD_FLOOR = 1e-3  # input normalisation: binary goal dims that never change must not blow up
+# Input normalisation: a dimension whose training-set std is below this floor (a key never pressed, a goal
+# row never lit) is centred but not scaled, so a value the student never saw cannot be amplified beyond 1/floor.
+_STD_FLOOR = 1e-3
 
 
 class Student(nn.Module):
@@ -79,12 +81,17 @@ def new_student(cfg: StudentSpec, seed: int) -> Student:
     )
 
 
+def input_scale(std: np.ndarray) -> np.ndarray:
+    """The student's per-dimension divisor: the std, or 1 where the dimension (nearly) never moved in training."""
+    return np.where(std < _STD_FLOOR, 1.0, std).astype(np.float32)
+
+
 def train_student(
     student: Student, obs: np.ndarray, actions: np.ndarray, cfg: StudentSpec, seed: int
 ) -> float:
     """``train_steps`` Adam steps of MSE on (obs, expert action); returns the mean loss of the last 10% steps."""
     student.obs_mean.copy_(torch.from_numpy(obs.mean(0)))
-    student.obs_std.copy_(torch.from_numpy(np.maximum(obs.std(0), _STD_FLOOR)))
+    student.obs_std.copy_(torch.from_numpy(input_scale(obs.std(0))))
     opt = torch.optim.Adam(student.net.parameters(), lr=cfg.lr)
     rng = np.random.default_rng(seed)
     x_all, y_all = torch.from_numpy(obs), torch.from_numpy(actions)
@@ -125,8 +132,16 @@ def _training_set(paths: list[Path]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _policy(student: Student):
-    """The student as a build Policy (deterministic: the rng is unused)."""
+    """The student as a build Policy (deterministic: its rollouts differ by the action noise and the start)."""
     return lambda obs, _rng: student.act(obs)
+
+
+def relabel_noise(spec: BuildSpec) -> float:
+    """Std of the Gaussian noise on the student's executed actions: ``relabel.action_noise``, else the expert
+    rollouts' ``rollouts.action_noise``. The student is deterministic, so without noise (or a randomised start)
+    the rollouts of one round would be copies of each other."""
+    rl = spec.relabel
+    return spec.rollouts.action_noise if rl.action_noise is None else rl.action_noise
 
 
 def return_threshold(expert_return: float, fraction: float) -> float:
@@ -143,6 +158,7 @@ def relabel_song(
     frac = rl.stop_return_fraction
     threshold = return_threshold(expert_return, frac) if frac is not None else float("inf")
     student = new_student(rl.student, derive_seed(*base, 0xC0FFEE))
+    noise = relabel_noise(spec)
     rounds: list[dict[str, Any]] = []
     stop_reason = "rounds"
     for r in range(rl.rounds):
@@ -166,7 +182,7 @@ def relabel_song(
                 m = load_shard(path)[1].metrics
             else:
                 seed = derive_seed(*base, r, k)
-                arrays, m = run_episode(env, _policy(student), seed, 0.0, label=expert.label)
+                arrays, m = run_episode(env, _policy(student), seed, noise, label=expert.label)
                 meta = ShardMeta(
                     song_id=song,
                     specialist_id=expert.specialist_id,
@@ -174,7 +190,7 @@ def relabel_song(
                     relabel_round=r,
                     rollout_index=k,
                     rollout_seed=seed,
-                    action_noise=0.0,
+                    action_noise=noise,
                     metrics=m,
                 )
                 save_shard(path, arrays, meta)

@@ -21,7 +21,7 @@ import numpy as np
 from pianoverse.atomic import atomic_write_bytes, atomic_write_json
 from pianoverse.data import features as F
 from pianoverse.data.build_record import read_build_record
-from pianoverse.data.verify import column_array
+from pianoverse.data.columns import column_array
 
 PCA_AXES = 10
 GRID_AXES, GRID_BINS = 3, 10
@@ -136,6 +136,27 @@ def _distribution(x: list[float]) -> dict[str, float]:
     return out
 
 
+def build_cost(built: list[dict[str, Any]], frames: int, merge_cpu_s: float) -> dict[str, float]:
+    """CPU cost of the build: the songs' (expert, env and student: each song's last run, as its song.json
+    records it) and the merge's, and frames per CPU-second of each and of both together."""
+    costs = [s["cost"] for s in built if s.get("cost")]
+    cpu = float(sum(c["cpu_s"] for c in costs))
+    new_frames = int(sum(c["frames"] for c in costs))
+    songs_rate = new_frames / cpu if cpu > 0 else float("nan")
+    merge_rate = frames / merge_cpu_s if merge_cpu_s > 0 else float("nan")
+    return {
+        "songs_measured": float(len(costs)),
+        "songs_cpu_s": cpu,
+        "songs_frames": float(new_frames),
+        "songs_frames_per_cpu_s": songs_rate,
+        "merge_cpu_s": merge_cpu_s,
+        "merge_frames_per_cpu_s": merge_rate,
+        "frames_per_cpu_s": 1.0 / (1.0 / songs_rate + 1.0 / merge_rate)
+        if costs and merge_cpu_s > 0
+        else float("nan"),
+    }
+
+
 def build_report(
     card: Any,
     root: Path,
@@ -143,6 +164,7 @@ def build_report(
     built: list[dict[str, Any]],
     skipped: list[dict[str, Any]],
     wall_s: float,
+    merge_cpu_s: float = float("nan"),
 ) -> dict[str, Any]:
     import pyarrow.parquet as pq
 
@@ -156,6 +178,7 @@ def build_report(
         **spec.identity(),
         "work_dir": str(work),
         "wall_s_this_run": wall_s,
+        "cost": build_cost(built, frames, merge_cpu_s),
         "songs": {
             "built": [s["song_id"] for s in built],
             "skipped": skipped,
@@ -185,6 +208,17 @@ def _fmt(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
+def _cost_lines(cost: dict[str, float] | None) -> list[str]:
+    if not cost or not cost.get("songs_measured"):
+        return []
+    return [
+        f"- CPU: songs {cost['songs_cpu_s']:.0f} s for {cost['songs_frames']:.0f} frames "
+        f"({cost['songs_frames_per_cpu_s']:.1f} frames per CPU-second, expert included), merge "
+        f"{cost['merge_cpu_s']:.0f} s ({cost['merge_frames_per_cpu_s']:.0f} frames/CPU-s); "
+        f"together {cost['frames_per_cpu_s']:.1f} frames per CPU-second"
+    ]
+
+
 def render_report_md(rep: dict[str, Any]) -> str:
     b, e = rep["bytes"], rep["episodes"]
     lines = [
@@ -196,6 +230,7 @@ def render_report_md(rep: dict[str, Any]) -> str:
         f"- bytes on disk (data/): {b['data']} ({b['per_frame']:.1f} B/frame, {b['ratio_to_raw_float32']:.3f}x raw float32 "
         f"of {b['raw_float32_per_frame']} B/frame)",
         f"- wall time of this run: {rep['wall_s_this_run']:.1f} s (a resumed build counts only its own run)",
+        *_cost_lines(rep.get("cost")),
         "",
         "## Expert F1 (per rollout)",
         "",

@@ -101,6 +101,8 @@ class RelabelSpec:
     stop_return_fraction: float | None = 0.9  # stop when student return >= this x expert; None: all rounds
     train_on_expert: bool = True  # the student's first training set includes the expert rollouts
     seed: int = 0
+    # std of the Gaussian noise on the student's executed actions; None: rollouts.action_noise
+    action_noise: float | None = None
 
 
 @dataclass
@@ -273,10 +275,23 @@ def _validate_specialists(spec: BuildSpec, src: str) -> None:
 
 
 def _validate_rollouts(spec: BuildSpec, src: str) -> None:
-    """Positive rollouts per song, non-negative action noise."""
+    """Positive rollouts per song, non-negative action noise, and rollouts that can differ from each other."""
     r = spec.rollouts
     _check(r.per_song >= 1, src, "rollouts.per_song", f"must be >= 1, got {r.per_song}")
     _check(r.action_noise >= 0.0, src, "rollouts.action_noise", "must be >= 0")
+    deterministic = spec.specialists.ik is not None or r.deterministic
+    _check(
+        r.per_song == 1 or not deterministic or r.action_noise > 0 or _random_start(spec),
+        src,
+        "rollouts",
+        f"{r.per_song} rollouts per song of a deterministic expert with no action_noise and no randomised "
+        "start (env.randomize_hand_positions) would be copies of one episode",
+    )
+
+
+def _random_start(spec: BuildSpec) -> bool:
+    """Whether ``env.reset(seed)`` starts each episode differently (robopianist's seeded hand offsets)."""
+    return bool(spec.env.get("randomize_hand_positions", False))
 
 
 def _validate_relabel(spec: BuildSpec, src: str) -> None:
@@ -310,6 +325,17 @@ def _validate_relabel(spec: BuildSpec, src: str) -> None:
             src,
             "relabel.student",
             "lr > 0, batch_size >= 1 and train_steps >= 1 are required",
+        )
+
+        _check(rl.action_noise is None or rl.action_noise >= 0.0, src, "relabel.action_noise", "must be >= 0")
+        noise = spec.rollouts.action_noise if rl.action_noise is None else rl.action_noise
+        _check(
+            rl.episodes_per_round == 1 or noise > 0 or _random_start(spec),
+            src,
+            "relabel",
+            f"{rl.episodes_per_round} episodes per round of the (deterministic) student with no action noise "
+            "(relabel.action_noise, or rollouts.action_noise) and no randomised start "
+            "(env.randomize_hand_positions) would be copies of one episode",
         )
 
 

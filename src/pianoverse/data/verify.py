@@ -10,7 +10,9 @@ Checks, each problem reported as ``<relative file>: <what is wrong>``:
   0..N-1 with no gap; totals match ``info.json``;
 * ``meta/stats.json`` min / max / mean of every numeric feature agree with the data;
 * ``meta/pianoverse_episodes.parquet`` has one row per episode whose song and length agree with LeRobot's
-  metadata.
+  metadata;
+* the content (:mod:`pianoverse.data.quality`): no NaN / Inf, no duplicated or near-duplicate episodes, and no
+  normaliser of the policies or of the relabel student that divides by a vanishing spread.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ import numpy as np
 from pianoverse.atomic import atomic_write_json
 from pianoverse.data import features as F
 from pianoverse.data.build_record import BuildRecordError, read_build_record
+from pianoverse.data.columns import column_array
+from pianoverse.data.quality import ContentChecks, normaliser_problems
 from pianoverse.music.selector import song_id_of_task
 
 _SKIP_CHECKSUM = {F.CHECKSUMS_FILE}
@@ -138,26 +142,17 @@ class _Stats:
         self.n += len(x)
 
 
-def column_array(table: Any, name: str) -> np.ndarray:
-    """A parquet column as a numpy array; fixed-size list columns become (rows, size)."""
-    import pyarrow as pa
-
-    col = table.column(name).combine_chunks()
-    if pa.types.is_fixed_size_list(col.type):
-        return col.flatten().to_numpy(zero_copy_only=False).reshape(len(col), col.type.list_size)
-    return col.to_numpy(zero_copy_only=False)
-
-
 def _check_data(
     root: Path, info: dict[str, Any], problems: list[str]
-) -> tuple[dict[int, list[int]], dict[str, _Stats]]:
-    """Read every data file fully; per episode [count, min index, max index, file]; running stats."""
+) -> tuple[dict[int, list[int]], dict[str, _Stats], ContentChecks]:
+    """Read every data file fully; per episode [count, min index, max index, file]; running stats; content."""
     per_ep: dict[int, list[int]] = {}
     stats = {
         k: _Stats()
         for k, ft in info.get("features", {}).items()
         if ft.get("dtype") not in ("string", "image", "video")
     }
+    content = ContentChecks(list(stats))
     expected_cols = set(info.get("features", {}))
     files = sorted(str(p.relative_to(root)) for p in (root / "data").rglob("*.parquet"))
     if not files:
@@ -181,7 +176,8 @@ def _check_data(
             rec[1], rec[2] = min(rec[1], int(sel.min())), max(rec[2], int(sel.max()))
         for key, st in stats.items():
             st.add(column_array(table, key))
-    return per_ep, stats
+        content.add(table)
+    return per_ep, stats, content
 
 
 def _check_episodes(
@@ -288,8 +284,10 @@ def _check_side_table(root: Path, rows: list[dict], problems: list[str]) -> None
             break
 
 
-def verify(root: str | Path, checksums: bool = True) -> list[str]:
-    """All problems found in the dataset at ``root`` (empty list: it is intact)."""
+def verify(root: str | Path, checksums: bool = True, normalisers: bool = True) -> list[str]:
+    """All problems found in the dataset at ``root`` (empty list: it is intact and fit to train on).
+
+    ``normalisers=False`` skips building the policies' processors (the only check that imports LeRobot)."""
     root = Path(root)
     if not root.is_dir():
         return [f"{root}: not a directory"]
@@ -299,9 +297,12 @@ def verify(root: str | Path, checksums: bool = True) -> list[str]:
         _check_checksums(root, problems)
     if info is None:
         return problems
-    per_ep, stats = _check_data(root, info, problems)
+    per_ep, stats, content = _check_data(root, info, problems)
     rows = _check_episodes(root, info, per_ep, problems)
     _check_stats(root, stats, problems)
+    problems += content.problems()
+    if normalisers:
+        problems += normaliser_problems(root)
     _check_side_table(root, rows, problems)
     try:
         read_build_record(root, required=True)

@@ -13,6 +13,8 @@ and ``stats.json`` aggregated episode by episode with lerobot's ``aggregate_stat
 * every file is written to a hidden temp name and renamed into place when complete
   (:mod:`pianoverse.data.dataset_files`); ``info.json`` / ``stats.json`` / ``tasks.parquet`` are rewritten
   when a file completes and on ``close()``, not after every episode;
+* ``stats.json`` lists its features in ``info.json`` order (lerobot's follows ``set`` order, which varies
+  with ``PYTHONHASHSEED``), so a rebuild gives the same bytes;
   a crash therefore never leaves a half-written parquet/JSON file, but it can leave ``info.json`` ahead of
   the episode metadata; :meth:`EpisodeWriter.resume` refuses to append while temp files are left over
   (recovering such a dataset is not automated);
@@ -350,7 +352,15 @@ class EpisodeWriter:
             self._tasks_dirty = False
         atomic_json(self._meta.info.to_dict(), self.root / INFO_PATH)
         if self._stats is not None:
-            atomic_json(serialize_dict(self._stats), self.root / STATS_PATH)
+            atomic_json(serialize_dict(self._ordered_stats()), self.root / STATS_PATH)
+
+    def _ordered_stats(self) -> dict[str, Any]:
+        """The statistics in ``info.json`` feature order: lerobot's ``aggregate_stats`` builds its keys from a
+        set, whose order follows ``PYTHONHASHSEED``; a fixed order makes ``stats.json`` the same bytes on every
+        build of the same data (checksums and the Hub's content addressing depend on it)."""
+        assert self._stats is not None
+        order = [k for k in self._features if k in self._stats]
+        return {k: self._stats[k] for k in order + sorted(set(self._stats) - set(order))}
 
     def close(self) -> None:
         """Finish the open data and metadata files and write the metadata; idempotent."""

@@ -152,7 +152,7 @@ def stage_catalogue(console: Console) -> dict[str, Any]:
         "subsets": cat.subsets(),
     }
     console.print(
-        f"{summary['segments']} two-hand segments · sources {summary['by_source']} · splits {summary['by_split']}"
+        f"{summary['segments']} segments ({sum(s.hands_used == 2 for s in cat.segments)} two-hand) · sources {summary['by_source']} · splits {summary['by_split']}"
     )
     return summary
 
