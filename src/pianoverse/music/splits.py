@@ -8,7 +8,7 @@
   set) are defined over the default catalogue (robopianist + music21) only, so importing user
   songs never changes them. ``train-N`` is the first N segments of the in-distribution order:
   robopianist's pieces first, in library order, then two-hand music21 segments sorted by
-  SHA-256(``"pianoverse-order-v1:" + id``); so ``train-12`` ⊂ ``train-300`` ⊂ ``train-900``. ``ood-N``
+  SHA-256(``"pianoverse-order-v1:" + id``); so ``train-12`` ⊂ ``train-100`` ⊂ ``train-300`` ⊂ ``train-900``. ``ood-N``
   is the first N OOD segments in the same hash order. (RP1M / OmniPianist: training sets of 12 to
   900 songs, evaluated on the in-distribution songs and on OOD songs never trained on.)
 """
@@ -31,6 +31,7 @@ ALWAYS_IN_SOURCES = ("robopianist",)
 # name → (split, size)
 SUBSETS: dict[str, tuple[str, int]] = {
     "train-12": (IN, 12),
+    "train-100": (IN, 100),
     "train-150": (IN, 150),
     "train-300": (IN, 300),
     "train-500": (IN, 500),

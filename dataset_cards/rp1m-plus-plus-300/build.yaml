@@ -1,0 +1,45 @@
+# RP1M++ at CPU scale, 300 songs: the training set of the scaling study's largest CPU cell (recipes/compare*.yaml).
+# Built on 2 cores in a few hours, resumable (rerun the same command after an interruption):
+#   nice -n 5 pianoverse dataset build dataset_cards/rp1m-plus-plus-300 --out runs/datasets/rp1m-plus-plus-300 --workers 2
+# Its songs are train-300 (nested: train-12 ⊂ train-100 ⊂ train-300). rp1m-plus-plus-100 is the same spec on
+# train-100: every seed derives from the song id, so its episodes are those of this build's first 100 songs.
+# rp1m-300 is this spec without relabelling (the RP1M row of the study): same expert episodes.
+name: rp1m-plus-plus-300
+version: 1.0.0
+codebase_version: v3.0
+repo_id: pianoverse/rp1m-plus-plus-300
+description: >-
+  300 in-distribution catalogue segments (train-300) played by the IK specialist from seeded random hand
+  offsets with action noise, plus DAgger-relabelled rollouts of a per-song MLP student.
+fps: 20
+env:
+  max_episode_steps: 550          # RP1M chunk length (27.5 s)
+  randomize_hand_positions: true  # robopianist's seeded start: both hands shifted by U(-5, 5) cm per rollout seed
+songs:
+  select: train-300
+specialists:
+  ik: {}                          # the best expert today (pianoverse.control IK); the plan expert: `plan: {}`
+  min_f1: 0.0                     # keep every song and ship its F1 (RP1M keeps every agent)
+rollouts:
+  per_song: 3                     # RP1M: 500; 3 distinct starts per song fit 2 cores in a few hours
+  seed: 0
+  action_noise: 0.05              # with the random start, no two rollouts are near-duplicates
+  deterministic: false
+relabel:
+  enabled: true
+  student:
+    type: mlp
+    hidden_dims: [256, 256]
+    layer_norm: true
+    activation: elu
+    lr: 0.001
+    batch_size: 256
+    train_steps: 300
+  rounds: 2                       # round 0: the fresh student; round 1: after training on expert + round 0
+  episodes_per_round: 2
+  stop_return_fraction: null      # always run both rounds: a fixed, predictable cost per song
+  train_on_expert: true
+  seed: 0
+  action_noise: null              # the rollouts' 0.05, on the student's actions; each rollout seed its own start
+retries: 1
+parquet: compact
