@@ -20,7 +20,7 @@ specialists:
   ik: {}                          # the best expert today (pianoverse.control IK); the plan expert: `plan: {}`
   min_f1: 0.0                     # keep every song and ship its F1 (RP1M keeps every agent)
 rollouts:
-  per_song: 3                     # RP1M: 500; 3 distinct starts per song fit 2 cores in a few hours
+  per_song: 2                     # RP1M: 500; 2 distinct starts per song keep a build on 2 shared cores to hours
   seed: 0
   action_noise: 0.05              # with the random start, no two rollouts are near-duplicates
   deterministic: false

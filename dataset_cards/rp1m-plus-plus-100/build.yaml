@@ -21,7 +21,7 @@ specialists:
   ik: {}                          # the best expert today (pianoverse.control IK); the plan expert: `plan: {}`
   min_f1: 0.0                     # keep every song and ship its F1 (RP1M keeps every agent)
 rollouts:
-  per_song: 3                     # RP1M: 500; 3 distinct starts per song fit 2 cores in a few hours
+  per_song: 2                     # RP1M: 500; 2 distinct starts per song keep a build on 2 shared cores to hours
   seed: 0
   action_noise: 0.05              # with the random start, no two rollouts are near-duplicates
   deterministic: false
@@ -36,10 +36,10 @@ relabel:
     batch_size: 256
     train_steps: 300
   rounds: 2                       # round 0: the fresh student; round 1: after training on expert + round 0
-  episodes_per_round: 2
+  episodes_per_round: 1
   stop_return_fraction: null      # always run both rounds: a fixed, predictable cost per song
   train_on_expert: true
   seed: 0
-  action_noise: null              # the rollouts' 0.05, on the student's actions; each rollout seed its own start
+  action_noise: null              # the rollouts' 0.05 on the student's actions; each rollout seed its own start
 retries: 1
 parquet: compact
