@@ -35,7 +35,7 @@ SPEC = {
     "env": {"max_episode_steps": STEPS},
     "songs": {"ids": [SONG]},
     "specialists": {"ik": {}},
-    "rollouts": {"per_song": 2, "action_noise": 0.05, "seed": 1},
+    "rollouts": {"per_song": 2, "action_noise": 0.05},  # seed 0, as relabel.seed: their streams must not meet
     "relabel": {
         "enabled": True,
         "student": {"hidden_dims": [32], "train_steps": 20, "batch_size": 32, "lr": 0.001},
@@ -81,6 +81,7 @@ def test_the_student_rollouts_of_a_round_differ(built: Path) -> None:
         assert np.abs(eps[a][F.STATE] - eps[b][F.STATE]).max() > NEAR_DUPLICATE_ATOL
     relabel = [s for s in side if s["label_source"] == "relabel"]
     assert all(s["action_noise"] == 0.05 for s in relabel)
+    assert len({s["rollout_seed"] for s in side}) == len(side)  # no student rollout reuses an expert's seed
 
 
 def test_the_build_reports_its_frames_per_cpu_second(built: Path) -> None:
@@ -90,6 +91,14 @@ def test_the_build_reports_its_frames_per_cpu_second(built: Path) -> None:
     assert cost["songs_frames"] == 6 * STEPS and cost["songs_cpu_s"] > 0
     assert 0 < cost["frames_per_cpu_s"] < cost["songs_frames_per_cpu_s"]
     assert "frames per CPU-second" in (built / "build_report.md").read_text()
+
+
+def test_a_build_that_wrote_nothing_new_reports_no_rate() -> None:
+    from pianoverse.data.report import build_cost
+
+    cost = build_cost([{"cost": {"cpu_s": 2.0, "frames": 0}}], frames=100, merge_cpu_s=1.0)
+    assert np.isnan(cost["songs_frames_per_cpu_s"]) and np.isnan(cost["frames_per_cpu_s"])
+    assert cost["merge_frames_per_cpu_s"] == 100.0
 
 
 def _table(states: list[np.ndarray]):

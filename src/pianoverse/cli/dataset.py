@@ -79,7 +79,8 @@ def build_cmd(
 
 @dataset_app.command("verify")
 def verify_cmd(root: Annotated[Path, typer.Argument(help="A built dataset folder.")]) -> None:
-    """Check schema, counts, episode ranges, stats and file checksums; non-zero exit on any problem."""
+    """Check schema, counts, episode ranges, stats, file checksums and the content (no NaN / Inf, no duplicated
+    episodes, no normaliser dividing by a vanishing spread); non-zero exit on any problem."""
     from pianoverse.data.verify import verify
 
     problems = verify(root)

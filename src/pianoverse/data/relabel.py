@@ -8,7 +8,7 @@ expert actions) are stored. If the student's mean return reached ``stop_return_f
 
 Why: RP1M's 500 rollouts per song are nearly identical; the student's mistakes visit states the expert never
 does, so the union covers more of the state space. Resumable and deterministic like the rest of the build: each
-episode is a shard, each trained student a checkpoint, every seed derived from (relabel.seed, song, round, k).
+episode is a shard, each trained student a checkpoint, every seed derived from (relabel.seed, song, round, k), apart from the expert rollouts' seeds.
 """
 
 from __future__ import annotations
@@ -34,6 +34,9 @@ from pianoverse.data.episodes import (
 )
 from pianoverse.data.spec import BuildSpec, StudentSpec
 
+# Tags the student rollouts' seeds: SeedSequence ignores trailing zero words, so (seed, song, r, 0) would equal
+# the expert rollout seed (seed, song, r) and give the student the very start and noise of expert rollout r.
+RELABEL_STREAM = 0x5E1AB
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "gelu": nn.GELU, "tanh": nn.Tanh}
 # Input normalisation: a dimension whose training-set std is below this floor (a key never pressed, a goal
 # row never lit) is centred but not scaled, so a value the student never saw cannot be amplified beyond 1/floor.
@@ -181,7 +184,7 @@ def relabel_song(
             if path.is_file():
                 m = load_shard(path)[1].metrics
             else:
-                seed = derive_seed(*base, r, k)
+                seed = derive_seed(*base, RELABEL_STREAM, r, k)
                 arrays, m = run_episode(env, _policy(student), seed, noise, label=expert.label)
                 meta = ShardMeta(
                     song_id=song,

@@ -142,8 +142,9 @@ def build_cost(built: list[dict[str, Any]], frames: int, merge_cpu_s: float) -> 
     costs = [s["cost"] for s in built if s.get("cost")]
     cpu = float(sum(c["cpu_s"] for c in costs))
     new_frames = int(sum(c["frames"] for c in costs))
-    songs_rate = new_frames / cpu if cpu > 0 else float("nan")
+    songs_rate = new_frames / cpu if cpu > 0 and new_frames > 0 else float("nan")
     merge_rate = frames / merge_cpu_s if merge_cpu_s > 0 else float("nan")
+    both = 1.0 / (1.0 / songs_rate + 1.0 / merge_rate)  # CPU per frame adds up; nan when either is unknown
     return {
         "songs_measured": float(len(costs)),
         "songs_cpu_s": cpu,
@@ -151,9 +152,7 @@ def build_cost(built: list[dict[str, Any]], frames: int, merge_cpu_s: float) -> 
         "songs_frames_per_cpu_s": songs_rate,
         "merge_cpu_s": merge_cpu_s,
         "merge_frames_per_cpu_s": merge_rate,
-        "frames_per_cpu_s": 1.0 / (1.0 / songs_rate + 1.0 / merge_rate)
-        if costs and merge_cpu_s > 0
-        else float("nan"),
+        "frames_per_cpu_s": both,
     }
 
 
@@ -209,7 +208,7 @@ def _fmt(v: Any) -> str:
 
 
 def _cost_lines(cost: dict[str, float] | None) -> list[str]:
-    if not cost or not cost.get("songs_measured"):
+    if not cost or not np.isfinite(cost.get("songs_frames_per_cpu_s", float("nan"))):
         return []
     return [
         f"- CPU: songs {cost['songs_cpu_s']:.0f} s for {cost['songs_frames']:.0f} frames "
