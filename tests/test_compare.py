@@ -140,7 +140,9 @@ def test_cell_loop_table_and_resume(tmp_path):
     assert rows[("fmt", "two")]["in_f1_mean"] == pytest.approx(0.8)
     assert rows[("fmt", "two")]["ood_f1_mean"] == pytest.approx(0.4)
     assert rows[("ddim", "one")]["n_train_songs"] == 1 and rows[("ddim", "two")]["n_train_episodes"] == 5
-    assert "| fmt | two | 2 | 5 | 7 | 0.1 | 0.800 ± 0.000 (n=1)" in result.markdown  # 7 * 8 / 400 frames
+    assert (
+        "| fmt | tiny | two | 2 | 5 | 7 | 0.1 | 1 | 0.800 | 0.500 | 0.500 |" in result.markdown
+    )  # 7 * 8 / 400
     assert rows[("zero", "none")]["n_train_songs"] == 0 and rows[("zero", "none")][
         "ood_f1_mean"
     ] == pytest.approx(0.03)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from pianoverse.cli.common import FAILED, USAGE, fail, reported
+from pianoverse.cli.common import USAGE, fail, reported
 
 policy_app = typer.Typer(
     help="Policies (fmt, fm_unet, ddim_unet): Hub push/download, presets.", no_args_is_help=True
@@ -43,16 +43,12 @@ def download(
     out: Path | None = typer.Option(None, "--out", help="Folder to write to (default: the Hub cache)."),
 ) -> None:
     """Fetch a pretrained policy: config, safetensors weights, processors and model card."""
-    from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
-
     from pianoverse.policies.hub import download_policy
 
+    # PolicyDownloadError (no such repo or revision, no Hub): exit 1, as `dataset pull`;
     # PolicyLoadError (the repo holds something that is not a loadable policy): bad input, exit 2
-    with reported(HfHubHTTPError, code=FAILED):
-        try:
-            path = download_policy(repo_id, revision=revision, out=out)
-        except LocalEntryNotFoundError:
-            fail(f"{repo_id}: the Hub is not reachable and the policy is not in the local cache")
+    with reported():
+        path = download_policy(repo_id, revision=revision, out=out)
     typer.echo(str(path))
 
 

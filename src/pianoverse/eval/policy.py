@@ -257,7 +257,8 @@ class PolicySpec:
 
 
 def resolve_dir(ref: str) -> Path:
-    """Local dir as is; otherwise a Hub repo id via the local cache (HF_HUB_OFFLINE is respected)."""
+    """Local dir as is; otherwise a Hub repo id, fetched as ``pianoverse policy download`` fetches it (the same
+    files, so a policy downloaded before is found in the local cache with HF_HUB_OFFLINE set)."""
     path = Path(ref).expanduser()
     if path.exists():
         if not path.is_dir():
@@ -265,12 +266,12 @@ def resolve_dir(ref: str) -> Path:
         return path
     if ref.count("/") != 1 or ref.startswith((".", "/", "~")):
         raise PolicyNotFound(f"--policy {ref}: no such directory, and not a Hub repo id (owner/name)")
-    from huggingface_hub import snapshot_download
+    from pianoverse.policies.hub import PolicyDownloadError, download_policy
 
     try:
-        return Path(snapshot_download(repo_id=ref))
-    except Exception as e:  # offline cache miss, unknown repo, ...
-        raise PolicyNotFound(f"--policy {ref}: not a local dir and the Hub download failed: {e}") from None
+        return download_policy(ref)
+    except PolicyDownloadError as e:  # no such repo or revision, no Hub and nothing cached
+        raise PolicyNotFound(f"--policy {ref}: not a local dir, and {e}") from None
 
 
 def read_config(path: Path) -> dict[str, Any]:

@@ -1,17 +1,23 @@
 """``pianoverse compare RECIPE.yaml``: the OmniPianist scaling study as one resumable recipe.
 
-For every model (a training recipe: DDIM U-Net, FM U-Net, FMT) and every training-set size (a set of songs),
-train on the episodes of those songs in the RP1M++ dataset, then evaluate in-distribution and out-of-
-distribution. The result is one table (markdown + CSV + JSON) and a plot of F1 against the number of training
-songs, the shape of OmniPianist Fig. 8/9 (docs/references.md §3: sizes 12..900, in = ETUDE-12, OOD = 100 new songs).
+For every cell (a model's training recipe: DDIM U-Net, FM U-Net, FMT; a dataset; a training-set size, i.e. a
+set of songs; a training seed), train on the episodes of those songs in that dataset, then evaluate
+in-distribution and out-of-distribution. The result is one table (markdown + CSV + JSON) with a row per (model,
+dataset, size), the mean and spread over seeds, and a plot of F1 against the number of training songs, the
+shape of OmniPianist Fig. 8/9 (docs/references.md §3: sizes 12..900, in = ETUDE-12, OOD = 100 new songs). The
+recipe's two shapes (a models x sizes matrix on one dataset, or a study of cell groups over several datasets and
+seeds) are read by :mod:`pianoverse.pipelines.compare_recipe`.
 
 Layout under ``out``::
 
-    cells/<model>__<size>/train_recipe.yaml   the derived training recipe (a normal ``pianoverse train`` recipe)
-    cells/<model>__<size>/train/              the training run's output (its LAST_CHECKPOINT is the policy)
-    cells/<model>__<size>/eval_<name>/        eval_info.json + report for each eval split
-    cells/<model>__<size>/cell.json           written last: its presence means the cell is done (skipped on rerun)
+    cells/<cell>/train_recipe.yaml   the derived training recipe (a normal ``pianoverse train`` recipe)
+    cells/<cell>/train/              the training run's output (its LAST_CHECKPOINT is the policy)
+    cells/<cell>/eval_<name>/        eval_info.json + report for each eval split
+    cells/<cell>/cell.json           written last: its presence means the cell is done (skipped on rerun)
     compare.md / compare.csv / compare.json / f1_vs_songs.png   (pianoverse.pipelines.compare_table)
+
+``<cell>`` is ``<model>__<size>``, plus ``__<dataset>`` when the recipe has several datasets and ``__seed<N>``
+when the cell's seed is given.
 
 Budget: every cell trains for an explicit budget, ``budget: {steps: N}`` (optimiser steps) or ``budget:
 {epochs: E}`` (epochs of *the cell's own* frames: steps = ceil(E * cell frames / batch size)), set once for all
@@ -26,237 +32,37 @@ evaluation (eval_info.json present) is not rerun.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from pianoverse.atomic import atomic_write_text
-from pianoverse.config import from_dict, read_mapping
-from pianoverse.errors import InputError
+from pianoverse.config import read_mapping
 from pianoverse.eval.aggregate import load_eval_info, write_json_atomic
+from pianoverse.pipelines.compare_recipe import (
+    Budget,
+    Cell,
+    CompareConfig,
+    CompareError,
+    EvalSettings,
+    TrainSize,
+    load_compare_recipe,
+)
 from pianoverse.pipelines.compare_table import CompareResult, write_table
 from pianoverse.policies.checkpoint import LAST_CHECKPOINT
 
-RECIPE_KEYS = {
-    "description",
-    "out",
-    "dataset",
-    "models",
-    "train_sizes",
-    "train_overrides",
-    "eval",
-    "torch_threads",
-    "baselines",
-    "budget",
-}
+__all__ = ["Budget", "Cell", "CompareConfig", "CompareError", "EvalSettings", "TrainSize", "load_compare_recipe",
+           "run_compare", "size_songs", "write_cell_recipe"]  # fmt: skip
 CELL_FILE = "cell.json"
-
-
-class CompareError(InputError):
-    """A comparison recipe that cannot run; the message names the file and the field."""
-
-
-@dataclass
-class Budget:
-    """A cell's training budget: ``steps`` optimiser steps, or ``epochs`` of the cell's own frames."""
-
-    steps: int | None = None
-    epochs: float | None = None
-
-    def resolve(self, cell_frames: int, batch_size: int) -> dict[str, Any]:
-        """The optimiser steps for this cell, and what they mean in epochs of its own data."""
-        if self.steps is not None:
-            steps = self.steps
-        else:
-            assert self.epochs is not None
-            steps = max(1, math.ceil(self.epochs * cell_frames / batch_size))
-        given = {"steps": self.steps} if self.steps is not None else {"epochs": self.epochs}
-        epochs = steps * batch_size / cell_frames if cell_frames else float("nan")
-        return {"given": given, "steps": steps, "batch_size": batch_size, "cell_frames": cell_frames,
-                "epochs_of_cell_frames": epochs}  # fmt: skip
-
-
-def _budget(value: Any, where: str) -> Budget:
-    if not isinstance(value, dict) or len(value) != 1 or not set(value) <= {"steps", "epochs"}:
-        raise CompareError(
-            f"{where}: budget must be {{steps: N}} or {{epochs: E}} (epochs of the cell's frames)"
-        )
-    ((kind, n),) = value.items()
-    ok = isinstance(n, int) if kind == "steps" else isinstance(n, int | float)
-    if not ok or isinstance(n, bool) or n <= 0:
-        raise CompareError(
-            f"{where}: budget.{kind} must be a positive {'integer' if kind == 'steps' else 'number'}"
-        )
-    return Budget(**{kind: n})
-
-
-@dataclass
-class TrainSize:
-    """One training-set size: a catalogue split (``train-300``), explicit songs, or the dataset's first N songs."""
-
-    name: str
-    split: str | None = None
-    songs: list[str] | None = None
-    first: int | None = None
-    budget: Budget | None = None  # this size's own budget (else the recipe's)
-
-
-@dataclass
-class EvalSettings:
-    splits: dict[str, str] = field(default_factory=lambda: {"in": "in", "ood": "ood"})  # column -> selector
-    episodes: int = 1
-    max_steps: int | None = None
-    workers: int = 1
-    seed: int = 0
-    backend: str = "local"
-    env: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass
-class CompareConfig:
-    path: Path
-    out: str
-    dataset: dict[str, Any]  # {repo_id, root?}: the RP1M++ version every cell trains on
-    models: dict[str, Path]  # model name -> training recipe file
-    train_sizes: list[TrainSize]
-    eval: EvalSettings
-    # dotted lerobot-train settings applied to every cell (e.g. steps, policy.dim)
-    train_overrides: dict[str, Any] = field(default_factory=dict)
-    description: str = ""
-    # torch intra-op threads for training and eval in this process; 1 on small shared CPUs, where two threads
-    # per process oversubscribe the cores
-    torch_threads: int | None = None
-    # untrained reference rows evaluated on the same splits (pianoverse.eval.policy.BASELINES: zero, random)
-    baselines: list[str] = field(default_factory=list)
-    budget: Budget | None = None  # every cell's budget unless its train size sets one
-
-    def budget_of(self, size: TrainSize) -> Budget:
-        budget = size.budget or self.budget
-        assert budget is not None  # load_compare_recipe checks every size has one
-        return budget
-
-
-@dataclass
-class Cell:
-    """One (model, training-set size) pair and where its files go."""
-
-    model: str
-    size: TrainSize
-    dir: Path
-    budget: dict[str, Any] | None = None  # Budget.resolve(...) for this cell, set by run_compare
-
-    @property
-    def key(self) -> str:
-        return f"{self.model}__{self.size.name}"
-
-
 Trainer = Callable[[Cell, CompareConfig, list[str], list[int]], Path]  # -> checkpoint dir
 # (checkpoint, song selector, out dir, settings) -> eval info; must write out/eval_info.json
 Evaluator = Callable[[Path, str, Path, EvalSettings], dict[str, Any]]
-
-
-# ------------------------------------------------------------------ recipe
-
-
-def _size(entry: Any, src: str) -> TrainSize:
-    if isinstance(entry, str):
-        return TrainSize(name=entry, split=entry)
-    if not isinstance(entry, dict) or "name" not in entry:
-        raise CompareError(
-            f"{src}: each train_sizes entry is a split name or a mapping with 'name', got {entry!r}"
-        )
-    unknown = set(entry) - {"name", "split", "songs", "first", "budget"}
-    if unknown:
-        raise CompareError(f"{src}: train_sizes[{entry['name']}] has unknown keys {sorted(unknown)}")
-    given = [k for k in ("split", "songs", "first") if entry.get(k) is not None]
-    if len(given) != 1:
-        raise CompareError(f"{src}: train_sizes[{entry['name']}] needs exactly one of split / songs / first")
-    songs = entry.get("songs")
-    if isinstance(songs, str):
-        songs = [s.strip() for s in songs.split(",") if s.strip()]
-    first = entry.get("first")
-    if first is not None and (not isinstance(first, int) or first < 1):
-        raise CompareError(f"{src}: train_sizes[{entry['name']}].first must be a positive integer")
-    budget = _budget(entry["budget"], f"{src}: train_sizes[{entry['name']}]") if "budget" in entry else None
-    return TrainSize(str(entry["name"]), entry.get("split"), songs, first, budget)
-
-
-def load_compare_recipe(path: str | Path) -> CompareConfig:
-    """Read and check a comparison recipe; relative paths are relative to the recipe file."""
-    path = Path(path)
-    raw = read_mapping(
-        path, "comparison recipe", CompareError, missing=FileNotFoundError, allowed=RECIPE_KEYS
-    )
-    for key in ("out", "dataset", "models", "train_sizes"):
-        if not raw.get(key):
-            raise CompareError(f"{path}: '{key}' is required")
-    dataset = raw["dataset"]
-    if not isinstance(dataset, dict) or "repo_id" not in dataset:
-        raise CompareError(f"{path}: dataset must be a mapping with repo_id (and optionally root)")
-    if not isinstance(raw["models"], dict):
-        raise CompareError(f"{path}: models must map a model name to its training recipe")
-    models = {}
-    for name, recipe in raw["models"].items():
-        p = (path.parent / str(recipe)).resolve()
-        if not p.is_file():
-            raise CompareError(f"{path}: models.{name}: training recipe {recipe!r} not found (looked at {p})")
-        models[str(name)] = p
-    settings = from_dict(EvalSettings, raw.get("eval"), str(path), error=CompareError, prefix="eval.")
-    if not settings.splits:
-        raise CompareError(f"{path}: eval.splits must name at least one split (e.g. in: in, ood: ood-100)")
-    sizes = [_size(e, str(path)) for e in raw["train_sizes"]]
-    names = [s.name for s in sizes]
-    if len(set(names)) != len(names):
-        raise CompareError(f"{path}: train_sizes names must be unique, got {names}")
-    budget = _budget(raw["budget"], str(path)) if raw.get("budget") is not None else None
-    unbudgeted = [s.name for s in sizes if s.budget is None and budget is None]
-    if unbudgeted:
-        raise CompareError(
-            f"{path}: no training budget for {unbudgeted}: set budget: {{steps: N}} or {{epochs: E}} (epochs of "
-            "each cell's own frames), for all cells or per train size"
-        )
-    overrides = dict(raw.get("train_overrides") or {})
-    if {"steps", "epochs"} & set(overrides):
-        raise CompareError(
-            f"{path}: train_overrides must not set steps / epochs; give the budget with 'budget'"
-        )
-    return CompareConfig(
-        path=path,
-        out=str(raw["out"]),
-        dataset=dict(dataset),
-        models=models,
-        train_sizes=sizes,
-        eval=settings,
-        train_overrides=overrides,
-        description=str(raw.get("description", "")),
-        torch_threads=_threads(raw.get("torch_threads"), path),
-        baselines=_baselines(raw.get("baselines"), path),
-        budget=budget,
-    )
-
-
-def _baselines(value: Any, path: Path) -> list[str]:
-    from pianoverse.eval.policy import BASELINES
-
-    names = list(value or [])
-    bad = [b for b in names if b not in BASELINES]
-    if bad:
-        raise CompareError(f"{path}: baselines {bad} are not known; choose from {list(BASELINES)}")
-    return names
-
-
-def _threads(value: Any, path: Path) -> int | None:
-    if value is None:
-        return None
-    if not isinstance(value, int) or value < 1:
-        raise CompareError(f"{path}: torch_threads must be a positive integer or null, got {value!r}")
-    return value
+Index = tuple[dict[str, list[int]], dict[int, int]]  # (song -> episodes, episode -> frames)
 
 
 # ------------------------------------------------------------------ songs -> dataset episodes
@@ -288,6 +94,17 @@ def dataset_index(dataset: dict[str, Any]) -> tuple[dict[str, list[int]], dict[i
     return out, frames
 
 
+def card_songs(card: Path) -> list[str]:
+    """The songs a dataset card's build.yaml selects (:func:`pianoverse.data.build.resolve_songs`)."""
+    from pianoverse.data.build import resolve_songs
+    from pianoverse.data.spec import SpecError, load_card
+
+    try:
+        return resolve_songs(load_card(card).spec, str(card / "build.yaml"))
+    except SpecError as e:
+        raise CompareError(f"train size from card {card}: {e}") from None
+
+
 def size_songs(size: TrainSize, by_song: dict[str, list[int]]) -> list[str]:
     """The training songs of one size, checked against the dataset (a song with no episodes is an error)."""
     if size.first is not None:
@@ -299,6 +116,8 @@ def size_songs(size: TrainSize, by_song: dict[str, list[int]]) -> list[str]:
         return songs
     if size.songs is not None:
         songs = list(size.songs)
+    elif size.card is not None:
+        songs = card_songs(size.card)
     else:
         from pianoverse.eval.evaluate import resolve_songs
 
@@ -334,6 +153,26 @@ def cell_batch_size(cfg: CompareConfig, model: str) -> int:
     return int(TrainPipelineConfig.__dataclass_fields__["batch_size"].default)
 
 
+def cell_dataset(cfg: CompareConfig, cell: Cell) -> dict[str, Any]:
+    """The dataset entry a cell trains on (the recipe's first when the cell names none)."""
+    return cfg.datasets[cell.dataset] if cell.dataset else cfg.dataset
+
+
+def model_info(cfg: CompareConfig, model: str) -> dict[str, Any]:
+    """The policy type (from the model recipe's preset or train.policy.type) and the seed a cell of it trains
+    with when the study gives none (the recipe's, else lerobot-train's default)."""
+    from pianoverse.train.recipe import load_recipe
+
+    recipe = load_recipe(cfg.models[model])
+    ptype = (recipe.train.get("policy") or {}).get("type") or recipe.preset.get("type")
+    seed = recipe.train.get("seed")
+    if seed is None:
+        from lerobot.configs.train import TrainPipelineConfig
+
+        seed = TrainPipelineConfig.__dataclass_fields__["seed"].default
+    return {"policy_type": ptype, "seed": seed}
+
+
 def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Path:
     """The model's training recipe, pointed at this cell's dataset slice and output dir, for its budget."""
     if cell.budget is None:
@@ -344,10 +183,13 @@ def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Pa
     if recipe.get("preset"):
         recipe["preset"] = str((src.parent / recipe["preset"]).resolve())
     train = recipe.setdefault("train", {})
-    train["dataset"] = {**(train.get("dataset") or {}), **cfg.dataset, "episodes": episodes}
+    dataset = {k: v for k, v in cell_dataset(cfg, cell).items() if k != "kind"}
+    train["dataset"] = {**(train.get("dataset") or {}), **dataset, "episodes": episodes}
     for k, v in cfg.train_overrides.items():
         _deep_set(train, k, v)
     train["steps"] = int(cell.budget["steps"])
+    if cell.seed is not None:
+        train["seed"] = cell.seed
     train["output_dir"] = str((cell.dir / "train").resolve())
     recipe["description"] = (
         f"compare cell {cell.key} (from {src.name}): {len(episodes)} episodes, {train['steps']} steps "
@@ -389,6 +231,7 @@ def pianoverse_evaluator(ckpt: Path, selector: str, out: Path, settings: EvalSet
         env_options=settings.env,
         backend=settings.backend,
         songs_label=selector,
+        batch_envs=settings.batch_envs,
     )
 
 
@@ -415,8 +258,13 @@ def run_cell(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[in
             load_eval_info(info_path) if info_path.is_file() else evaluator(ckpt, selector, ev_dir, cfg.eval)
         )
         evals[column] = {"selector": selector, **_split_summary(info)}
+    info = model_info(cfg, cell.model)
     record = {
         "model": cell.model,
+        "policy_type": info["policy_type"],
+        "dataset": cell.dataset or next(iter(cfg.datasets)),  # a Cell made by hand names none
+        "dataset_kind": cell_dataset(cfg, cell).get("kind", "rp1m-plus-plus"),
+        "seed": info["seed"] if cell.seed is None else cell.seed,
         "train_size": cell.size.name,
         "n_train_songs": len(songs),
         "n_train_episodes": len(episodes),
@@ -445,8 +293,9 @@ def run_baseline(name: str, cfg: CompareConfig, cell_dir: Path, evaluator: Evalu
             else evaluator(Path(name), selector, ev_dir, cfg.eval)
         )
         evals[column] = {"selector": selector, **_split_summary(info)}
-    record = {"model": name, "train_size": "none", "n_train_songs": 0, "n_train_episodes": 0, "train_songs": [],
-              "checkpoint": name, "train_s": 0.0, "eval": evals}  # fmt: skip
+    record = {"model": name, "policy_type": name, "dataset": "", "seed": None, "train_size": "none",
+              "n_train_songs": 0, "n_train_episodes": 0, "train_songs": [], "checkpoint": name, "train_s": 0.0,
+              "eval": evals}  # fmt: skip
     write_json_atomic(record, done)
     return record
 
@@ -458,9 +307,10 @@ def run_compare(
     by_song: dict[str, list[int]] | None = None,
     frames: dict[int, int] | None = None,
 ) -> CompareResult:
-    """Every (model, size) cell in recipe order, skipping finished ones; then the table and the plot.
+    """Every cell in recipe order, skipping finished ones; then the table and the plot.
 
-    ``by_song`` / ``frames`` (song -> episodes, episode -> frames) default to the dataset's metadata.
+    ``by_song`` / ``frames`` (song -> episodes, episode -> frames) stand for every dataset's metadata when
+    given (tests); by default each dataset's is read.
     """
     from rich.console import Console
 
@@ -471,33 +321,47 @@ def run_compare(
         torch.set_num_threads(cfg.torch_threads)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    if by_song is None or frames is None:
-        index = dataset_index(cfg.dataset)
-        by_song, frames = by_song or index[0], frames or index[1]
-    sizes = {s.name: size_songs(s, by_song) for s in cfg.train_sizes}  # all checked before any training
+    indexes: dict[str, Index] = {}
+    for name in dict.fromkeys(c.dataset for c in cfg.cells):
+        given = by_song is not None and frames is not None
+        indexes[name] = (by_song, frames) if given else dataset_index(cfg.datasets[name])  # type: ignore[assignment]
+    songs_of: dict[tuple[str, str], list[str]] = {}
+    for c in cfg.cells:  # every size checked against its datasets before any training
+        if (c.dataset, c.size.name) not in songs_of:
+            try:
+                songs_of[c.dataset, c.size.name] = size_songs(c.size, indexes[c.dataset][0])
+            except CompareError as e:
+                raise CompareError(f"dataset {c.dataset}: {e}") from None
     records = []
-    cells = [Cell(m, s, out / "cells" / f"{m}__{s.name}") for m in cfg.models for s in cfg.train_sizes]
-    for i, cell in enumerate(cells, 1):
+    for i, cell in enumerate(cfg.cells, 1):
+        cell = replace(cell, dir=out / cell.dir)
+        d = cell.dataset
         done = cell.dir / CELL_FILE
         if done.is_file():
-            console.print(f"[{i}/{len(cells)}] {cell.key}: done, skipped")
+            console.print(f"[{i}/{len(cfg.cells)}] {cell.key}: done, skipped")
             records.append(json.loads(done.read_text()))
             continue
-        console.print(
-            f"[{i}/{len(cells)}] {cell.key}: train on {len(sizes[cell.size.name])} song(s), then eval"
-        )
-        songs = sizes[cell.size.name]
-        episodes = sorted(e for s in songs for e in by_song[s])
-        cell_frames = sum(frames[e] for e in episodes)
+        songs = songs_of[d, cell.size.name]
+        console.print(f"[{i}/{len(cfg.cells)}] {cell.key}: train on {len(songs)} song(s) of {d}, then eval")
+        ep_by_song, ep_frames = indexes[d]
+        episodes = sorted(e for s in songs for e in ep_by_song[s])
+        cell_frames = sum(ep_frames[e] for e in episodes)
         cell.budget = cfg.budget_of(cell.size).resolve(cell_frames, cell_batch_size(cfg, cell.model))
         records.append(run_cell(cell, cfg, songs, episodes, trainer, evaluator))
     for name in cfg.baselines:
         records.append(run_baseline(name, cfg, out / "baselines" / name, evaluator))
-    return write_table(records, list(cfg.eval.splits), out, title=cfg.description or cfg.path.name)
+    return write_table(records, list(cfg.eval.splits), out, title=cfg.description or cfg.path.name,
+                       caption_info=table_caption(cfg))  # fmt: skip
+
+
+def table_caption(cfg: CompareConfig) -> dict[str, Any]:
+    """What the table's caption says about how the figures were made (eval splits, the step cap)."""
+    return {"splits": dict(cfg.eval.splits), "max_steps": cfg.eval.max_steps, "episodes": cfg.eval.episodes}
 
 
 def config_dict(cfg: CompareConfig) -> dict[str, Any]:
     d = asdict(cfg)
     d["path"] = str(cfg.path)
     d["models"] = {k: str(v) for k, v in cfg.models.items()}
+    d["cells"] = [c.key for c in cfg.cells]
     return d

@@ -14,6 +14,8 @@ from fnmatch import fnmatch
 from pathlib import Path
 from string import Template
 
+from pianoverse.errors import WorkFailed
+from pianoverse.hub_errors import fetch_errors, unreachable_errors
 from pianoverse.policies.checkpoint import PICKLE_SUFFIXES, WEIGHTS_FILE, PolicyLoadError, reject_pickles
 
 POLICY_FILES = (
@@ -158,26 +160,46 @@ def push_policy(
     return info.oid
 
 
+class PolicyDownloadError(WorkFailed):
+    """A policy that cannot be downloaded: no such repo or revision, or no Hub and nothing cached."""
+
+
 def download_policy(
     repo_id: str, revision: str | None = None, out: Path | None = None, token: str | None = None
 ) -> Path:
-    """Fetch a policy's config, safetensors weights, processors and card; refuse repos with only pickles."""
+    """Fetch a policy's config, safetensors weights, processors and card; refuse repos with only pickles.
+
+    Without a reachable Hub the local cache is used (a policy downloaded before); a missing repo, a missing
+    revision or an unreachable Hub with nothing cached is a :class:`PolicyDownloadError` saying which.
+    """
     from huggingface_hub import HfApi, snapshot_download
 
-    files = HfApi(token=token).list_repo_files(repo_id, revision=revision)
+    where = f"policy {repo_id}@{revision or 'main'}"
+    with fetch_errors(where, "model", revision or "main", PolicyDownloadError):
+        try:
+            files: list[str] | None = HfApi(token=token).list_repo_files(repo_id, revision=revision)
+        except unreachable_errors():
+            files = None  # no Hub: the download below looks in the local cache
+        if files is not None:
+            _check_repo_files(files, where)
+        local = Path(
+            snapshot_download(
+                repo_id,
+                revision=revision,
+                local_dir=str(out) if out else None,
+                allow_patterns=list(POLICY_FILES),
+                token=token,
+            )
+        )
+    if files is None:  # from the cache: check what is there instead
+        _check_repo_files([p.name for p in local.iterdir()], where)
+    return local
+
+
+def _check_repo_files(files: list[str], where: str) -> None:
     if WEIGHTS_FILE not in files:
         pickles = [f for f in files if Path(f).suffix in PICKLE_SUFFIXES]
         what = f"only pickle weights {pickles}" if pickles else "no weights"
-        raise PolicyLoadError(
-            f"{repo_id}@{revision or 'main'}: has {what}, no {WEIGHTS_FILE}; pianoverse loads safetensors only"
-        )
+        raise PolicyLoadError(f"{where}: has {what}, no {WEIGHTS_FILE}; pianoverse loads safetensors only")
     if "config.json" not in files:
-        raise PolicyLoadError(f"{repo_id}@{revision or 'main'}: no config.json")
-    local = snapshot_download(
-        repo_id,
-        revision=revision,
-        local_dir=str(out) if out else None,
-        allow_patterns=list(POLICY_FILES),
-        token=token,
-    )
-    return Path(local)
+        raise PolicyLoadError(f"{where}: no config.json")
