@@ -23,14 +23,22 @@ def push(
     revision: str | None = typer.Option(None, "--revision", help="Branch to upload to (created if missing)."),
     tag: str | None = typer.Option(None, "--tag", help="Tag the uploaded commit (e.g. v1.0)."),
     private: bool = typer.Option(False, "--private", help="Create the repo private."),
+    evals: list[Path] = typer.Option(
+        [],
+        "--eval",
+        help="An eval_info.json, or a folder with eval_*/eval_info.json (a compare cell): the card's eval table. "
+        "Repeatable.",
+    ),
 ) -> None:
     """Upload a policy folder with a model card filled from policies/MODEL_CARD_TEMPLATE.md."""
     from huggingface_hub.errors import HfHubHTTPError
 
     from pianoverse.policies.hub import push_policy
 
-    with reported(FileNotFoundError, HfHubHTTPError, code=USAGE):  # and PolicyLoadError: exit 2
-        commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private)
+    with reported(
+        FileNotFoundError, HfHubHTTPError, code=USAGE
+    ):  # and PolicyLoadError / CardEvalError: exit 2
+        commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private, evals=evals)
     typer.echo(
         f"pushed {folder} to {repo_id}@{revision or 'main'} (commit {commit}{', tag ' + tag if tag else ''})"
     )

@@ -48,6 +48,7 @@ class DemoTrainFields:
     recipe: str
     steps: int = 1500
     batch_size: int = 64
+    seed: int | None = None  # the FMT's training (and DAgger) seed; None: the training recipe's own
 
 
 @dataclass
@@ -93,11 +94,19 @@ class DemoConfig:
     ood_count: int
     episodes: int
     max_steps: int | None
+    seed: int | None = None
+
+    def run_dir(self, name: str) -> Path:
+        """``<out>/<name>`` of a seed-dependent stage (training, DAgger, the FMT's eval, the summary);
+        ``<out>/<name>_seed<N>`` when a seed is set, so runs of several seeds share the dataset and the reference
+        rows but not the FMT."""
+        return self.out / (name if self.seed is None else f"{name}_seed{self.seed}")
 
     @classmethod
-    def load(cls, path: Path, out: Path | None = None) -> DemoConfig:
+    def load(cls, path: Path, out: Path | None = None, seed: int | None = None) -> DemoConfig:
         """Read a demo recipe; a relative path in it is looked up in the recipe's folder and above (the repo root
-        for ``recipes/demo.yaml``, the package data for the installed one), so the demo runs from any directory."""
+        for ``recipes/demo.yaml``, the package data for the installed one), so the demo runs from any directory.
+        ``seed`` (``pianoverse demo --seed N``) overrides the recipe's ``train.seed``."""
         path = Path(path)
         if not path.is_file():
             raise DemoError(f"{path}: demo recipe not found")
@@ -106,6 +115,9 @@ class DemoConfig:
             raise DemoError(
                 f"{path}: dagger: need rounds >= 0, steps >= 1, episodes >= 0 and max_steps >= 1, got {f.dagger}"
             )
+        seed = f.train.seed if seed is None else seed
+        if seed is not None and seed < 0:
+            raise DemoError(f"{path}: train.seed must be a non-negative integer, got {seed}")
         return cls(
             out=Path(out or f.out),
             workers=f.workers,
@@ -118,6 +130,7 @@ class DemoConfig:
             ood_count=f.eval.ood_count,
             episodes=f.eval.episodes,
             max_steps=f.eval.max_steps or None,
+            seed=seed,
         )
 
 
@@ -187,7 +200,7 @@ def _trained_step(out: Path) -> int:
 def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
     from pianoverse.data.spec import load_card
 
-    out = cfg.out / "fmt"
+    out = cfg.run_dir("fmt")
     ckpt = out / LAST_CHECKPOINT
     if _trained_step(out) >= cfg.train_steps:
         console.print(f"reusing policy {ckpt}")
@@ -200,11 +213,12 @@ def stage_train(console: Console, cfg: DemoConfig, dataset: Path) -> Path:
         f"--steps={cfg.train_steps}",
         f"--batch_size={cfg.train_batch_size}",
         f"--save_freq={max(cfg.train_steps // 2, 1)}",
+        *([f"--seed={cfg.seed}"] if cfg.seed is not None else []),
     ]
     resume = (ckpt / "train_config.json").is_file()
     if out.exists() and not resume and not never_checkpointed(out):
         raise DemoError(f"{out} exists but holds no checkpoint to resume; remove it and rerun")
-    log = cfg.out / "fmt.train.log"
+    log = cfg.out / f"{cfg.run_dir('fmt').name}.train.log"
     console.print(f"lerobot-train's config and log: {log}")
     train_followed(
         cfg.train_recipe, overrides if not resume else [], resume, out, log, cfg.train_steps, console
@@ -276,7 +290,7 @@ def stage_dagger(console: Console, cfg: DemoConfig, dataset: Path, policy: Path)
     from pianoverse.train.dagger import run_rounds
 
     d = cfg.dagger
-    out = cfg.out / "fmt_dagger"
+    out = cfg.run_dir("fmt_dagger")
     songs = resolve_songs(load_card(cfg.dataset_card).spec)
     t0 = time.monotonic()
 
@@ -288,7 +302,7 @@ def stage_dagger(console: Console, cfg: DemoConfig, dataset: Path, policy: Path)
 
     return run_rounds(
         policy, dataset, songs, out, d.rounds, steps=d.steps, episodes=d.episodes, max_steps=d.max_steps,
-        on_round=progress, workers=cfg.workers,
+        on_round=progress, workers=cfg.workers, seed=cfg.seed or 0,
     )  # fmt: skip
 
 
@@ -307,7 +321,7 @@ def demo_songs(cfg: DemoConfig) -> list[tuple[str, str]]:
 def stage_eval(console: Console, cfg: DemoConfig, policy: Path) -> dict[str, Any]:
     from pianoverse.eval.evaluate import EVAL_INFO, evaluate
 
-    out = cfg.out / "eval"
+    out = cfg.run_dir("eval")
     if (
         (out / EVAL_INFO).is_file()
         and (out / "policy.txt").is_file()
@@ -371,20 +385,23 @@ def _group_f1(info: dict[str, Any]) -> dict[str, dict[str, float]]:
 
 
 def run_demo(
-    recipe: Path | None = None, out: Path | None = None, console: Console | None = None
+    recipe: Path | None = None,
+    out: Path | None = None,
+    console: Console | None = None,
+    seed: int | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the demo (default: the packaged ``recipes/demo.yaml``); returns a summary and writes it to
-    ``<out>/demo_summary.json``."""
+    ``<out>/demo_summary.json`` (``demo_summary_seed<N>.json`` with a ``seed``, see :meth:`DemoConfig.run_dir`)."""
     from pianoverse.resources import demo_recipe
 
     console = console or Console()
     filter_known_warnings()
-    cfg = DemoConfig.load(recipe or demo_recipe(), out)
+    cfg = DemoConfig.load(recipe or demo_recipe(), out, seed=seed)
     cfg.out.mkdir(parents=True, exist_ok=True)
     t_all = time.monotonic()
     results = _run_stages(console, cfg)
     summary = _summary(cfg, results, wall_s=time.monotonic() - t_all)
-    atomic_write_json(cfg.out / "demo_summary.json", summary)
+    atomic_write_json(cfg.out / f"{cfg.run_dir('demo_summary').name}.json", summary)
     _print_summary(console, summary)
     return summary
 
@@ -414,7 +431,7 @@ def _run_stages(console: Console, cfg: DemoConfig) -> dict[str, Any]:
     t0 = _stage(console, stages, stages, "eval in- and out-of-distribution")
     info = stage_eval(console, cfg, policy)
     reference = {name: _group_f1(stage_reference(console, cfg, name, dataset)) for name in ("zero", "ik")}
-    _done(console, t0, f"eval at {cfg.out / 'eval'}")
+    _done(console, t0, f"eval at {cfg.run_dir('eval')}")
     return {"catalogue": cat, "dataset": dataset, "policy": policy, "trained": trained, "info": info,
             "reference": reference}  # fmt: skip
 
@@ -434,8 +451,9 @@ def _summary(cfg: DemoConfig, results: dict[str, Any], wall_s: float) -> dict[st
         "policy": str(results["policy"]),
         "trained_policy": str(results["trained"]),
         "dagger_rounds": cfg.dagger.rounds,
-        "eval": str(cfg.out / "eval" / "eval_info.json"),
-        "report": str(cfg.out / "eval" / "report.md"),
+        "eval": str(cfg.run_dir("eval") / "eval_info.json"),
+        "report": str(cfg.run_dir("eval") / "report.md"),
+        "seed": cfg.seed,
         "f1": _group_f1(results["info"]),
         "reference_f1": results["reference"],
         "dataset_episodes": report.get("episodes", {}).get("total"),

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
+from collections.abc import Sequence
 from fnmatch import fnmatch
 from pathlib import Path
 from string import Template
@@ -60,10 +61,16 @@ def load_policy(folder_or_repo: str | Path, revision: str | None = None):
 
 
 def render_model_card(
-    folder: Path, repo_id: str, template: Path | None = None, license: str = "apache-2.0"
+    folder: Path,
+    repo_id: str,
+    template: Path | None = None,
+    license: str = "apache-2.0",
+    evals: Sequence[Path] = (),
 ) -> str:
     """The README.md for ``folder``: the template (default: the packaged ``policies/MODEL_CARD_TEMPLATE.md``)
-    filled from config.json and train_config.json (offline)."""
+    filled from config.json and train_config.json (offline), with the eval table of ``evals`` (eval_info.json
+    files or folders holding them, :func:`pianoverse.policies.card_evals.eval_rows`)."""
+    from pianoverse.policies.card_evals import eval_rows, eval_section, model_index_yaml
     from pianoverse.resources import model_card_template
 
     template = Path(template) if template is not None else model_card_template()
@@ -79,6 +86,7 @@ def render_model_card(
     with safe_open(str(folder / WEIGHTS_FILE), framework="pt") as f:
         n_params = sum(_numel(f.get_slice(k).get_shape()) for k in f.keys())  # noqa: SIM118
     tags = ["robotics", "lerobot", "pianoverse", "piano", ptype]
+    rows = eval_rows(evals)
     values = {
         "license": license,
         "tags_yaml": "\n".join(f"- {t}" for t in tags),
@@ -95,6 +103,8 @@ def render_model_card(
         "dataset": dataset,
         "steps": train_cfg.get("steps", "?"),
         "batch_size": train_cfg.get("batch_size", "?"),
+        "model_index_yaml": model_index_yaml(rows, repo_id),
+        "eval_section": eval_section(rows, repo_id),
     }
     card = Template(template.read_text()).substitute(values)
     _check_front_matter(card, template)
@@ -129,8 +139,10 @@ def push_policy(
     private: bool = False,
     token: str | None = None,
     commit_message: str | None = None,
+    evals: Sequence[Path] = (),
 ) -> str:
-    """Check ``folder`` loads strictly, then upload its policy files + a model card; returns the commit id."""
+    """Check ``folder`` loads strictly, then upload its policy files + a model card (with the eval table of
+    ``evals``, see :func:`render_model_card`); returns the commit id."""
     from huggingface_hub import HfApi
 
     folder = Path(folder)
@@ -145,7 +157,7 @@ def push_policy(
         for p in folder.iterdir():
             if p.is_file() and _is_policy_file(p.name) and p.name != "README.md":
                 shutil.copy2(p, stage / p.name)
-        (stage / "README.md").write_text(render_model_card(folder, repo_id))
+        (stage / "README.md").write_text(render_model_card(folder, repo_id, evals=evals))
         api.create_repo(repo_id, private=private, exist_ok=True)
         if revision and revision != "main":
             api.create_branch(repo_id, branch=revision, exist_ok=True)
