@@ -57,19 +57,33 @@ def train_rate(recipe: Path, dataset: Path, repo_id: str, steps: int, batch: int
             "wall_s": wall, "steps": steps}  # fmt: skip
 
 
-def eval_rate(policy: str, selector: str, n_songs: int, max_steps: int, out: Path) -> dict:
-    """Control steps/s of the eval's episode loops (policy + env + metrics), one process."""
+def eval_rate(
+    policy: str, selector: str, n_songs: int, max_steps: int, out: Path, batch_envs: int = 1
+) -> dict:
+    """Control steps/s of the eval's episode loops (policy + env + metrics), one process; ``batch_envs`` > 1
+    steps that many episodes in lockstep with one batched policy call (``pianoverse eval --batch-envs``)."""
     from pianoverse.eval.evaluate import evaluate
     from pianoverse.music.selector import select
 
     songs = [("bench", s) for s in select(selector)[:n_songs]]
     t0, c0 = time.perf_counter(), time.process_time()
-    info = evaluate(policy, songs, out, episodes=1, workers=1, max_steps=max_steps, report=False)
+    info = evaluate(policy, songs, out, episodes=1, workers=1, max_steps=max_steps, report=False,
+                    batch_envs=batch_envs)  # fmt: skip
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     meta = info["pianoverse"]
     return {"steps": int(meta["n_steps"]), "loop_steps_per_s": meta["n_steps"] / meta["step_s"],
             "wall_steps_per_s": meta["n_steps"] / wall, "steps_per_cpu_s": meta["n_steps"] / cpu,
             "wall_s": wall}  # fmt: skip
+
+
+def eval_policy(path: Path) -> Path:
+    """fmt-cpu-small as recipes/train_fmt_cpu.yaml trains it (its preset, one Euler step): the same inference cost as
+    a trained one, random weights."""
+    from pianoverse.testing import untrained_fmt
+
+    preset = json.loads((REPO / "policies" / "presets" / "fmt-cpu-small.json").read_text())
+    size = {k: preset[k] for k in ("n_obs_steps", "horizon", "n_action_steps", "dim", "n_layers", "n_heads")}
+    return untrained_fmt(path, **size, num_inference_steps=1, prediction="sample")
 
 
 def main() -> None:
@@ -81,6 +95,8 @@ def main() -> None:
     ap.add_argument("--eval-songs", default="train-12", help="catalogue selector of the eval songs")
     ap.add_argument("--eval-n", type=int, default=3, help="how many of its songs")
     ap.add_argument("--eval-max-steps", type=int, default=200)
+    ap.add_argument("--eval-batch-envs", type=int, nargs="+", default=[1], help="lockstep episodes per call")
+    ap.add_argument("--no-train", action="store_true", help="eval rows only")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -91,13 +107,15 @@ def main() -> None:
     rows: dict[str, dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        for name, recipe in MODELS.items():
+        for name, recipe in {} if args.no_train else MODELS.items():
             rows[name] = train_rate(REPO / recipe, args.dataset, repo_id, args.steps, args.batch, tmp / name)
-        ckpt = tmp / "fmt (fmt-cpu-small)" / "checkpoints" / "last" / "pretrained_model"
+        fmt = eval_policy(tmp / "fmt")
+        sel = (args.eval_songs, args.eval_n, args.eval_max_steps)
         ev = {
-            "fmt (trained above)": eval_rate(str(ckpt), args.eval_songs, args.eval_n, args.eval_max_steps, tmp / "ef"),
-            "zero policy (env alone)": eval_rate("zero", args.eval_songs, args.eval_n, args.eval_max_steps, tmp / "ez"),
-        }  # fmt: skip
+            f"fmt-cpu-small, batch_envs {b}": eval_rate(str(fmt), *sel, tmp / f"ef{b}", b)
+            for b in args.eval_batch_envs
+        }
+        ev["zero policy (env alone)"] = eval_rate("zero", *sel, tmp / "ez")
     print(
         f"\ndataset {args.dataset} ({info['total_frames']} frames), batch {args.batch}, {args.threads} thread(s)"
     )

@@ -12,11 +12,11 @@ models:
   ddim: train_ddim_cpu.yaml
   fm_unet: train_fm_unet_cpu.yaml
   fmt: train_fmt_cpu.yaml
-train_sizes:                              # nested, like the paper's: 1 song c 2 songs
+train_sizes:                              # nested, like the paper's: 1 song c 2 songs (the card's segment ids)
   - name: tiny-1
-    songs: [robopianist/CMajorScaleOneHand]
+    songs: [seg-027d184bd438]             # CMajorScaleOneHand
   - name: tiny-2
-    songs: [robopianist/CMajorScaleOneHand, robopianist/TwinkleTwinkleLittleStar]
+    songs: [seg-027d184bd438, seg-b1af9512e2ff]   # + TwinkleTwinkleLittleStar
 budget:                                   # very short training: 200 optimiser steps per cell (each cell.json
   steps: 200                              #   records what that is in epochs of the cell's own frames)
 train_overrides:
@@ -27,8 +27,8 @@ torch_threads: 1                          # 2 threads on 2 shared cores oversubs
 baselines: [zero, random]                # untrained reference rows on the same eval splits
 eval:
   splits:
-    in: robopianist/CMajorScaleOneHand                 # in every training set
-    ood: robopianist/CMajorChordProgressionTwoHands    # in the tiny set but trained on by no cell
+    in: seg-027d184bd438       # CMajorScaleOneHand: in every training set
+    ood: seg-2958ea084375      # CMajorChordProgressionTwoHands: in the tiny set but trained on by no cell
   episodes: 1
   max_steps: 150
   workers: 1

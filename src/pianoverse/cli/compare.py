@@ -18,18 +18,31 @@ def compare_command(
     ],
     out: Annotated[Path | None, Opt("--out", help="Output dir (default: the recipe's out).")] = None,
     dataset_root: Annotated[
-        Path | None, Opt("--dataset-root", help="Local dataset folder (overrides the recipe's dataset.root).")
+        list[str] | None,
+        Opt(
+            "--dataset-root",
+            help="A local dataset folder: DIR for the recipe's (first) dataset, or NAME=DIR for one of its "
+            "datasets (repeatable); overrides the recipe's root.",
+        ),
     ] = None,
 ) -> None:
-    """Train each model on each training-set size, evaluate in- and out-of-distribution, tabulate (resumable)."""
-    from pianoverse.pipelines.compare import load_compare_recipe, run_compare
+    """Train each cell (model x dataset x training-set size x seed), evaluate in- and out-of-distribution,
+    tabulate over seeds beside the paper's figures (resumable)."""
+    from pianoverse.pipelines.compare import CompareError, load_compare_recipe, run_compare
 
     with reported(ValueError, FileNotFoundError, RuntimeError, code=USAGE):
         cfg = load_compare_recipe(recipe)
         if out is not None:
             cfg.out = str(out)
-        if dataset_root is not None:
-            cfg.dataset["root"] = str(dataset_root)
+        for given in dataset_root or []:
+            name, sep, root = given.partition("=")
+            if not sep:
+                name, root = "", given
+            if sep and name not in cfg.datasets:
+                raise CompareError(
+                    f"--dataset-root {given}: the recipe has no dataset {name!r} ({list(cfg.datasets)})"
+                )
+            (cfg.datasets[name] if sep else cfg.dataset)["root"] = root
         result = run_compare(cfg)
     typer.echo(result.markdown)
     typer.echo(

@@ -43,6 +43,7 @@ import yaml
 
 from pianoverse.atomic import atomic_write_text
 from pianoverse.config import read_mapping
+from pianoverse.errors import WorkFailed
 from pianoverse.eval.aggregate import load_eval_info, write_json_atomic
 from pianoverse.pipelines.compare_recipe import (
     Budget,
@@ -55,10 +56,18 @@ from pianoverse.pipelines.compare_recipe import (
 )
 from pianoverse.pipelines.compare_table import CompareResult, write_table
 from pianoverse.policies.checkpoint import LAST_CHECKPOINT
+from pianoverse.train.progress import OnProgress
 
 __all__ = ["Budget", "Cell", "CompareConfig", "CompareError", "EvalSettings", "TrainSize", "load_compare_recipe",
            "run_compare", "size_songs", "write_cell_recipe"]  # fmt: skip
 CELL_FILE = "cell.json"
+CELL_LOG = "cell.log"
+
+
+class CompareFailed(WorkFailed):
+    """Some cells of a comparison failed; the others are in the table, and a rerun resumes the failed ones."""
+
+
 Trainer = Callable[[Cell, CompareConfig, list[str], list[int]], Path]  # -> checkpoint dir
 # (checkpoint, song selector, out dir, settings) -> eval info; must write out/eval_info.json
 Evaluator = Callable[[Path, str, Path, EvalSettings], dict[str, Any]]
@@ -198,8 +207,10 @@ def write_cell_recipe(cell: Cell, cfg: CompareConfig, episodes: list[int]) -> Pa
     return atomic_write_text(cell.dir / "train_recipe.yaml", yaml.safe_dump(recipe, sort_keys=False))
 
 
-def lerobot_trainer(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[int]) -> Path:
-    """Train with :func:`pianoverse.train.recipe.run` (the recipe's loop); resumes an interrupted run."""
+def lerobot_trainer(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: list[int],
+                    on_progress: OnProgress | None = None) -> Path:  # fmt: skip
+    """Train with :func:`pianoverse.train.recipe.run` (the recipe's loop); resumes an interrupted run.
+    ``on_progress`` gets the loop's progress reports (``functools.partial`` it in to time a cell)."""
     from pianoverse.train.recipe import run
 
     recipe = write_cell_recipe(cell, cfg, episodes)
@@ -209,7 +220,7 @@ def lerobot_trainer(cell: Cell, cfg: CompareConfig, songs: list[str], episodes: 
     if not done.is_file():
         if out.exists() and not last.is_file():
             shutil.rmtree(out)  # started but never checkpointed: nothing to resume
-        run(recipe, resume=last.is_file())
+        run(recipe, resume=last.is_file(), on_progress=on_progress)
         write_json_atomic({"songs": songs, "episodes": len(episodes)}, done)
     ckpt = out / LAST_CHECKPOINT
     if not (ckpt / "config.json").is_file():
@@ -332,26 +343,87 @@ def run_compare(
                 songs_of[c.dataset, c.size.name] = size_songs(c.size, indexes[c.dataset][0])
             except CompareError as e:
                 raise CompareError(f"dataset {c.dataset}: {e}") from None
-    records = []
+    records: dict[str, dict[str, Any]] = {}
+    pending: list[tuple[Cell, list[str], list[int]]] = []
     for i, cell in enumerate(cfg.cells, 1):
         cell = replace(cell, dir=out / cell.dir)
-        d = cell.dataset
         done = cell.dir / CELL_FILE
         if done.is_file():
             console.print(f"[{i}/{len(cfg.cells)}] {cell.key}: done, skipped")
-            records.append(json.loads(done.read_text()))
+            records[cell.key] = json.loads(done.read_text())
             continue
-        songs = songs_of[d, cell.size.name]
-        console.print(f"[{i}/{len(cfg.cells)}] {cell.key}: train on {len(songs)} song(s) of {d}, then eval")
-        ep_by_song, ep_frames = indexes[d]
+        songs = songs_of[cell.dataset, cell.size.name]
+        ep_by_song, ep_frames = indexes[cell.dataset]
         episodes = sorted(e for s in songs for e in ep_by_song[s])
         cell_frames = sum(ep_frames[e] for e in episodes)
         cell.budget = cfg.budget_of(cell.size).resolve(cell_frames, cell_batch_size(cfg, cell.model))
-        records.append(run_cell(cell, cfg, songs, episodes, trainer, evaluator))
+        pending.append((cell, songs, episodes))
+    failed = run_pending(pending, cfg, trainer, evaluator, console, records)
     for name in cfg.baselines:
-        records.append(run_baseline(name, cfg, out / "baselines" / name, evaluator))
-    return write_table(records, list(cfg.eval.splits), out, title=cfg.description or cfg.path.name,
-                       caption_info=table_caption(cfg))  # fmt: skip
+        records[f"baseline {name}"] = run_baseline(name, cfg, out / "baselines" / name, evaluator)
+    order = [c.key for c in cfg.cells] + [f"baseline {b}" for b in cfg.baselines]
+    result = write_table([records[k] for k in order if k in records], list(cfg.eval.splits), out,
+                         title=cfg.description or cfg.path.name, caption_info=table_caption(cfg))  # fmt: skip
+    if failed:
+        raise CompareFailed(
+            f"{len(failed)} cell(s) failed ({'; '.join(failed)}); the table has the others. Rerun the same command: "
+            "finished cells are skipped, the failed ones resume from their last checkpoint"
+        )
+    return result
+
+
+def run_pending(pending: list[tuple[Cell, list[str], list[int]]], cfg: CompareConfig, trainer: Trainer,
+                evaluator: Evaluator, console: Any, records: dict[str, dict[str, Any]]) -> list[str]:  # fmt: skip
+    """Run the unfinished cells, one after the other or ``cfg.parallel`` at a time (longest budget first, so the
+    slots finish together); fills ``records``; returns '<cell>: <error>' for each cell that failed."""
+    if cfg.parallel <= 1 or len(pending) <= 1:
+        for i, (cell, songs, episodes) in enumerate(pending, 1):
+            console.print(f"[{i}/{len(pending)} to run] {cell.key}: train on {len(songs)} song(s) of "
+                          f"{cell.dataset or 'the dataset'}, {cell.budget['steps']} steps, then eval")  # fmt: skip
+            records[cell.key] = run_cell(cell, cfg, songs, episodes, trainer, evaluator)
+        return []
+    from pianoverse.runners import run_tasks
+
+    jobs = sorted(pending, key=lambda p: -int(p[0].budget["steps"]))  # type: ignore[index]
+    console.print(
+        f"{len(jobs)} cell(s) to run, {cfg.parallel} at a time; each one's log: cells/<cell>/{CELL_LOG}"
+    )
+
+    def on_result(res: Any) -> None:
+        cell = res.item[0]
+        console.print(f"{cell.key}: {'done' if res.ok else 'FAILED: ' + str(res.error).splitlines()[-1]}")
+
+    items = [(cell, cfg, songs, episodes, trainer, evaluator) for cell, songs, episodes in jobs]
+    failed = []
+    for res in run_tasks(cell_task, items, workers=cfg.parallel, on_result=on_result):
+        if res.ok:
+            records[res.item[0].key] = res.value
+        else:
+            failed.append(f"{res.item[0].key}: {str(res.error).strip().splitlines()[-1]}")
+    return failed
+
+
+def cell_task(item: tuple[Cell, CompareConfig, list[str], list[int], Trainer, Evaluator]) -> dict[str, Any]:
+    """One cell in a worker process of :func:`run_pending`, its output to ``cells/<cell>/cell.log``."""
+    import contextlib
+    import logging
+    import sys
+
+    cell, cfg, songs, episodes, trainer, evaluator = item
+    cell.dir.mkdir(parents=True, exist_ok=True)
+    with (
+        (cell.dir / CELL_LOG).open("a") as log,
+        contextlib.redirect_stdout(log),
+        contextlib.redirect_stderr(log),
+    ):
+        for handler in logging.getLogger().handlers:  # a worker's console handlers from its previous cell
+            if type(handler) is logging.StreamHandler:
+                handler.setStream(sys.stderr)
+        if cfg.torch_threads:
+            import torch
+
+            torch.set_num_threads(cfg.torch_threads)
+        return run_cell(cell, cfg, songs, episodes, trainer, evaluator)
 
 
 def table_caption(cfg: CompareConfig) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from pianoverse.config import from_dict, read_mapping
 from pianoverse.errors import InputError
 
 RECIPE_KEYS = {"description", "out", "dataset", "datasets", "cells", "models", "train_sizes",
-               "train_overrides", "eval", "torch_threads", "baselines", "budget"}  # fmt: skip
+               "train_overrides", "eval", "torch_threads", "baselines", "budget", "parallel"}  # fmt: skip
 SIZE_KEYS = {"name", "split", "songs", "card", "first", "budget"}
 GROUP_KEYS = {"models", "datasets", "sizes", "seeds"}
 DATASET_KINDS = ("rp1m-plus-plus", "rp1m")  # relabelled (RP1M++) or expert rollouts only (RP1M)
@@ -115,6 +115,9 @@ class CompareConfig:
     # untrained reference rows evaluated on the same splits (pianoverse.eval.policy.BASELINES: zero, random)
     baselines: list[str] = field(default_factory=list)
     budget: Budget | None = None  # every cell's budget unless its train size sets one
+    # cells trained and evaluated at once, each in its own process (pianoverse.runners, one torch thread each);
+    # its output goes to cells/<cell>/cell.log
+    parallel: int = 1
 
     @property
     def dataset(self) -> dict[str, Any]:
@@ -294,7 +297,14 @@ def load_compare_recipe(path: str | Path) -> CompareConfig:
         torch_threads=_threads(raw.get("torch_threads"), path),
         baselines=_baselines(raw.get("baselines"), path),
         budget=budget,
+        parallel=_parallel(raw.get("parallel", 1), path),
     )
+
+
+def _parallel(value: Any, path: Path) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise CompareError(f"{path}: parallel must be a positive integer (cells at once), got {value!r}")
+    return value
 
 
 def _baselines(value: Any, path: Path) -> list[str]:

@@ -43,11 +43,20 @@ def _stats(values: list[float]) -> dict[str, Any]:
 
 
 def _group(records: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
-    """Records of the same (model, dataset, size), in order of first appearance: one row's seeds."""
+    """Records of the same (model, dataset, size): one row's seeds. Rows go by dataset, then model (each in order
+    of first appearance), then training songs; untrained baselines last."""
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in records:
         groups.setdefault((r["model"], r.get("dataset", ""), r["train_size"]), []).append(r)
-    return list(groups.values())
+    datasets = list(dict.fromkeys(k[1] for k in groups))
+    models = list(dict.fromkeys(k[0] for k in groups))
+
+    def order(g: list[dict[str, Any]]) -> tuple[int, int, int, int]:
+        r = g[0]
+        n = int(r["n_train_songs"])
+        return (n == 0, datasets.index(r.get("dataset", "")), models.index(r["model"]), n)
+
+    return sorted(groups.values(), key=order)
 
 
 def _mean_of(records: list[dict[str, Any]], column: str, metric: str, stat: str = "mean") -> float | None:
@@ -132,7 +141,8 @@ def caption(columns: list[str], rows: list[dict[str, Any]], info: dict[str, Any]
     """How the figures were made: the metric, the spread, the eval cap, and where our songs differ."""
     info = info or {}
     splits = info.get("splits") or {}
-    where = ", ".join(f"{c} = `{splits.get(c, c)}` ({next((r[f'{c}_n_songs'] for r in rows), '?')} songs)"
+    n_songs = {c: next((r[f"{c}_n_songs"] for r in rows), "?") for c in columns}
+    where = ", ".join(f"{c} = `{splits.get(c, c)}` ({n_songs[c]} song{'' if n_songs[c] == 1 else 's'})"
                       for c in columns)  # fmt: skip
     cap = info.get("max_steps")
     lines = [
@@ -144,7 +154,7 @@ def caption(columns: list[str], rows: list[dict[str, Any]], info: dict[str, Any]
         if cap
         else "Eval episodes play each song to its end.",
         f"Paper: {PAPER_SOURCE}. Its OOD set is 100 GiantMIDI-Piano pieces and its in-distribution set ETUDE-12; "
-        "ours are music21 / robopianist catalogue segments (`ood-100`, `train-12` of pianoverse.music.splits), "
+        "ours are the catalogue segments named above (pianoverse.music: robopianist and the music21 corpus), "
         "so the columns are read side by side, not as the same measurement.",
     ]
     return "\n".join(f"- {line}" for line in lines)
