@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from pianoverse.cli.common import FAILED, USAGE, fail, reported
+from pianoverse.cli.common import USAGE, fail, reported
 
 policy_app = typer.Typer(
     help="Policies (fmt, fm_unet, ddim_unet): Hub push/download, presets.", no_args_is_help=True
@@ -23,14 +23,22 @@ def push(
     revision: str | None = typer.Option(None, "--revision", help="Branch to upload to (created if missing)."),
     tag: str | None = typer.Option(None, "--tag", help="Tag the uploaded commit (e.g. v1.0)."),
     private: bool = typer.Option(False, "--private", help="Create the repo private."),
+    evals: list[Path] = typer.Option(
+        [],
+        "--eval",
+        help="An eval_info.json, or a folder with eval_*/eval_info.json (a compare cell): the card's eval table. "
+        "Repeatable.",
+    ),
 ) -> None:
     """Upload a policy folder with a model card filled from policies/MODEL_CARD_TEMPLATE.md."""
     from huggingface_hub.errors import HfHubHTTPError
 
     from pianoverse.policies.hub import push_policy
 
-    with reported(FileNotFoundError, HfHubHTTPError, code=USAGE):  # and PolicyLoadError: exit 2
-        commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private)
+    with reported(
+        FileNotFoundError, HfHubHTTPError, code=USAGE
+    ):  # and PolicyLoadError / CardEvalError: exit 2
+        commit = push_policy(folder, repo_id, revision=revision, tag=tag, private=private, evals=evals)
     typer.echo(
         f"pushed {folder} to {repo_id}@{revision or 'main'} (commit {commit}{', tag ' + tag if tag else ''})"
     )
@@ -43,16 +51,12 @@ def download(
     out: Path | None = typer.Option(None, "--out", help="Folder to write to (default: the Hub cache)."),
 ) -> None:
     """Fetch a pretrained policy: config, safetensors weights, processors and model card."""
-    from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
-
     from pianoverse.policies.hub import download_policy
 
+    # PolicyDownloadError (no such repo or revision, no Hub): exit 1, as `dataset pull`;
     # PolicyLoadError (the repo holds something that is not a loadable policy): bad input, exit 2
-    with reported(HfHubHTTPError, code=FAILED):
-        try:
-            path = download_policy(repo_id, revision=revision, out=out)
-        except LocalEntryNotFoundError:
-            fail(f"{repo_id}: the Hub is not reachable and the policy is not in the local cache")
+    with reported():
+        path = download_policy(repo_id, revision=revision, out=out)
     typer.echo(str(path))
 
 
