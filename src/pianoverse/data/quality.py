@@ -2,8 +2,8 @@
 
 * **Non-finite values**: a NaN or an infinity in any numeric feature poisons every statistic and every batch.
 * **Duplicated episodes**: two episodes of one song with the same observations and actions in every frame
-  (copies), or whose ``observation.state`` never differs by more than :data:`NEAR_DUPLICATE_ATOL` at
-  :data:`SIGNATURE_FRAMES` evenly spaced frames (near-duplicates). A deterministic policy rolled out from a reset
+  (copies), or whose ``observation.state`` never differs by more than :data:`NEAR_DUPLICATE_ATOL` at every
+  :data:`SIGNATURE_STRIDE`-th frame (near-duplicates). A deterministic policy rolled out from a reset
   that ignores its seed gives such copies; they add frames, not coverage.
 * **Normalisers that divide by (nearly) zero**: each pianoverse policy's pre/post-processors (``fmt``, ``fm_unet``,
   ``ddim_unet``, built from ``meta/stats.json`` exactly as training builds them) and the RP1M++ relabel student's
@@ -26,39 +26,54 @@ from pianoverse.data import features as F
 from pianoverse.data.columns import column_array
 
 NEAR_DUPLICATE_ATOL = 1e-3  # m / rad: two rollouts that never part by more are one demonstration
-SIGNATURE_FRAMES = 16
+SIGNATURE_STRIDE = 32  # frames: 550-frame episodes are compared at 18 frames
 # An input one unit beyond the data may grow this much at most: the normalisers' floors (1e-2 for the policies,
 # 1e-3 for the student) allow it; a division by LeRobot's bare eps does not.
 MAX_NORMALISED = 1e3
 _HASHED = (F.STATE, F.ENV_STATE, F.ACTION)
 
 
-def _array(table: Any, name: str) -> np.ndarray:
-    return column_array(table, name)
+class _Episode:
+    """What the duplicate check keeps of one episode: a running digest, its length and every
+    :data:`SIGNATURE_STRIDE`-th frame's ``observation.state`` (so memory stays small for any dataset)."""
+
+    def __init__(self, task: int) -> None:
+        self.task, self.n, self.digest = task, 0, hashlib.sha256()
+        self.rows: list[np.ndarray] = []
+
+    def add(self, cols: dict[str, np.ndarray]) -> None:
+        order = np.argsort(cols["frame_index"], kind="stable")
+        for k in _HASHED:
+            self.digest.update(np.ascontiguousarray(cols[k][order]).tobytes())
+        frames = cols["frame_index"][order]
+        self.rows.append(cols[F.STATE][order][frames % SIGNATURE_STRIDE == 0].astype(np.float64))
+        self.n += len(order)
 
 
 class ContentChecks:
-    """Fed every data table by :func:`pianoverse.data.verify.verify`; :meth:`problems` gives what it found."""
+    """Fed every data table by :func:`pianoverse.data.verify.verify` (in file order, so an episode's frames
+    arrive in order); :meth:`problems` gives what it found."""
 
     def __init__(self, numeric: list[str]) -> None:
         self.numeric = numeric
         self.nonfinite: dict[str, int] = {}
-        self.parts: dict[int, list[dict[str, np.ndarray]]] = {}  # episode -> its rows, per file
+        self.episodes: dict[int, _Episode] = {}
 
     def add(self, table: Any) -> None:
         for key in self.numeric:
-            x = _array(table, key)
+            x = column_array(table, key)
             if np.issubdtype(x.dtype, np.floating):
                 bad = int(np.size(x) - np.count_nonzero(np.isfinite(x)))
                 if bad:
                     self.nonfinite[key] = self.nonfinite.get(key, 0) + bad
         if not all(k in table.column_names for k in (*_HASHED, "task_index", "frame_index")):
             return
-        ep = _array(table, "episode_index")
-        cols = {k: _array(table, k) for k in (*_HASHED, "task_index", "frame_index")}
+        ep = column_array(table, "episode_index")
+        cols = {k: column_array(table, k) for k in (*_HASHED, "task_index", "frame_index")}
         for e in np.unique(ep):
             sel = ep == e
-            self.parts.setdefault(int(e), []).append({k: v[sel] for k, v in cols.items()})
+            part = {k: v[sel] for k, v in cols.items()}
+            self.episodes.setdefault(int(e), _Episode(int(part["task_index"][0]))).add(part)
 
     def problems(self) -> list[str]:
         out = [
@@ -69,17 +84,8 @@ class ContentChecks:
 
     def _duplicates(self) -> list[str]:
         groups: dict[tuple[int, int], list[tuple[int, str, np.ndarray]]] = {}
-        for e, parts in sorted(self.parts.items()):
-            cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-            order = np.argsort(cols["frame_index"], kind="stable")
-            cols = {k: v[order] for k, v in cols.items()}
-            digest = hashlib.sha256(
-                b"".join(np.ascontiguousarray(cols[k]).tobytes() for k in _HASHED)
-            ).hexdigest()
-            n = len(order)
-            rows = np.unique(np.linspace(0, n - 1, SIGNATURE_FRAMES).round().astype(int))
-            key = (int(cols["task_index"][0]), n)
-            groups.setdefault(key, []).append((e, digest, cols[F.STATE][rows].astype(np.float64)))
+        for e, ep in sorted(self.episodes.items()):
+            groups.setdefault((ep.task, ep.n), []).append((e, ep.digest.hexdigest(), np.concatenate(ep.rows)))
         out = []
         for (task, _), eps in groups.items():
             for (a, ha, sa), (b, hb, sb) in combinations(eps, 2):
