@@ -3,7 +3,7 @@
 * **Non-finite values**: a NaN or an infinity in any numeric feature poisons every statistic and every batch.
 * **Duplicated episodes**: two episodes of one song with the same observations and actions in every frame
   (copies), or whose ``observation.state`` never differs by more than :data:`NEAR_DUPLICATE_ATOL` at every
-  :data:`SIGNATURE_STRIDE`-th frame (near-duplicates). A deterministic policy rolled out from a reset
+  :data:`SIGNATURE_STRIDE`-th frame and the last (near-duplicates). A deterministic policy rolled out from a reset
   that ignores its seed gives such copies; they add frames, not coverage.
 * **Normalisers that divide by (nearly) zero**: each pianoverse policy's pre/post-processors (``fmt``, ``fm_unet``,
   ``ddim_unet``, built from ``meta/stats.json`` exactly as training builds them) and the RP1M++ relabel student's
@@ -26,7 +26,7 @@ from pianoverse.data import features as F
 from pianoverse.data.columns import column_array
 
 NEAR_DUPLICATE_ATOL = 1e-3  # m / rad: two rollouts that never part by more are one demonstration
-SIGNATURE_STRIDE = 32  # frames: 550-frame episodes are compared at 18 frames
+SIGNATURE_STRIDE = 8  # frames: a 550-frame episode is compared at 70 of them
 # An input one unit beyond the data may grow this much at most: the normalisers' floors (1e-2 for the policies,
 # 1e-3 for the student) allow it; a division by LeRobot's bare eps does not.
 MAX_NORMALISED = 1e3
@@ -35,19 +35,25 @@ _HASHED = (F.STATE, F.ENV_STATE, F.ACTION)
 
 class _Episode:
     """What the duplicate check keeps of one episode: a running digest, its length and every
-    :data:`SIGNATURE_STRIDE`-th frame's ``observation.state`` (so memory stays small for any dataset)."""
+    :data:`SIGNATURE_STRIDE`-th frame's ``observation.state`` and its last (memory stays small for any dataset)."""
 
     def __init__(self, task: int) -> None:
         self.task, self.n, self.digest = task, 0, hashlib.sha256()
         self.rows: list[np.ndarray] = []
+        self.last: np.ndarray | None = None
 
     def add(self, cols: dict[str, np.ndarray]) -> None:
         order = np.argsort(cols["frame_index"], kind="stable")
         for k in _HASHED:
             self.digest.update(np.ascontiguousarray(cols[k][order]).tobytes())
-        frames = cols["frame_index"][order]
-        self.rows.append(cols[F.STATE][order][frames % SIGNATURE_STRIDE == 0].astype(np.float64))
+        frames, state = cols["frame_index"][order], cols[F.STATE][order]
+        self.rows.append(state[frames % SIGNATURE_STRIDE == 0])
+        self.last = state[-1:]
         self.n += len(order)
+
+    def signature(self) -> np.ndarray:
+        """Every :data:`SIGNATURE_STRIDE`-th state and the last one (a short episode has more than its start)."""
+        return np.concatenate([*self.rows, *([] if self.last is None else [self.last])]).astype(np.float64)
 
 
 class ContentChecks:
@@ -85,7 +91,7 @@ class ContentChecks:
     def _duplicates(self) -> list[str]:
         groups: dict[tuple[int, int], list[tuple[int, str, np.ndarray]]] = {}
         for e, ep in sorted(self.episodes.items()):
-            groups.setdefault((ep.task, ep.n), []).append((e, ep.digest.hexdigest(), np.concatenate(ep.rows)))
+            groups.setdefault((ep.task, ep.n), []).append((e, ep.digest.hexdigest(), ep.signature()))
         out = []
         for (task, _), eps in groups.items():
             for (a, ha, sa), (b, hb, sb) in combinations(eps, 2):
