@@ -12,19 +12,19 @@
 # The budget, and why it fits a few hours on 2 cores (rates from `benchmarks/compare_speed.py --dataset DIR`, one
 # torch thread, batch 64; per CPU-second, i.e. with a core to itself):
 #   training: fmt-cpu-small, fm_unet-cpu-small and ddim-cpu-small all train at about 700 frames per CPU-s.
-#   frames: a train-N rollout set is 2,840 / 37,019 / 115,067 frames for N = 12 / 100 / 300 (segment lengths at
-#     20 Hz); the RP1M++ cards hold 7 episodes per song (3 rollouts + 2 relabel rounds x 2), the RP1M twin 3.
-#     Cells x frames: FMT 12 x 3 seeds 60k, FMT 100 259k, FMT 300 x 3 seeds 2.42M, FM U-Net 300 806k, DDIM 300 806k,
-#     FMT on RP1M 300 x 3 seeds 1.04M: 5.38M frames per epoch of every cell, 7,700 CPU-s.
-#   E = 3 epochs: 23k CPU-s of training, two cells at a time (parallel: 2) -> about 3.2 h on 2 free cores; a
-#     300-song RP1M++ cell is 37.8k steps (about an hour on its core), a 12-song cell 930 steps.
+#   frames: the cards hold 4 episodes per song (2 expert rollouts + 2 relabel rounds of 1; the RP1M twin the 2
+#     expert rollouts), about 440 frames each: about 21k / 176k / 530k frames for 12 / 100 / 300 songs, 265k for the
+#     twin. Cells x frames: FMT 12 x 3 seeds 63k, FMT 100 176k, FMT 300 x 3 seeds 1.59M, FM U-Net 300 530k, DDIM
+#     300 530k, FMT on RP1M 300 x 3 seeds 795k: 3.7M frames per epoch of every cell, about 5,300 CPU-s.
+#   E = 3 epochs: about 16k CPU-s of training, two cells at a time (parallel: 2) -> about 2.2 h on 2 free cores; a
+#     300-song RP1M++ cell is about 25k steps (about 40 minutes on its core), a 12-song cell about 1,000.
 #   eval: 112 episodes per cell (12 in + 100 OOD) capped at max_steps 200 (10 s of each song; the ood-100 segments
 #     are 22 s): 21.9k control steps plus 112 env builds (about 1 CPU-s each), with 8 episodes stepped in lockstep
 #     per policy call (batch_envs: 8, about 1.7 ms per step) about 150 CPU-s per cell; 13 evaluations (12 cells +
 #     the zero baseline) about 16 minutes on 2 cores.
-#   whole study: about 3.5 hours on 2 otherwise idle cores (more when other work shares them).
+#   whole study: about 2.5 hours on 2 otherwise idle cores (more when other work shares them).
 # To trade time for quality, change budget.epochs (training time scales with it) or drop the RP1M twin's seeds
-# 1001 / 1002 (about 25 minutes).
+# 1001 / 1002 (about 15 minutes).
 description: OmniPianist scaling study at CPU scale (RP1M++ 12 / 100 / 300 songs, RP1M twin, 3 seeds)
 out: outputs/compare/scale_cpu
 datasets:                                  # name -> LeRobot dataset; the first is every cell group's default
