@@ -1,0 +1,30 @@
+# RP1M at CPU scale, 100 songs: rp1m-plus-plus-100 without relabelling, the RP1M row of the scaling study at 100 songs.
+# Built on 2 cores in a few hours, resumable (rerun the same command after an interruption):
+#   nice -n 5 pianoverse dataset build dataset_cards/rp1m-100 --out runs/datasets/rp1m-100 --workers 2
+# Same songs, expert, env, seeds and noise as rp1m-plus-plus-100, so its episodes are that build's expert
+# episodes (label_source "expert"), frame for frame.
+name: rp1m-100
+version: 1.0.0
+codebase_version: v3.0
+repo_id: pianoverse/rp1m-100
+description: >-
+  100 in-distribution catalogue segments (train-100) played by the IK specialist from seeded random hand
+  offsets with action noise (RP1M's recipe: expert rollouts only, no relabelling).
+fps: 20
+env:
+  max_episode_steps: 550          # RP1M chunk length (27.5 s)
+  randomize_hand_positions: true  # robopianist's seeded start: both hands shifted by U(-5, 5) cm per rollout seed
+songs:
+  select: train-100
+specialists:
+  ik: {}                          # the best expert today (pianoverse.control IK); the plan expert: `plan: {}`
+  min_f1: 0.0                     # keep every song and ship its F1 (RP1M keeps every agent)
+rollouts:
+  per_song: 2                     # RP1M: 500; 2 distinct starts per song keep a build on 2 shared cores to hours
+  seed: 0
+  action_noise: 0.05              # with the random start, no two rollouts are near-duplicates
+  deterministic: false
+relabel:
+  enabled: false
+retries: 1
+parquet: compact
