@@ -184,6 +184,7 @@ class _HandIK:
         self.posture = mink.PostureTask(model, cost=POSTURE_COST)
         posture_cost = np.full(model.nv, POSTURE_COST)
         posture_cost[list(hand.slide_qpos)] = SLIDE_COST
+        self.posture_cost = posture_cost
         self.posture.set_cost(posture_cost)
         self.slides = list(hand.slide_qpos)
         self.neutral = np.clip(np.zeros(model.nq), model.jnt_range[:, 0], model.jnt_range[:, 1])
@@ -200,12 +201,19 @@ class _HandIK:
         return np.array(self.configuration.data.site_xpos[self.hand.tip_sites])
 
     def solve(
-        self, q: np.ndarray, targets: np.ndarray, costs: np.ndarray, iterations: int | None = None
+        self,
+        q: np.ndarray,
+        targets: np.ndarray,
+        costs: np.ndarray,
+        iterations: int | None = None,
+        slides: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Joint targets that bring the 5 fingertips to ``targets`` (5, 3), per-axis weights ``costs`` (5, 3).
 
         The QP starts from the last solution when there is one (warm start: the solution converges over the
         control steps instead of restarting from the lagging measured pose each step), else from ``q``.
+        ``slides``: (positions, posture costs) of the two forearm slides, for a caller that plans where the hand
+        goes (the plan expert); by default they are pulled to where they are, at SLIDE_COST.
         """
         for task, target, cost in zip(self.tips, targets, costs, strict=True):
             task.cost = np.asarray(cost, dtype=np.float64)
@@ -213,11 +221,18 @@ class _HandIK:
         tasks = [*self.tips, self.posture, self.coupling]
         target = np.array(self.ready, copy=True)
         target[self.slides] = q[self.slides]  # the slides stay put unless a fingertip task moves them
+        if slides is not None:
+            target[self.slides] = slides[0]
+            posture_cost = np.full(len(q), POSTURE_COST)
+            posture_cost[self.slides] = slides[1]
+            self.posture.set_cost(posture_cost)
         self.posture.set_target(target)
         self.configuration.update(q if self.warm is None else self.warm)
         for _ in range(ITERATIONS if iterations is None else iterations):
             v = mink.solve_ik(self.configuration, tasks, 1.0, IK_SOLVER, damping=DAMPING, limits=self.limits)
             self.configuration.integrate_inplace(v, 1.0)
+        if slides is not None:
+            self.posture.set_cost(self.posture_cost)
         self.warm = np.array(self.configuration.q)
         return self.warm
 
@@ -358,6 +373,17 @@ class IKController:
     def press_points(self) -> np.ndarray:
         """(88, 3) where a finger presses each key: the key's front part, at full travel + PRESS_DEPTH."""
         return self._press_points
+
+    @property
+    def idle_z(self) -> float:
+        """Height of a fingertip without a note (IDLE_HEIGHT above the black key tops)."""
+        return self._idle_z
+
+    def key_points(self, thumb: bool, press: bool) -> np.ndarray:
+        """(88, 3) where a finger (the thumb: nearer the front) presses each key, or hovers over it."""
+        if thumb:
+            return self._thumb_press if press else self._thumb_hover
+        return self._press_points if press else self._hover_points
 
     @property
     def press_tolerance(self) -> np.ndarray:
