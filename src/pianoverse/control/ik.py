@@ -207,13 +207,15 @@ class _HandIK:
         costs: np.ndarray,
         iterations: int | None = None,
         slides: tuple[np.ndarray, np.ndarray] | None = None,
+        posture_cost: np.ndarray | None = None,
     ) -> np.ndarray:
         """Joint targets that bring the 5 fingertips to ``targets`` (5, 3), per-axis weights ``costs`` (5, 3).
 
         The QP starts from the last solution when there is one (warm start: the solution converges over the
         control steps instead of restarting from the lagging measured pose each step), else from ``q``.
         ``slides``: (positions, posture costs) of the two forearm slides, for a caller that plans where the hand
-        goes (the plan expert); by default they are pulled to where they are, at SLIDE_COST.
+        goes (the plan expert); by default they are pulled to where they are, at SLIDE_COST. ``posture_cost``: the
+        posture weight of every joint (the slides' from ``slides``), by default POSTURE_COST.
         """
         for task, target, cost in zip(self.tips, targets, costs, strict=True):
             task.cost = np.asarray(cost, dtype=np.float64)
@@ -223,9 +225,9 @@ class _HandIK:
         target[self.slides] = q[self.slides]  # the slides stay put unless a fingertip task moves them
         if slides is not None:
             target[self.slides] = slides[0]
-            posture_cost = np.full(len(q), POSTURE_COST)
-            posture_cost[self.slides] = slides[1]
-            self.posture.set_cost(posture_cost)
+            weights = np.full(len(q), POSTURE_COST) if posture_cost is None else np.array(posture_cost)
+            weights[self.slides] = slides[1]
+            self.posture.set_cost(weights)
         self.posture.set_target(target)
         self.configuration.update(q if self.warm is None else self.warm)
         for _ in range(ITERATIONS if iterations is None else iterations):

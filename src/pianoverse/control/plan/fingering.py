@@ -15,7 +15,8 @@ The costs are geometric, in metres of hand travel, like the OT solver's:
 * **movement**: MOVE_COST per metre of slide travel, and FAST_COST per metre beyond what MAX_SPEED covers in the
   time since the hand was last pinned by a key (the hand must arrive before its notes);
 * **order**: a hand's present notes keep its finger order (no finger crosses a neighbour that holds a key), the
-  two hands never cross, and their thumbs keep HAND_GAP apart (an idle hand is pushed aside, at its travel cost);
+  two hands never cross, and their forearms never touch (the thumbs of the ready pose keep HAND_GAP apart; an
+  idle hand is pushed aside, at its travel cost);
 * **re-use**: a finger may take a new note before it has been up MIN_LIFT_STEPS since its last one, even while
   that one sounds: the last one is then let go of early, CUT_COST per step cut (a chord change with no rest
   between: cutting a step of the old chord beats skipping the new one);
@@ -35,15 +36,18 @@ from pianoverse.control.schedule import FINGERS_PER_HAND, MIN_LIFT_STEPS, Note
 
 # Tuned constants (on the train songs and the development segments, never on the songs results are reported on).
 FINGER_TOL = np.array(
-    [0.025, 0.012, 0.012, 0.012, 0.012]
+    [0.012, 0.006, 0.006, 0.006, 0.006]
 )  # m, thumb .. little: deviation with no stretch cost
-FINGER_LIMIT = np.array([0.045, 0.028, 0.025, 0.025, 0.028])  # m: beyond this the finger cannot reach the key
+# m, thumb .. little: the farthest a fingertip reaches from its rest offset (towards its lower-index side, towards
+# its higher-index side). About half the 22 mm between neighbouring fingertips where a neighbour is in the way
+# (further, it would cross it), more on a hand's outer sides and between the thumb and the index (45 mm apart).
+FINGER_LIMIT = np.array([[0.040, 0.025], [0.020, 0.010], [0.010, 0.010], [0.010, 0.010], [0.010, 0.025]])
 OFFSET_COST = 0.5  # per metre of a finger's deviation from its rest offset
 STRETCH_COST = 4.0  # per metre beyond FINGER_TOL
 MOVE_COST = 1.0  # per metre of slide travel
 MAX_SPEED = 0.5  # m/s the slide travels without a penalty
 FAST_COST = 20.0  # per metre beyond what MAX_SPEED covers in the time available
-# m between the two thumbs at their rest offsets: closer, the forearms touch (measured on the env's scene).
+# m between the two thumbs in the ready pose: closer, the forearms touch (measured on the env's scene).
 HAND_GAP = 0.07
 THUMB_BLACK_COST = 0.01
 QUICK_STEPS = 2  # a finger re-used on another key this soon after its release...
@@ -62,6 +66,7 @@ class HandLayout:
     black: np.ndarray  # (88,) bool
     rest: np.ndarray  # (2, 5, 2) each fingertip's y at forearm slide 0 pressing a (white, black) key
     tx_range: np.ndarray  # (2, 2) each hand's slide range
+    min_gap: float  # the least right slide minus left slide: closer, the forearms touch (see HAND_GAP)
 
     def order_sign(self, hand: int) -> int:
         """+1 when the hand's finger index grows with y (right hand), -1 when it falls (left hand)."""
@@ -136,8 +141,12 @@ class _PoseCache:
         f = np.array([p[1] % FINGERS_PER_HAND for p in pairs])
         keys = [p[0] for p in pairs]
         m = lay.key_y[keys] - lay.rest[hand, f, lay.black[keys].astype(int)]
-        lo = max(float(np.max(m - FINGER_LIMIT[f])), float(lay.tx_range[hand, 0]))
-        hi = min(float(np.min(m + FINGER_LIMIT[f])), float(lay.tx_range[hand, 1]))
+        # the deviation m - x, in the hand's finger-index direction, within (-limit_low, limit_high)
+        low, high = FINGER_LIMIT[f, 0], FINGER_LIMIT[f, 1]
+        if lay.order_sign(hand) < 0:
+            low, high = high, low
+        lo = max(float(np.max(m - high)), float(lay.tx_range[hand, 0]))
+        hi = min(float(np.min(m + low)), float(lay.tx_range[hand, 1]))
         if lo > hi + 1e-9:
             return None
         tol = FINGER_TOL[f]
@@ -279,7 +288,7 @@ class _Planner:
         self, st: _State, s: int, released: list[int], poses: list
     ) -> tuple[tuple[float, float], float] | None:
         """Both hands' slide positions and their cost; the thumbs keep HAND_GAP apart (an idle hand moves aside)."""
-        gap = HAND_GAP - self.lay.rest[0, 0, 0] + self.lay.rest[1, 0, 0]  # least tx_right - tx_left
+        gap = self.lay.min_gap  # least tx_right - tx_left
         windows = [max(s - released[h], 1) * CONTROL_DT for h in range(2)]
         best = [None if p is None else _best_position(p, st.tx[h], windows[h]) for h, p in enumerate(poses)]
         if any(p is not None and b is None for p, b in zip(poses, best, strict=True)):

@@ -14,9 +14,11 @@ from typing import Any
 import numpy as np
 
 from pianoverse.control.ik import ALONG_KEY_COST, HAND_BLOCKS, IDLE_COST, TIP_COST, IKController
-from pianoverse.control.plan.fingering import HandLayout, plan_fingering
+from pianoverse.control.plan.fingering import HAND_GAP, HandLayout, plan_fingering
 from pianoverse.control.plan.model import Corrections, SongPlan
+from pianoverse.control.plan.reference import slide_plan
 from pianoverse.control.plan.score import SongScore
+from pianoverse.control.plan.slides import SlideModel
 from pianoverse.control.schedule import FINGERS_PER_HAND
 from pianoverse.env import layout
 
@@ -31,10 +33,11 @@ def hand_layout(ik: IKController) -> HandLayout:
     finger's offset. A thumb pressing sits further out than in the ready pose: it swings as it goes down.
     """
     rest = np.zeros((2, FINGERS_PER_HAND, 2))
-    ranges = []
+    ranges, thumbs = [], []
     for h, hand in enumerate(ik.hands):
         tx = hand.hand.slide_qpos[0]
         ready = hand.fingertips(hand.ready)
+        thumbs.append(ready[0, 1] - hand.ready[tx])
         for f in range(FINGERS_PER_HAND):
             for black in (0, 1):
                 keys = np.flatnonzero(ik.keys.is_black == bool(black))
@@ -54,6 +57,7 @@ def hand_layout(ik: IKController) -> HandLayout:
         black=ik.keys.is_black.copy(),
         rest=rest,
         tx_range=np.array(ranges),
+        min_gap=float(HAND_GAP - thumbs[0] + thumbs[1]),
     )
 
 
@@ -100,12 +104,18 @@ def plan_song(env: Any, song: str, ik: IKController | None = None) -> SongPlan:
     score = SongScore.from_task(base.piano_task)
     start = start_slides(env, ik)
     fingering = plan_fingering(score.notes, hand_layout(ik), (float(start[0]), float(start[1])))
+    params = slide_params(ik)
+    dt = float(base.options.control_timestep)
+    models = [SlideModel.from_physics(*params[h, 0], dt) for h in range(2)]
+    path, command = slide_plan(fingering, score.n_steps, start, models)
     return SongPlan(
         song=song,
         env_options=base.options.to_dict(),
         score=score,
         fingering=fingering,
         start=start,
-        slide_params=slide_params(ik),
+        slide_params=params,
+        path=path,
+        command=command,
         corrections=Corrections.zeros(len(score.notes), score.n_steps),
     )

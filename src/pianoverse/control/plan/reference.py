@@ -80,7 +80,7 @@ def finger_timeline(
             release -= int(early_release[i])
             down = max(n.start - lead - int(extra_lead[i]), free_from, 0)
             release = max(min(release, n_steps), down)
-            approach = max(hover_from, down - HOVER_STEPS)
+            approach = max(hover_from, min(down, n.start - lead - HOVER_STEPS))
             key[approach:release, f] = n.key
             note[approach:release, f] = i
             press[down:release, f] = True
@@ -120,26 +120,14 @@ def _last_row(rows: np.ndarray, value: int) -> int:
     return int(hit[-1]) if hit.size else 0
 
 
-def build_reference(
-    fingering: Fingering,
-    n_steps: int,
-    start: np.ndarray,
-    slides: list[SlideModel],
-    lead: int = PRESS_LEAD,
-    extra_lead: np.ndarray | None = None,
-    early_release: np.ndarray | None = None,
-    path_offset: np.ndarray | None = None,
-) -> Reference:
-    """The reference of a song of ``n_steps`` steps; ``start`` (2,): where the slides are at step 0.
-
-    ``extra_lead``, ``early_release`` (per note) and ``path_offset`` ((T + 1, 2), added to the smoothed slide path)
-    are the learned corrections of :class:`~.model.Corrections`.
-    """
-    key, press, note = finger_timeline(fingering, n_steps, lead, extra_lead, early_release)
+def slide_plan(
+    fingering: Fingering, n_steps: int, start: np.ndarray, slides: list[SlideModel]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T + 1, 2) planned slide paths and (T, 2) their feed-forward commands (from the uncorrected timeline)."""
+    _, _, note = finger_timeline(fingering, n_steps)
     centre, weight = slide_targets(fingering, note, n_steps)
     path = np.zeros((n_steps + 1, 2))
     command = np.zeros((n_steps, 2))
-    planned = np.zeros((n_steps + 1, 2, 2))
     for h in range(2):
         c, w = centre[:, h].copy(), weight[:, h].copy()
         free = w == 0
@@ -152,8 +140,32 @@ def build_reference(
             w[free] = 1e-3
         c[0], w[0] = start[h], START_WEIGHT
         path[:, h] = smooth_path(c, w, PATH_STIFFNESS)
-        if path_offset is not None:
-            path[:, h] += path_offset[:, h]
         command[:, h] = slides[h].feedforward(path[1:, h], float(start[h]))
+    return path, command
+
+
+def build_reference(
+    fingering: Fingering,
+    n_steps: int,
+    start: np.ndarray,
+    slides: list[SlideModel],
+    path: np.ndarray,
+    command: np.ndarray,
+    extra_lead: np.ndarray | None = None,
+    early_release: np.ndarray | None = None,
+    command_offset: np.ndarray | None = None,
+) -> Reference:
+    """The reference of a song of ``n_steps`` steps from its slide plan (:func:`slide_plan`) and corrections.
+
+    ``extra_lead``, ``early_release`` (per note) and ``command_offset`` ((T, 2), added to the slides' feed-forward;
+    the planned slide states follow it through the plant, causally) are the learned corrections of
+    :class:`~.model.Corrections`.
+    """
+    key, press, note = finger_timeline(fingering, n_steps, PRESS_LEAD, extra_lead, early_release)
+    command = np.array(command, dtype=np.float64)
+    if command_offset is not None:
+        command = command + command_offset
+    planned = np.zeros((n_steps + 1, 2, 2))
+    for h in range(2):
         planned[:, h] = slides[h].simulate(command[:, h], float(start[h]))
     return Reference(key=key, press=press, note=note, slide=path, command=command, planned=planned)

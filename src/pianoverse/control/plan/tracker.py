@@ -29,20 +29,16 @@ from pianoverse.control.ik import (
     ALONG_KEY_COST,
     HAND_BLOCKS,
     IDLE_COST,
+    POSTURE_COST,
     SLIDE_COST,
     TIP_COST,
     IKController,
 )
+from pianoverse.control.plan.config import PlanConfig
 from pianoverse.control.plan.model import SongPlan
 from pianoverse.control.plan.score import StepFinder
 from pianoverse.control.schedule import FINGERS_PER_HAND
 from pianoverse.env import layout
-
-SLIDE_PIN = 1.0  # posture weight pulling the IK's slide to the planned position
-FEEDBACK = 0.5  # share of the slides' two-step state correction applied each step
-# The IK's own slide change from the planned position is added to the command times this gain: the slide is the
-# fastest way to bring a finger across the keys, and the plan's positions are only as good as its geometry.
-RESIDUAL_GAIN = 4.0
 
 
 class PlanController:
@@ -50,13 +46,15 @@ class PlanController:
 
     name = "plan"
 
-    def __init__(self, plan: SongPlan, ik: IKController) -> None:
+    def __init__(self, plan: SongPlan, ik: IKController, config: PlanConfig | None = None) -> None:
         self.plan = plan
         self.ik = ik
+        self.config = config or PlanConfig()
         self.finder = StepFinder(plan.score, ik.env_options.n_steps_lookahead + 1)
         self._rows = ik.env_options.n_steps_lookahead + 1
         self._dt = float(ik.env_options.control_timestep)
-        self._slide_models = plan.slide_models(ik)
+        self._slide_models = plan.slide_models()
+        self._posture = [_posture_costs(hand.hand.model, self.config.wrist_cost) for hand in ik.hands]
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -68,6 +66,26 @@ class PlanController:
         self._pressing = np.zeros(layout.N_FINGERTIPS, dtype=bool)
         for hand in self.ik.hands:
             hand.warm = None
+
+    def use(self, plan: SongPlan) -> None:
+        """Track ``plan`` (the same song, other corrections) from the next step on, keeping the episode state."""
+        if plan.score is not self.plan.score and plan.n_steps != self.plan.n_steps:
+            raise ValueError("a tracker switches only between plans of its own song")
+        self.plan = plan
+
+    def get_state(self) -> tuple:
+        """The tracker's episode state (with :func:`~.checkpoint.save`, what resumes an episode mid-way)."""
+        warm = [None if h.warm is None else h.warm.copy() for h in self.ik.hands]
+        goal = None if self._last_goal is None else self._last_goal.copy()
+        return (self._t, goal, list(self._last_x), self._pressing.copy(), warm)
+
+    def set_state(self, state: tuple) -> None:
+        self._t, goal, last_x, pressing, warm = state
+        self._last_goal = None if goal is None else goal.copy()
+        self._last_x = list(last_x)
+        self._pressing = pressing.copy()
+        for hand, w in zip(self.ik.hands, warm, strict=True):
+            hand.warm = None if w is None else w.copy()
 
     @property
     def step(self) -> int:
@@ -115,10 +133,10 @@ class PlanController:
             offset = np.mean(tips[sl] - hand.fingertips(q), axis=0)
             tx, ty = hand.hand.slide_qpos
             x_next = self.plan.slide_state(min(t + 1, self.plan.n_steps), h)[0] - offset[1]
-            pin = (np.array([x_next, q[ty]]), np.array([SLIDE_PIN, SLIDE_COST]))
-            q_ik = hand.solve(q, targets[sl] - offset, costs[sl], slides=pin)
+            pin = (np.array([x_next, q[ty]]), np.array([self.config.slide_pin, SLIDE_COST]))
+            q_ik = hand.solve(q, targets[sl] - offset, costs[sl], slides=pin, posture_cost=self._posture[h])
             q_cmd = q + hand.gains * (q_ik - q)
-            residual = RESIDUAL_GAIN * (q_ik[tx] - x_next)
+            residual = self.config.residual_gain * (q_ik[tx] - x_next)
             q_cmd[tx] = self._slide_command(h, t, float(q[tx]), float(offset[1])) + residual
             n = hand.hand.model.nu
             action[h * n : (h + 1) * n] = hand.hand.normalised_action(q_cmd)
@@ -133,7 +151,7 @@ class PlanController:
         v = vel if last is None else (x - last) / self._dt
         u = plan.slide_command(min(t, plan.n_steps - 1), h) if plan.n_steps else pos
         error = np.array([pos - offset - x, vel - v])
-        return float(u - offset + FEEDBACK * self._slide_models[h].correction(error))
+        return float(u - offset + self.config.feedback * self._slide_models[h].correction(error))
 
     def _targets(self, t: int, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(10, 3) fingertip targets and per-axis weights at step ``t`` (see step 2 of the module docstring)."""
@@ -151,7 +169,7 @@ class PlanController:
                 continue
             tol = ik.keys.half_size[k, 1] if self._pressing[f] else tolerance[k]
             front = ik.keys.centre[k, 0] + ik.keys.half_size[k, 0]
-            over = abs(tips[f, 1] - ik.press_points[k, 1] - dy[f]) < tol and tips[f, 0] < front
+            over = abs(tips[f, 1] - ik.press_points[k, 1]) < tol and tips[f, 0] < front
             self._pressing[f] = bool(press[f] and over)
             thumb = f % FINGERS_PER_HAND == 0
             points = ik.key_points(thumb, self._pressing[f])
@@ -163,8 +181,23 @@ class PlanController:
         return targets, costs
 
 
-def plan_controller(plan: SongPlan, env: Any = None) -> PlanController:
+def _posture_costs(model, wrist_cost: float) -> np.ndarray:
+    """Per-joint posture weights of the tracker's QP: the wrist's lateral joint (WRJ2) and the fingers' abduction
+    (J4) cost ``wrist_cost`` to move (when above the IK's POSTURE_COST), so the QP brings a finger across the keys
+    by the slide, the strong actuator."""
+    import mujoco
+
+    cost = np.full(model.nq, POSTURE_COST)
+    if wrist_cost <= POSTURE_COST:
+        return cost
+    for j in range(model.njnt):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+        if name.endswith(("WRJ2", "J4")) and not name.endswith("THJ4"):
+            cost[model.jnt_qposadr[j]] = wrist_cost
+    return cost
+
+
+def plan_controller(plan: SongPlan, env: Any = None, config: PlanConfig | None = None) -> PlanController:
     """The tracker of ``plan`` for a built env (its task's kinematics) or, with none, a scene of its own."""
-    if env is not None:
-        return PlanController(plan, IKController.from_env(env))
-    return PlanController(plan, IKController(plan.env_options))
+    ik = IKController.from_env(env) if env is not None else IKController(plan.env_options)
+    return PlanController(plan, ik, config)
