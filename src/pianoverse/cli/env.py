@@ -31,7 +31,7 @@ def _make_env(song: str, steps: int | None, render: bool):
 def rollout(
     song: Annotated[str, typer.Option("--song", help="Segment id, robopianist/<Name> or a .mid path.")],
     out: Annotated[Path, typer.Option("--out", help="Output directory (metrics.json, video, audio).")],
-    policy: Annotated[str, typer.Option("--policy", help="random | zero | ik")] = "random",
+    policy: Annotated[str, typer.Option("--policy", help="random | zero | ik | plan")] = "random",
     video: Annotated[
         bool, typer.Option("--video", help="Write rollout.mp4 (MuJoCo offscreen; slow on CPU).")
     ] = False,
@@ -51,8 +51,8 @@ def rollout(
     from pianoverse.env import media
     from pianoverse.env.rollout import run_episode, simple_policy
 
-    if policy not in ("random", "zero", "ik"):
-        fail(f"--policy must be 'random', 'zero' or 'ik', got {policy!r}", USAGE)
+    if policy not in ("random", "zero", "ik", "plan"):
+        fail(f"--policy must be 'random', 'zero', 'ik' or 'plan', got {policy!r}", USAGE)
     env = _make_env(song, steps, video)
     if policy == "ik":
         from pianoverse.control import IKController
@@ -60,6 +60,14 @@ def rollout(
         ctrl = IKController.from_env(env)
         ctrl.reset(seed)
         act = ctrl.act
+    elif policy == "plan":  # plans the song first (pianoverse.control.plan), then plays it
+        from pianoverse.control.plan.policy import PlanPolicy
+
+        with reported():
+            expert = PlanPolicy()
+            expert.bind_env(env)
+        expert.reset(seed)
+        act = expert.act
     else:
         act = simple_policy(policy, env.action_space.shape[0], seed)
     with Progress(transient=True) as bar:

@@ -19,7 +19,7 @@ from pianoverse.errors import PianoverseError
 
 specialist_app = typer.Typer(
     name="specialist",
-    help="Per-song DroQ specialists (RP1M recipe): train, train-many, eval, push, pull.",
+    help="Per-song specialists: DroQ (RP1M recipe: train, train-many, eval, push, pull) and plan (computed).",
     no_args_is_help=True,
 )
 
@@ -341,4 +341,7 @@ def pull_command(
 
 
 def register(app: typer.Typer) -> None:
+    from pianoverse.cli.plan import plan_command
+
+    specialist_app.command("plan")(plan_command)
     app.add_typer(specialist_app, name="specialist")

@@ -1,5 +1,6 @@
-"""The build's experts: a song's specialist from a local dir, a Hub repo, trained by the build from a recipe, or
-the IK specialist (``specialists: {ik: ...}``, no training)."""
+"""The build's experts: a song's specialist from a local dir, a Hub repo, trained by the build from a recipe, the
+IK specialist (``specialists: {ik: ...}``, no training) or the plan expert (``specialists: {plan: ...}``, computed
+for each song)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ def get_expert(card: Card, song_id: str, work: Path) -> Expert:
     if sp.ik is not None:
         return ik_expert(spec)
     name = song_dirname(song_id)
+    if sp.plan is not None:
+        return plan_expert(spec, song_id, work / "specialists" / "plan" / name)
     if sp.dir is not None:
         path = card.resolve_path(sp.dir, "specialists.dir") / name
         if not path.is_dir():
@@ -93,5 +96,26 @@ def ik_expert(spec: BuildSpec) -> Expert:
         act=lambda obs, _rng: actor.act(obs),
         label=labeller.act,
         specialist_id=f"ik:{digest}",
+        env_kwargs=dict(spec.env),
+    )
+
+
+def plan_expert(spec: BuildSpec, song_id: str, path: Path) -> Expert:
+    """The plan expert of ``song_id`` (PlanConfig ``spec.specialists.plan``), computed under ``path`` at the nominal
+    start of the build's env (resumed, or reused, by a later build): deterministic like the IK, and like it one
+    controller acts and another labels (each follows its own episode)."""
+    from pianoverse.control.plan.config import PLAN_VERSION, PlanConfig
+    from pianoverse.control.plan.policy import nominal_options
+    from pianoverse.control.plan.store import compute
+    from pianoverse.control.plan.tracker import plan_controller
+
+    cfg = PlanConfig.from_dict(spec.specialists.plan)
+    saved = compute(song_id, path, cfg, nominal_options(spec.env))
+    actor, labeller = (plan_controller(saved.plan, None, cfg) for _ in range(2))
+    key = json.dumps({**cfg.to_dict(), "version": PLAN_VERSION}, sort_keys=True)
+    return Expert(
+        act=lambda obs, _rng: actor.act(obs),
+        label=labeller.act,
+        specialist_id=f"plan:{hashlib.sha256(key.encode()).hexdigest()[:12]}",
         env_kwargs=dict(spec.env),
     )

@@ -56,14 +56,15 @@ class TrainSpec:
 @dataclass
 class SpecialistsSpec:
     """Exactly one source: ``dir`` (``<dir>/<song_dirname>/``), ``hub`` (repo with one folder per song),
-    ``train``, or ``ik``: the IK specialist (:mod:`pianoverse.control`), a mapping of IKConfig overrides
-    (``{}`` for the defaults)."""
+    ``train``, ``ik``: the IK specialist (:mod:`pianoverse.control`), a mapping of IKConfig overrides
+    (``{}`` for the defaults), or ``plan``: the plan expert (:mod:`pianoverse.control.plan`), PlanConfig overrides."""
 
     dir: str | None = None
     hub: str | None = None
     revision: str | None = None
     train: TrainSpec | None = None
     ik: dict[str, Any] | None = None
+    plan: dict[str, Any] | None = None
     min_f1: float = 0.0  # skip a song whose expert rollouts average below this key F1
     # "final": a trained specialist's last weights; "best": its best/ (the best evaluation; pianoverse.rl.specialist)
     checkpoint: str = "final"
@@ -127,6 +128,8 @@ class BuildSpec:
         d = dataclasses.asdict(self)
         if d["specialists"]["checkpoint"] == "final":  # the default: older cards keep their fingerprint
             del d["specialists"]["checkpoint"]
+        if d["specialists"]["plan"] is None:  # likewise without a plan expert
+            del d["specialists"]["plan"]
         return d
 
     def fingerprint(self) -> str:
@@ -142,6 +145,13 @@ class BuildSpec:
             d["specialists"]["ik"] = {
                 **IKConfig.from_dict(d["specialists"]["ik"]).to_dict(),
                 "version": IK_VERSION,
+            }
+        if d["specialists"].get("plan") is not None:
+            from pianoverse.control.plan.config import PLAN_VERSION, PlanConfig
+
+            d["specialists"]["plan"] = {
+                **PlanConfig.from_dict(d["specialists"]["plan"]).to_dict(),
+                "version": PLAN_VERSION,
             }
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
@@ -246,13 +256,20 @@ def _validate_songs(spec: BuildSpec, src: str) -> None:
 def _validate_specialists(spec: BuildSpec, src: str) -> None:
     """Exactly one specialist source, each well formed; min_f1 and checkpoint."""
     sp = spec.specialists
-    sources = [n for n in ("dir", "hub", "train", "ik") if getattr(sp, n) is not None]
+    sources = [n for n in ("dir", "hub", "train", "ik", "plan") if getattr(sp, n) is not None]
     _check(
         len(sources) == 1,
         src,
         "specialists",
-        f"give exactly one of dir / hub / train / ik, got {sources or 'none'}",
+        f"give exactly one of dir / hub / train / ik / plan, got {sources or 'none'}",
     )
+    if sp.plan is not None:
+        from pianoverse.control.plan.config import PlanConfig
+
+        try:
+            PlanConfig.from_dict(sp.plan)
+        except (ValueError, TypeError) as e:
+            raise SpecError(f"{src}: specialists.plan: {e}") from None
     if sp.ik is not None:
         from pianoverse.control.ik import IKConfig
 
@@ -268,8 +285,8 @@ def _validate_specialists(spec: BuildSpec, src: str) -> None:
     _check(0.0 <= sp.min_f1 <= 1.0, src, "specialists.min_f1", "must be in [0, 1]")
     _check(sp.checkpoint in ("final", "best"), src, "specialists.checkpoint",
            f"must be 'final' or 'best', got {sp.checkpoint!r}")  # fmt: skip
-    _check(sp.checkpoint == "final" or sp.ik is None, src, "specialists.checkpoint",
-           "'best' needs a trained specialist (dir / hub / train), not ik")  # fmt: skip
+    _check(sp.checkpoint == "final" or (sp.ik is None and sp.plan is None), src, "specialists.checkpoint",
+           "'best' needs a trained specialist (dir / hub / train), not ik or plan")  # fmt: skip
 
 
 def _validate_rollouts(spec: BuildSpec, src: str) -> None:

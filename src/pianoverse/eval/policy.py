@@ -1,6 +1,7 @@
 """Load whatever ``--policy`` names and wrap it in one tiny interface the rollout loop uses.
 
-Accepted: ``zero`` / ``random`` (baselines), ``ik`` (the IK specialist, :mod:`pianoverse.control`), a LeRobot policy checkpoint (dir or Hub repo id whose
+Accepted: ``zero`` / ``random`` (baselines), ``ik`` (the IK specialist, :mod:`pianoverse.control`), ``plan`` (the
+plan expert, planned for each song, :mod:`pianoverse.control.plan`) or a saved plan dir, a LeRobot policy checkpoint (dir or Hub repo id whose
 ``config.json`` has a LeRobot ``"type"`` such as ``fmt`` or ``fm_unet``), or an RL specialist dir
 (``pianoverse.rl.load_specialist``). Every adaptor takes the env's raw Dict observation and returns a
 float32 action of shape ``(ACTION_DIM,)`` in ``[-1, 1]``.
@@ -30,7 +31,7 @@ import numpy as np
 from pianoverse.env.layout import ACTION_DIM
 from pianoverse.errors import InputError
 
-BASELINES = ("zero", "random", "ik")  # named policies that need no checkpoint
+BASELINES = ("zero", "random", "ik", "plan")  # named policies that need no checkpoint
 
 
 class PolicyAdapter(Protocol):
@@ -298,8 +299,10 @@ def _lerobot_policy_types() -> set[str]:
 
 
 def detect_kind(path: Path) -> str:
-    """``"lerobot"`` or ``"specialist"``, from the contents of ``config.json``."""
+    """``"lerobot"``, ``"specialist"`` or ``"plan"`` (:mod:`pianoverse.control.plan`), from ``config.json``."""
     cfg = read_config(path)
+    if cfg.get("kind") == "plan":
+        return "plan"
     ptype = cfg.get("type")
     if isinstance(ptype, str) and ptype in _lerobot_policy_types():
         return "lerobot"
@@ -335,7 +338,7 @@ def specialist_env_options(ref: str) -> dict[str, Any]:
     if ref in BASELINES:
         return {}
     path = resolve_dir(ref)
-    if detect_kind(path) != "specialist":
+    if detect_kind(path) not in ("specialist", "plan"):
         return {}
     env = read_config(path).get("env") or {}
     return dict(env) if isinstance(env, dict) else {}
@@ -351,10 +354,18 @@ def load_policy(spec: PolicySpec) -> PolicyAdapter:
         from pianoverse.control.policy import IKPolicy
 
         return IKPolicy(dict(spec.ik))
+    if spec.ref == "plan":  # plans each song it is bound to (pianoverse.control.plan)
+        from pianoverse.control.plan.policy import PlanPolicy
+
+        return PlanPolicy()
     path = resolve_dir(spec.ref)
     kind = detect_kind(path)
     if kind == "lerobot":
         return load_lerobot(path, spec.device)
+    if kind == "plan":
+        from pianoverse.control.plan.policy import PlanPolicy
+
+        return PlanPolicy(path)
     from pianoverse.rl.specialist import BEST_DIR, load_specialist
 
     specialist = load_specialist(path)

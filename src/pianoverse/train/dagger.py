@@ -7,7 +7,9 @@ here:
    up, apart from the evaluation's 0, 1, ...;
 2. the IK specialist labels every visited state (:class:`pianoverse.control.IKController`, fed each episode in
    order, as the dataset card's DAgger labeller is), with the options of the dataset's own IK expert (its build
-   record), so the labels are the actions of the expert the policy imitates;
+   record), so the labels are the actions of the expert the policy imitates; a dataset built by plan experts is
+   labelled by the plan expert of each song (:func:`pianoverse.control.plan.policy.plan_labeller`, planned with
+   the card's options);
 3. the policy is fine-tuned ``steps`` optimiser steps on batches of half training-dataset windows, half
    relabelled windows (every round so far), with its config's optimiser settings, advancing its EMA of the
    weights as ``lerobot-train`` does.
@@ -69,13 +71,29 @@ def labeller_options(dataset: Path) -> dict[str, Any]:
     return record_ik_options(read_build_record(dataset))
 
 
-def labelled_env(song: str, max_steps: int, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
-    """The env of ``song`` and its IK labeller (IKConfig ``options``), built once per song and reused for every
-    episode of every round (building them costs a good part of an episode)."""
+def labeller_plan(dataset: Path) -> dict[str, Any] | None:
+    """The PlanConfig options of ``dataset``'s plan expert (its card's ``specialists.plan``); None when its experts
+    were not plan experts."""
+    from pianoverse.data.build_record import read_build_record
+
+    record = read_build_record(dataset) or {}
+    plan = ((record.get("spec") or {}).get("specialists") or {}).get("plan")
+    return dict(plan) if isinstance(plan, dict) else None
+
+
+def labelled_env(
+    song: str, max_steps: int, options: dict[str, Any] | None = None, plan: dict[str, Any] | None = None
+) -> tuple[Any, Any]:
+    """The env of ``song`` and its labeller: the IK (IKConfig ``options``) or, with ``plan`` (PlanConfig options),
+    the song's plan expert; built once per song and reused for every episode of every round."""
     from pianoverse.control import IKController
     from pianoverse.eval.rollout import make_env
 
     env = make_env(song, {}, max_steps)
+    if plan is not None:
+        from pianoverse.control.plan.policy import plan_labeller
+
+        return env, plan_labeller(song, plan, env)
     return env, IKController.from_env(env.unwrapped, options)
 
 
@@ -112,14 +130,14 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_episode(
-    checkpoint: str, song: str, max_steps: int, options: dict[str, Any], seed: int
+    checkpoint: str, song: str, max_steps: int, options: dict[str, Any], seed: int, plan: dict | None = None
 ) -> tuple[np.ndarray, ...]:
     """One relabelled episode in a rollout worker: the policy saved at ``checkpoint`` plays ``song``."""
     from pianoverse.eval.policy import load_lerobot
 
     envs = _WORKER.setdefault("envs", {})
     if song not in envs:
-        envs[song] = labelled_env(song, max_steps, options)
+        envs[song] = labelled_env(song, max_steps, options, plan)
     if _WORKER.get("checkpoint") != checkpoint:
         _WORKER["adapter"], _WORKER["checkpoint"] = load_lerobot(Path(checkpoint)), checkpoint
     env, labeller = envs[song]
@@ -243,10 +261,10 @@ def run_rounds(
     if rounds < 1:
         raise InputError(f"DAgger needs rounds >= 1, got {rounds}")
     last = round_dir(out, rounds - 1)
-    options = labeller_options(dataset)
+    options, plan = labeller_options(dataset), labeller_plan(dataset)
     key = run_key(
         policy_dir, songs=list(songs), rounds=rounds, steps=steps, episodes=episodes, batch_size=batch_size,
-        max_steps=max_steps, seed=seed, labeller=options,
+        max_steps=max_steps, seed=seed, labeller=options if plan is None else {"plan": plan},
     )  # fmt: skip
     if finished(out, rounds, key):
         return last
@@ -258,7 +276,11 @@ def run_rounds(
     relabelled: list[Batch] = []
     jobs = [(song, k) for song in songs for k in range(episodes)]  # one round's episodes, in their order
     pool = rollout_pool(workers, len(jobs))
-    envs = {song: labelled_env(song, max_steps, options) for song in songs} if jobs and pool is None else {}
+    envs = (
+        {song: labelled_env(song, max_steps, options, plan) for song in songs}
+        if jobs and pool is None
+        else {}
+    )
     try:
         for r in range(rounds):
             adapter.policy.eval()
@@ -271,7 +293,7 @@ def run_rounds(
             else:
                 start = str(policy_dir if r == 0 else round_dir(out, r - 1))  # the weights this round plays
                 futures = [
-                    pool.submit(_worker_episode, start, song, max_steps, options, seed)
+                    pool.submit(_worker_episode, start, song, max_steps, options, seed, plan)
                     for (song, _), seed in zip(jobs, seeds, strict=True)
                 ]
                 played = [f.result() for f in futures]

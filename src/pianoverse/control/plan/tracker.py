@@ -103,7 +103,7 @@ class PlanController:
             if continuing:
                 t = self._t + 1
             else:
-                found = self.finder.find(goal, expected=self._t + 1 if self._t >= 0 else 0)
+                found = self.finder.find(goal, expected=0)  # a new episode, or a state out of one: earliest
                 t = found if found is not None else self._t + 1
                 self._restart()
         elif t != self._t + 1:

@@ -1,0 +1,71 @@
+"""A plan specialist on disk: ``pianoverse specialist plan`` resumes a killed run where it stopped (and ends where an
+uninterrupted run ends), a saved plan loads as a policy, bad input is one line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from pianoverse.cli import app
+from pianoverse.control.plan.config import PlanConfig
+from pianoverse.control.plan.store import compute, load
+from pianoverse.errors import InputError
+from pianoverse.eval.policy import PolicySpec, detect_kind, load_policy
+
+SONG = "seg-2958ea084375"
+SHORT = {"max_episode_steps": 40}
+
+
+class Killed(Exception):
+    pass
+
+
+def test_a_killed_run_resumes_from_its_last_finished_iteration(tmp_path) -> None:
+    whole = compute(SONG, tmp_path / "whole", PlanConfig(iterations=2), SHORT)
+
+    def kill_after_first(it) -> None:
+        if it.index == 1:
+            raise Killed
+
+    with pytest.raises(Killed):
+        compute(SONG, tmp_path / "killed", PlanConfig(iterations=2), SHORT, progress=kill_after_first)
+    metrics = json.loads((tmp_path / "killed" / "metrics.json").read_text())
+    assert metrics["status"] == "running" and len(metrics["iterations"]) == 2
+    seen = []
+    resumed = compute(SONG, tmp_path / "killed", PlanConfig(iterations=2), SHORT, progress=seen.append)
+    assert [it.index for it in seen] == [2]  # only the iteration that had not finished
+    assert [h.f1 for h in resumed.history] == [h.f1 for h in whole.history]
+    assert np.array_equal(resumed.plan.corrections.dy, whole.plan.corrections.dy)
+    metrics = json.loads((tmp_path / "killed" / "metrics.json").read_text())
+    assert metrics["status"] == "finished" and metrics["f1_per_iteration"] == [h.f1 for h in whole.history]
+
+
+def test_a_saved_plan_loads_as_a_policy_and_replays_its_best_iteration(tmp_path) -> None:
+    from pianoverse.eval.rollout import episode_metrics, make_env, run_episode
+
+    saved = compute(SONG, tmp_path / "p", PlanConfig(iterations=1), SHORT)
+    assert detect_kind(tmp_path / "p") == "plan"
+    loaded = load(tmp_path / "p")
+    assert loaded.best == saved.best and np.array_equal(loaded.plan.corrections.dz, saved.plan.corrections.dz)
+    policy = load_policy(PolicySpec(str(tmp_path / "p")))
+    env = make_env(SONG, SHORT)
+    policy.bind_env(env.unwrapped)
+    f1 = episode_metrics(run_episode(env, policy, seed=0))["f1"]
+    env.close()
+    assert f1 == pytest.approx(saved.history[saved.best].f1)
+
+
+def test_bad_input_is_one_line(tmp_path) -> None:
+    runner = CliRunner()
+    res = runner.invoke(app, ["specialist", "plan", "--song", SONG, "--out", str(tmp_path / "x"),
+                              "--plan-options", '{"nope": 1}'])  # fmt: skip
+    assert res.exit_code == 2 and res.output.count("error:") == 1 and "nope" in res.output
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "file.txt").write_text("not a plan")
+    res = runner.invoke(app, ["specialist", "plan", "--song", SONG, "--out", str(tmp_path / "other")])
+    assert res.exit_code == 2 and "not a plan specialist" in res.output
+    with pytest.raises(InputError):
+        load(tmp_path / "other")
