@@ -14,6 +14,10 @@ Learned specialists (plain / residual DroQ) join the table from their ``pianover
 (each dir's ``eval_info.json``: its per-song ``f1_mean`` / ``onset_f1_mean``). Results are cached per (policy,
 song) under ``--out``, so a rerun only runs what is missing. The recipe: ``experiments/specialists/ik.yaml``;
 the figures are in ``docs/results/specialists.md``.
+
+``--plan`` measures the plan expert instead, part by part, on the named songs and 30 held-out segments
+(``experiments/specialists/plan_study.py``; recipe ``experiments/specialists/plan.yaml``; figures in
+``docs/results/plan_expert.md``).
 """
 
 from __future__ import annotations
@@ -174,6 +178,9 @@ def main() -> None:
     ap.add_argument(
         "--cost-only", action="store_true", help="only the per-step cost table (seconds, not minutes)"
     )
+    ap.add_argument("--plan", action="store_true", help="the plan expert's table (plan_study.py)")
+    ap.add_argument("--iterations", type=int, default=3, help="with --plan: the plan's learning iterations")
+    ap.add_argument("--held-out", type=int, default=30, help="with --plan: held-out segments")
     args = ap.parse_args()
     if args.recipe is not None:  # the recipe sets the defaults; flags given on the command line still win
         from pianoverse.config import read_mapping
@@ -189,6 +196,11 @@ def main() -> None:
 
     if args.cost_only:
         print_cost(step_costs(COST_SONG, args.cost_steps, args.cost_repeats))
+        return
+    if args.plan:
+        import plan_study
+
+        plan_study.run(args.out, args.workers, args.iterations, args.held_out, COST_SONG, args.cost_repeats)
         return
     songs = song_list(args.ood)
     cache = args.out / "episodes"

@@ -36,13 +36,20 @@ class PlanConfig:
     lateral_gain: float = 1.0
     depth_step: float = 0.002
     slide_gain: float = 1.0
+    # Command the slides with the plant's feed-forward of their planned path (off: the path itself, which the
+    # slides follow with their lag; kept for the study's ablation).
+    feedforward: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 0:
             raise InputError(f"plan option iterations must be an integer >= 0, got {self.iterations!r}")
+        if not isinstance(self.feedforward, bool):
+            raise InputError(f"plan option feedforward must be true or false, got {self.feedforward!r}")
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name != "iterations" and (isinstance(v, bool) or not isinstance(v, int | float) or v < 0):
+            if f.name in ("iterations", "feedforward"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float) or v < 0:
                 raise InputError(f"plan option {f.name} must be a number >= 0, got {v!r}")
 
     def to_dict(self) -> dict[str, Any]:

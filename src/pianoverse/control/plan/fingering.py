@@ -49,7 +49,7 @@ MAX_SPEED = 0.5  # m/s the slide travels without a penalty
 FAST_COST = 20.0  # per metre beyond what MAX_SPEED covers in the time available
 # m between the two thumbs in the ready pose: closer, the forearms touch (measured on the env's scene).
 HAND_GAP = 0.07
-THUMB_BLACK_COST = 0.01
+THUMB_BLACK_COST = 0.05
 QUICK_STEPS = 2  # a finger re-used on another key this soon after its release...
 QUICK_COST = 0.02  # ...costs this much
 CUT_COST = 0.03  # per step a note is let go of early for its finger's next note

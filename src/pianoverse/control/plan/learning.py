@@ -8,7 +8,8 @@ joint reference at the IK's press points, below the key's travel, can never be r
 * **lateral**: a note whose key is not down at one of its goal rows moves its finger's targets across the keys by
   minus its fingertip's mean error across the key over those rows (the finger lags its target, so the target
   leads it onto the key);
-* **depth**: a note sent down but not fully pressed is sent DEPTH_STEP deeper;
+* **depth**: a note sent down but not fully pressed is sent DEPTH_STEP deeper; one held up by the IK's
+  tolerance across the key while within FORCE_ACROSS half key widths of it is sent down anyway (``force``);
 * **timing**: a note whose first goal row is missed is sent down a step earlier; a key that stays down after its
   note is let go of a step earlier; a key that goes down before its note's onset is sent down a step later;
 * **slides**: each hand's slide command moves by minus SLIDE_GAIN times the mean error across the keys of the
@@ -52,6 +53,7 @@ MAX_LATERAL = 0.02  # m: the largest lateral correction
 MAX_DEPTH = 0.012  # m: the deepest press correction
 MAX_SLIDE = 0.03  # m: the largest slide command correction
 MIN_ERROR = 0.002  # m: a lateral error below this is left alone
+FORCE_ACROSS = 1.2  # a finger held up within this many half key widths across its key may be sent down anyway
 
 
 @dataclass
@@ -128,7 +130,9 @@ def _run(env: Any, ctrl, obs: dict, n: int, save_at: int | None = None):
     return steps, obs, done, saved
 
 
-def _delta(plan: SongPlan, c: Corrections, steps: _Steps, w1: int, key_y: np.ndarray) -> Corrections | None:
+def _delta(
+    plan: SongPlan, c: Corrections, steps: _Steps, w1: int, key_y: np.ndarray, key_half: np.ndarray
+) -> Corrections | None:
     """The learning-control update from the window [steps.t0, w1) (see the module docstring), or None if nothing."""
     ref, notes = plan.reference, plan.fingering.notes
     w0 = steps.t0
@@ -149,9 +153,11 @@ def _delta(plan: SongPlan, c: Corrections, steps: _Steps, w1: int, key_y: np.nda
                 continue
             err.setdefault(f, []).append(e)
             sent = steps.sent[r, f] or (r > 0 and steps.sent[r - 1, f])
+            rows = np.flatnonzero(ref.note[w0:w1, f] == i) + w0
             if sent:
-                d.dz[np.flatnonzero(ref.note[w0:w1, f] == i) + w0, f] = -1.0
-                changed = True
+                d.dz[rows, f], changed = -1.0, True
+            elif abs(e) < FORCE_ACROSS * key_half[k] and ref.press[t, f]:
+                d.force[rows, f], changed = 1, True
             if t == n.start and n.start - PRESS_LEAD - c.lead[i] - 1 >= w0:
                 d.lead[i], changed = 1, True
     for f, es in err.items():
@@ -190,6 +196,7 @@ def _apply(c: Corrections, d: Corrections, gain: float, mover: str, config: Plan
     new = c.copy()
     if mover == "fingers":
         new.dy = np.clip(c.dy + gain * config.lateral_gain * d.dy, -MAX_LATERAL, MAX_LATERAL)
+        new.force = np.maximum(c.force, d.force).astype(np.int8)
     else:
         new.du = np.clip(c.du + gain * config.slide_gain * d.du, -MAX_SLIDE, MAX_SLIDE)
     new.dz = np.clip(c.dz + gain * config.depth_step * d.dz, -MAX_DEPTH, 0.0)
@@ -202,7 +209,7 @@ def sweep(env: Any, plan: SongPlan, ik, config: PlanConfig) -> Corrections:
     """One pass of the windowed search over the song (see the module docstring): the corrections it keeps."""
     from pianoverse.control.plan.tracker import PlanController
 
-    key_y = ik.press_points[:, 1]
+    key_y, key_half = ik.press_points[:, 1], ik.keys.half_size[:, 1]
     c = plan.corrections
     ctrl = PlanController(plan, ik, config)
     obs, _ = env.reset(seed=0)
@@ -214,7 +221,7 @@ def sweep(env: Any, plan: SongPlan, ik, config: PlanConfig) -> Corrections:
         horizon = min(w1 + MARGIN, plan.n_steps) - t
         steps, _, _, best_next = _run(env, ctrl, obs, horizon, save_at=w1 - t)
         best_score, best_c = steps.score(), c
-        delta = _delta(ctrl.plan, c, steps, w1, key_y) if best_score < len(steps.goal) else None
+        delta = _delta(ctrl.plan, c, steps, w1, key_y, key_half) if best_score < len(steps.goal) else None
         for gain, mover in CANDIDATES if delta is not None else ():
             cand = _apply(c, delta, gain, mover, config)
             checkpoint.restore(env, start[0])

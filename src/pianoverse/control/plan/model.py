@@ -11,7 +11,10 @@ and every per-step correction acts at its own step only, so a change from step `
 * ``lead`` / ``release`` (per note): steps a note is sent down earlier / let go of earlier than by default;
 * ``dy`` (per step and finger): a lateral offset of the fingertip target (m, world y), hovering or pressing;
 * ``dz`` (per step and finger): a vertical offset of the press point (m; negative presses deeper);
-* ``du`` (per step and hand): an offset of the tx slide's command (m); the planned slide state follows it.
+* ``du`` (per step and hand): an offset of the tx slide's command (m); the planned slide state follows it;
+* ``force`` (per step and finger, 0 or 1): the finger is sent down on its note even when it is not yet within the
+  IK's tolerance across its key (the tolerance guards against the neighbour key; where the search finds that the
+  key is pressed anyway, it lifts the guard).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from pianoverse.control.plan.reference import N_FINGERS, Reference, build_refere
 from pianoverse.control.plan.score import SongScore
 from pianoverse.control.plan.slides import SlideModel
 
-CORRECTION_FIELDS = ("lead", "release", "dy", "dz", "du")
+CORRECTION_FIELDS = ("lead", "release", "dy", "dz", "du", "force")
 
 
 @dataclass
@@ -37,16 +40,14 @@ class Corrections:
     dy: np.ndarray  # (T, 10)
     dz: np.ndarray  # (T, 10)
     du: np.ndarray  # (T, 2)
+    force: np.ndarray  # (T, 10) int8
 
     @classmethod
     def zeros(cls, n_notes: int, n_steps: int) -> Corrections:
         z = np.zeros(n_notes, dtype=np.int64)
+        per_finger = np.zeros((n_steps, N_FINGERS))
         return cls(
-            z,
-            z.copy(),
-            np.zeros((n_steps, N_FINGERS)),
-            np.zeros((n_steps, N_FINGERS)),
-            np.zeros((n_steps, 2)),
+            z, z.copy(), per_finger, per_finger.copy(), np.zeros((n_steps, 2)), per_finger.astype(np.int8)
         )
 
     def copy(self) -> Corrections:
@@ -99,13 +100,13 @@ class SongPlan:
     def with_corrections(self, corrections: Corrections) -> SongPlan:
         return replace(self, corrections=corrections)
 
-    def fingers_at(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(keys, press, dy, dz), each (10,), at step ``t``; past the song's end every finger idles."""
+    def fingers_at(self, t: int) -> tuple[np.ndarray, ...]:
+        """(keys, press, dy, dz, force), each (10,), at step ``t``; past the song's end every finger idles."""
         if t < 0 or t >= self.n_steps:
             z = np.zeros(N_FINGERS)
-            return np.full(N_FINGERS, -1), z.astype(bool), z, z
+            return np.full(N_FINGERS, -1), z.astype(bool), z, z, z.astype(bool)
         r, c = self.reference, self.corrections
-        return r.key[t], r.press[t], c.dy[t], c.dz[t]
+        return r.key[t], r.press[t], c.dy[t], c.dz[t], c.force[t] > 0
 
     def slide_state(self, t: int, h: int) -> np.ndarray:
         """(position, velocity) of hand ``h``'s tx slide the plan expects when step ``t``'s observation is taken."""

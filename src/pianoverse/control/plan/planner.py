@@ -97,8 +97,9 @@ def start_slides(env: Any, ik: IKController, seed: int = 0) -> np.ndarray:
     return np.array(out)
 
 
-def plan_song(env: Any, song: str, ik: IKController | None = None) -> SongPlan:
-    """The plan of the song ``env`` plays (no corrections yet: the learning loop adds them)."""
+def plan_song(env: Any, song: str, ik: IKController | None = None, feedforward: bool = True) -> SongPlan:
+    """The plan of the song ``env`` plays (no corrections yet: the learning loop adds them); ``feedforward``: see
+    :func:`~.reference.slide_plan`."""
     base = getattr(env, "unwrapped", env)
     ik = ik or IKController.from_env(base)
     score = SongScore.from_task(base.piano_task)
@@ -107,7 +108,7 @@ def plan_song(env: Any, song: str, ik: IKController | None = None) -> SongPlan:
     params = slide_params(ik)
     dt = float(base.options.control_timestep)
     models = [SlideModel.from_physics(*params[h, 0], dt) for h in range(2)]
-    path, command = slide_plan(fingering, score.n_steps, start, models)
+    path, command = slide_plan(fingering, score.n_steps, start, models, feedforward)
     return SongPlan(
         song=song,
         env_options=base.options.to_dict(),

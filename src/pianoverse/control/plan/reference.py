@@ -9,7 +9,7 @@ Built once from the whole-song fingering (:mod:`pianoverse.control.plan.fingerin
   sounding notes would pull the hand off them); otherwise it idles above the keys.
 * **slides**: each hand's slide follows a smooth path through the positions the fingering chose at its onsets
   (held from ARRIVE_STEPS before the press until the hand's notes of that onset end or the next onset's hold
-  begins), free in between so it moves early (:func:`pianoverse.control.plan.slides.smooth_path`); the feed-forward
+  begins; an idle hand, more lightly, where the fingering pushed it aside), free in between so it moves early (:func:`pianoverse.control.plan.slides.smooth_path`); the feed-forward
   commands that make the lagging slide follow it come from the slide's plant model.
 
 The reference holds no geometry: the tracker (:mod:`pianoverse.control.plan.tracker`) turns keys into press and
@@ -33,6 +33,9 @@ HOVER_STEPS = 4  # steps a finger hovers over its next key before it is sent dow
 ARRIVE_STEPS = 2  # steps before a press from which the hand holds the onset's slide position
 PATH_STIFFNESS = 20.0  # the slide path's second-difference weight (per unit weight of a held position)
 START_WEIGHT = 100.0  # how hard the path starts where the slide is
+IDLE_WEIGHT = (
+    0.3  # how hard an idle hand's path holds the position the fingering gave it (aside of the other)
+)
 
 
 @dataclass
@@ -95,8 +98,12 @@ def slide_targets(fingering: Fingering, note: np.ndarray, n_steps: int) -> tuple
     weight = np.zeros((n_steps + 1, 2))
     onsets = fingering.onsets
     for g, s in enumerate(onsets):
+        lo = max(s - PRESS_LEAD - ARRIVE_STEPS, 0)
+        nxt = onsets[g + 1] - PRESS_LEAD - ARRIVE_STEPS if g + 1 < len(onsets) else n_steps + 1
         for h in range(2):
-            if not fingering.active[g, h]:
+            if not fingering.active[g, h]:  # an idle hand waits where the fingering put it (out of the way)
+                centre[lo : max(nxt, lo + 1), h] = fingering.tx[g, h]
+                weight[lo : max(nxt, lo + 1), h] = IDLE_WEIGHT
                 continue
             fingers = slice(h * FINGERS_PER_HAND, (h + 1) * FINGERS_PER_HAND)
             sounding = [
@@ -105,10 +112,7 @@ def slide_targets(fingering: Fingering, note: np.ndarray, n_steps: int) -> tuple
                 if i >= 0 and fingering.notes[i].start <= s
             ]
             held_until = max((_last_row(note[:, fingers], i) for i in sounding), default=s)
-            lo = max(s - PRESS_LEAD - ARRIVE_STEPS, 0)
-            hi = held_until + 1
-            if g + 1 < len(onsets):
-                hi = min(hi, max(onsets[g + 1] - PRESS_LEAD - ARRIVE_STEPS, lo + 1))
+            hi = min(held_until + 1, max(nxt, lo + 1))
             centre[lo:hi, h] = fingering.tx[g, h]
             weight[lo:hi, h] = 1.0
     return centre, weight
@@ -121,9 +125,10 @@ def _last_row(rows: np.ndarray, value: int) -> int:
 
 
 def slide_plan(
-    fingering: Fingering, n_steps: int, start: np.ndarray, slides: list[SlideModel]
+    fingering: Fingering, n_steps: int, start: np.ndarray, slides: list[SlideModel], feedforward: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(T + 1, 2) planned slide paths and (T, 2) their feed-forward commands (from the uncorrected timeline)."""
+    """(T + 1, 2) planned slide paths and (T, 2) their commands (from the uncorrected timeline): the plant's
+    feed-forward, or with ``feedforward`` off the path itself (the slide then lags it: the study's ablation)."""
     _, _, note = finger_timeline(fingering, n_steps)
     centre, weight = slide_targets(fingering, note, n_steps)
     path = np.zeros((n_steps + 1, 2))
@@ -140,7 +145,7 @@ def slide_plan(
             w[free] = 1e-3
         c[0], w[0] = start[h], START_WEIGHT
         path[:, h] = smooth_path(c, w, PATH_STIFFNESS)
-        command[:, h] = slides[h].feedforward(path[1:, h], float(start[h]))
+        command[:, h] = slides[h].feedforward(path[1:, h], float(start[h])) if feedforward else path[1:, h]
     return path, command
 
 

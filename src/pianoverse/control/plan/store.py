@@ -170,7 +170,7 @@ def compute(
     env = make(song, options=dict(env_options or {}) if prior is None else prior.plan.env_options)
     try:
         ik = IKController.from_env(env.unwrapped)
-        base = plan_song(env, song, ik) if prior is None else prior.plan
+        base = plan_song(env, song, ik, config.feedforward) if prior is None else prior.plan
         spent = 0.0 if prior is None else prior.cpu_s
         state = {"best": 0 if prior is None else prior.best, "plan": base}
 

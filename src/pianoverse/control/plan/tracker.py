@@ -7,8 +7,8 @@ Each call (one control step ``t`` of the song):
    state of the song can be labelled (a DAgger student's, a dataset frame).
 2. **Fingertip targets** from the reference (:mod:`~.reference`) with the IK's geometry: a finger sent down goes
    to its key's press point (lowered by the learned depth correction) once it is over the key, as the IK does (a
-   finger landing on the neighbour key sticks there); a finger between notes hovers over its next key; the learned
-   lateral correction shifts both.
+   finger landing on the neighbour key sticks there) or where the learned ``force`` lifts that guard; a finger
+   between notes hovers over its next key; the learned lateral correction shifts both.
 3. **Slides**: each forearm slide gets its feed-forward command for the planned path (plus the learned path
    offset), and a two-step state correction towards the planned response (:meth:`~.slides.SlideModel.correction`):
    the feedback that brings a hand started elsewhere back onto the plan.
@@ -39,6 +39,11 @@ from pianoverse.control.plan.model import SongPlan
 from pianoverse.control.plan.score import StepFinder
 from pianoverse.control.schedule import FINGERS_PER_HAND
 from pianoverse.env import layout
+
+
+# A thumb's targets lie this much further back along the key (-x) than the IK's thumb points: pressed, a thumb
+# swings forward, and from the IK's points it ends in front of the key's front edge (where it presses nothing).
+THUMB_BACK = 0.015
 
 
 class PlanController:
@@ -158,7 +163,7 @@ class PlanController:
         ik, plan = self.ik, self.plan
         targets = np.zeros((layout.N_FINGERTIPS, 3))
         costs = np.zeros((layout.N_FINGERTIPS, 3))
-        keys, press, dy, dz = plan.fingers_at(t)
+        keys, press, dy, dz, force = plan.fingers_at(t)
         tolerance = ik.press_tolerance
         for f in range(layout.N_FINGERTIPS):
             k = int(keys[f])
@@ -169,11 +174,12 @@ class PlanController:
                 continue
             tol = ik.keys.half_size[k, 1] if self._pressing[f] else tolerance[k]
             front = ik.keys.centre[k, 0] + ik.keys.half_size[k, 0]
-            over = abs(tips[f, 1] - ik.press_points[k, 1]) < tol and tips[f, 0] < front
+            over = force[f] or (abs(tips[f, 1] - ik.press_points[k, 1]) < tol and tips[f, 0] < front)
             self._pressing[f] = bool(press[f] and over)
             thumb = f % FINGERS_PER_HAND == 0
             points = ik.key_points(thumb, self._pressing[f])
             targets[f] = points[k]
+            targets[f, 0] -= THUMB_BACK if thumb else 0.0
             targets[f, 1] += dy[f]
             if self._pressing[f]:
                 targets[f, 2] += dz[f]
