@@ -40,7 +40,6 @@ from pianoverse.control.plan.score import StepFinder
 from pianoverse.control.schedule import FINGERS_PER_HAND
 from pianoverse.env import layout
 
-
 # A thumb's targets lie this much further back along the key (-x) than the IK's thumb points: pressed, a thumb
 # swings forward, and from the IK's points it ends in front of the key's front edge (where it presses nothing).
 THUMB_BACK = 0.015
