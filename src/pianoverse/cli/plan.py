@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated
 
@@ -24,6 +25,10 @@ def plan_command(
         str | None,
         typer.Option("--plan-options", help="PlanConfig fields as JSON, e.g. '{\"slide_gain\": 0.5}'."),
     ] = None,
+    recipe: Annotated[
+        Path | None,
+        typer.Option("--recipe", help="YAML of PlanConfig fields (recipes/specialist_plan.yaml); flags win."),
+    ] = None,
 ) -> None:
     """Plan the whole song (fingering, hand paths), then learn its corrections on the simulator.
 
@@ -32,14 +37,20 @@ def plan_command(
     """
     from rich.console import Console
 
+    from pianoverse.config import read_mapping
     from pianoverse.control.plan.config import PlanConfig
     from pianoverse.control.plan.store import compute
+    from pianoverse.errors import InputError
 
     console = Console()
     with reported(ValueError, FileNotFoundError, code=USAGE):
-        cfg = PlanConfig.from_json(options) if options else PlanConfig()
+        fields = read_mapping(recipe, "plan recipe", InputError) if recipe is not None else {}
+        if options:
+            PlanConfig.from_json(options)  # one-line errors for bad JSON or unknown fields
+            fields.update(json.loads(options))
         if iterations is not None:
-            cfg = PlanConfig.from_dict({**cfg.to_dict(), "iterations": iterations})
+            fields["iterations"] = iterations
+        cfg = PlanConfig.from_dict(fields)
 
         def progress(it) -> None:
             console.print(

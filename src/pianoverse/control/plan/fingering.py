@@ -192,7 +192,6 @@ class _Planner:
     def run(self) -> Fingering:
         never = -(10**6)
         states = [_State(0.0, {}, self.start_tx, (never, never), (-1,) * 10, (never,) * 10, None, {})]
-        history = []
         for s in self.onsets:
             present = self.present(s)
             new = sorted(
@@ -200,7 +199,6 @@ class _Planner:
                 key=lambda i: self.lay.key_y[self.notes[i].key],
             )
             states = self._stage(states, s, present, new)
-            history.append(states[0])
         return self._backtrack(states[0])
 
     def _stage(self, states: list[_State], s: int, present: list[int], new: list[int]) -> list[_State]:
