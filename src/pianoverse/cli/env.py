@@ -49,27 +49,12 @@ def rollout(
     from rich.progress import Progress
 
     from pianoverse.env import media
-    from pianoverse.env.rollout import run_episode, simple_policy
+    from pianoverse.env.rollout import run_episode
 
     if policy not in ("random", "zero", "ik", "plan"):
         fail(f"--policy must be 'random', 'zero', 'ik' or 'plan', got {policy!r}", USAGE)
     env = _make_env(song, steps, video)
-    if policy == "ik":
-        from pianoverse.control import IKController
-
-        ctrl = IKController.from_env(env)
-        ctrl.reset(seed)
-        act = ctrl.act
-    elif policy == "plan":  # plans the song first (pianoverse.control.plan), then plays it
-        from pianoverse.control.plan.policy import PlanPolicy
-
-        with reported():
-            expert = PlanPolicy()
-            expert.bind_env(env)
-        expert.reset(seed)
-        act = expert.act
-    else:
-        act = simple_policy(policy, env.action_space.shape[0], seed)
+    act = _actor(policy, env, seed)
     with Progress(transient=True) as bar:
         job = bar.add_task(f"{song} ({policy})", total=env.max_episode_steps)
         result = run_episode(
@@ -109,6 +94,27 @@ def rollout(
     )
     for path in written:
         console.print(f"wrote {path}")
+
+
+def _actor(policy: str, env, seed: int):
+    """The step function of ``--policy``: the IK, the plan expert (planned first), or random / zero."""
+    from pianoverse.env.rollout import simple_policy
+
+    if policy == "ik":
+        from pianoverse.control import IKController
+
+        ctrl = IKController.from_env(env)
+        ctrl.reset(seed)
+        return ctrl.act
+    if policy == "plan":  # plans the song first (pianoverse.control.plan), then plays it
+        from pianoverse.control.plan.policy import PlanPolicy
+
+        with reported():
+            expert = PlanPolicy()
+            expert.bind_env(env)
+        expert.reset(seed)
+        return expert.act
+    return simple_policy(policy, env.action_space.shape[0], seed)
 
 
 def _metrics_table(metrics: dict[str, float], title: str):
