@@ -23,7 +23,15 @@ GOOD = {
 
 @pytest.mark.parametrize(
     "name",
-    ["rp1m", "rp1m-plus-plus", "rp1m-plus-plus-tiny", "rp1m-plus-plus-100", "rp1m-plus-plus-300", "rp1m-300"],
+    [
+        "rp1m",
+        "rp1m-plus-plus",
+        "rp1m-plus-plus-tiny",
+        "rp1m-plus-plus-100",
+        "rp1m-plus-plus-300",
+        "rp1m-300",
+        "rp1m-100",
+    ],
 )
 def test_shipped_cards_load(name: str) -> None:
     card = load_card(CARDS / name)
