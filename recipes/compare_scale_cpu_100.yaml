@@ -27,9 +27,10 @@ train_sizes:                               # nested catalogue subsets (pianovers
   - train-12
   - train-100
 cells:                                     # each group: every combination of its lists (see pianoverse compare)
-  - {models: [fmt], sizes: [train-12, train-100], seeds: [1000, 1001, 1002]}
-  - {models: [fm_unet, ddim], sizes: [train-100], seeds: [1000]}
+  - {models: [fmt], sizes: [train-12, train-100], seeds: [1000]}     # in this order: one seed of every row first,
+  - {models: [fm_unet, ddim], sizes: [train-100], seeds: [1000]}     #   so an interrupted run still has each row
   - {models: [fmt], datasets: [rp1m], sizes: [train-100], seeds: [1000]}
+  - {models: [fmt], sizes: [train-12, train-100], seeds: [1001, 1002]}
 budget:
   epochs: 3                                # of each cell's own frames (see above)
 train_overrides:
