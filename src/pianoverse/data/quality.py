@@ -6,8 +6,8 @@
   :data:`SIGNATURE_STRIDE`-th frame and the last (near-duplicates). A deterministic policy rolled out from a reset
   that ignores its seed gives such copies; they add frames, not coverage.
 * **Normalisers that divide by (nearly) zero**: each pianoverse policy's pre/post-processors (``fmt``, ``fm_unet``,
-  ``ddim_unet``, built from ``meta/stats.json`` exactly as training builds them) and the RP1M++ relabel student's
-  input scaling must map a value one unit beyond the data to at most :data:`MAX_NORMALISED`, and every action
+  ``ddim_unet``, built from ``meta/stats.json`` exactly as training builds them) and, in a dataset with relabelled
+  episodes, the RP1M++ relabel student's input scaling must map a value one unit beyond the data to at most :data:`MAX_NORMALISED`, and every action
   in [-1, 1] back to a finite one. A dimension that never moves (a key no song presses, the sustain pedal the
   IK never uses) has zero std; LeRobot's bare ``eps`` (1e-8) would turn the first unseen value into ~1e8.
 """
@@ -197,4 +197,18 @@ def normaliser_problems(root: Path) -> list[str]:
         return []  # the format checks report an unreadable stats.json
     if not all(k in stats for k in (F.STATE, F.ENV_STATE, F.ACTION)):
         return []  # not the RP1M layout the policies read
-    return policy_normaliser_problems(stats) + student_normaliser_problems(stats)
+    problems = policy_normaliser_problems(stats)
+    if _relabelled(root):  # a student was trained for this data (RP1M++); an RP1M build has none
+        problems += student_normaliser_problems(stats)
+    return problems
+
+
+def _relabelled(root: Path) -> bool:
+    """Whether any episode of ``root`` is a relabelled one (its side table's ``label_source``); True if unknown."""
+    import pyarrow.parquet as pq
+
+    try:
+        sources = pq.read_table(root / F.EPISODES_TABLE, columns=["label_source"]).column("label_source")
+    except (OSError, KeyError, ValueError):
+        return True  # the format checks report a missing or unreadable side table
+    return "relabel" in set(sources.to_pylist())
