@@ -21,6 +21,7 @@ from pianoverse.follow.synthetic import uniform
 from pianoverse.follow.tempo import TempoModel
 from pianoverse.music import DEMO_SEGMENTS
 from pianoverse.music.notes import LEFT, RIGHT, Note, to_mido
+from pianoverse.testing.live import ClockedPort, FakeClock
 
 TWINKLE = DEMO_SEGMENTS[1]
 
@@ -130,29 +131,6 @@ def test_accompany_cli_bad_input(tmp_path):
     assert res.exit_code == 2 and str(bad) in res.output
     res = CliRunner().invoke(app, args[:4] + ["xx"] + args[5:])
     assert res.exit_code == 2 and "--solo" in res.output
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
-
-    def sleep(self, s: float) -> None:
-        self.now += s
-
-
-class ClockedPort:
-    """A mido-like port that releases a performance's note-ons as the shared fake clock reaches them."""
-
-    def __init__(self, events, clock: FakeClock) -> None:
-        self.clock, self.closed = clock, False
-        self._msgs = [(e.perf_s, mido.Message("note_on", note=e.pitch, velocity=e.velocity)) for e in events]
-
-    def iter_pending(self):
-        while self._msgs and self._msgs[0][0] <= self.clock.now:
-            yield self._msgs.pop(0)[1]
 
 
 def test_live_mode_is_the_file_path_in_real_time(twinkle):

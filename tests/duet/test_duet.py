@@ -19,6 +19,7 @@ from pianoverse.harmony.baselines import TriadRule
 from pianoverse.harmony.features import GIVEN_MELODY
 from pianoverse.harmony.melody import Melody
 from pianoverse.music.notes import Note, to_mido
+from pianoverse.testing.live import ClockedPort, FakeClock
 
 BARS, BEATS = 8, 4
 
@@ -159,29 +160,6 @@ def test_duet_cli_bad_input(tmp_path):
     assert res.exit_code == 2 and str(bad) in res.output
     res = CliRunner().invoke(app, ["duet", "--melody", str(bad), "--out", str(tmp_path)])
     assert res.exit_code == 2 and "--performance" in res.output
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
-
-    def sleep(self, s: float) -> None:
-        self.now += s
-
-
-class ClockedPort:
-    """A mido-like port that releases a performance's note-ons as the shared fake clock reaches them."""
-
-    def __init__(self, events, clock: FakeClock) -> None:
-        self.clock, self.closed = clock, False
-        self._msgs = [(e.perf_s, mido.Message("note_on", note=e.pitch, velocity=e.velocity)) for e in events]
-
-    def iter_pending(self):
-        while self._msgs and self._msgs[0][0] <= self.clock.now:
-            yield self._msgs.pop(0)[1]
 
 
 def test_live_duet_is_the_file_path_in_real_time(tmp_path, mel):

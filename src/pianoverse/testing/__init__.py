@@ -10,7 +10,8 @@ Not piano data. Everything here exists to exercise encodings, readers, merges an
   (:func:`expert_action`), so a policy learns something in a few steps;
 * :func:`untrained_fmt`: an FMT checkpoint with random weights, for timing evaluation without a training run.
 
-The first three live in :mod:`pianoverse.testing.shards`, the rest in :mod:`pianoverse.testing.policy_data`.
+The first three live in :mod:`pianoverse.testing.shards`, the rest in :mod:`pianoverse.testing.policy_data`;
+:mod:`pianoverse.testing.live` has a fake clock and a mido-like port for the live paths.
 """
 
 from __future__ import annotations
