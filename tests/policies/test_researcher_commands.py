@@ -16,8 +16,8 @@ from fixtures.hub import client_env, local_hub, use_endpoint
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 CARD = Path(__file__).resolve().parents[2] / "dataset_cards" / "rp1m-plus-plus-tiny"
-DATASET_REPO = "pianoverse/rp1m-plus-plus-300"
-POLICY_REPO = "pianoverse/fmt-cpu-small-300"
+DATASET_REPO = "pianoverse/rp1m-plus-plus-100"
+POLICY_REPO = "pianoverse/fmt-cpu-small-100"
 SONG, MAX_STEPS = "robopianist/TwinkleTwinkleRousseau", 40
 # The README's block between <!-- researcher:start --> and <!-- researcher:end --> is these lines.
 RESEARCHER_COMMANDS = f"""\
