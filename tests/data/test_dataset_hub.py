@@ -19,7 +19,7 @@ from pianoverse.testing import synthetic_dataset
 
 CARD = Path(__file__).resolve().parents[2] / "dataset_cards" / "rp1m-plus-plus-tiny"
 REPO = "pianoverse/rp1m-plus-plus-tiny"
-TAG = "rp1m-plus-plus-tiny-v1.5.0"
+TAG = "rp1m-plus-plus-tiny-v1.6.0"
 
 
 @pytest.fixture(scope="module")

@@ -52,7 +52,7 @@ def test_paper_scale_values() -> None:
     assert plus.relabel.enabled and plus.relabel.student.hidden_dims == [512, 512, 512]
     tiny = load_card(CARDS / "rp1m-plus-plus-tiny").spec
     assert tiny.relabel.enabled and len(tiny.songs.ids) == 3 and tiny.rollouts.per_song < 10
-    assert tiny.specialists.ik == {} and tiny.specialists.train is None  # the IK specialist, no training
+    assert tiny.specialists.plan == {} and tiny.specialists.train is None  # the plan expert, no training
 
 
 def test_fingerprint_is_stable_and_sensitive(tmp_path: Path) -> None:

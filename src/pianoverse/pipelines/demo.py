@@ -342,9 +342,13 @@ def stage_eval(console: Console, cfg: DemoConfig, policy: Path) -> dict[str, Any
     return info
 
 
+REFERENCES = {"zero": "zero policy", "ik": "IK specialist", "plan": "plan expert"}  # the rows beside the FMT
+
+
 def stage_reference(console: Console, cfg: DemoConfig, policy: str, dataset: Path) -> dict[str, Any]:
-    """The zero policy and the IK specialist on the demo's songs: the rows the FMT is read against. The IK row is
-    ``dataset``'s own expert, read from its build record as the DAgger labeller reads it (one IK per dataset)."""
+    """The zero policy, the IK specialist and the plan expert on the demo's songs: the rows the FMT is read
+    against. The IK row plays ``dataset``'s IK options when its experts were IKs (its build record, as the DAgger
+    labeller reads it); the plan row plans each song with the default PlanConfig, the tiny card's expert."""
     from pianoverse.control.ik import IKConfig
     from pianoverse.eval.evaluate import EVAL_INFO, evaluate
     from pianoverse.train.dagger import labeller_options
@@ -424,13 +428,15 @@ def _run_stages(console: Console, cfg: DemoConfig) -> dict[str, Any]:
 
     trained = policy
     if cfg.dagger.rounds > 0:
-        t0 = _stage(console, 4, stages, f"DAgger: the FMT plays, the IK labels ({cfg.dagger.rounds} rounds)")
+        t0 = _stage(
+            console, 4, stages, f"DAgger: the FMT plays, the expert labels ({cfg.dagger.rounds} rounds)"
+        )
         policy = stage_dagger(console, cfg, dataset, trained)
         _done(console, t0, f"policy at {policy}")
 
     t0 = _stage(console, stages, stages, "eval in- and out-of-distribution")
     info = stage_eval(console, cfg, policy)
-    reference = {name: _group_f1(stage_reference(console, cfg, name, dataset)) for name in ("zero", "ik")}
+    reference = {name: _group_f1(stage_reference(console, cfg, name, dataset)) for name in REFERENCES}
     _done(console, t0, f"eval at {cfg.run_dir('eval')}")
     return {"catalogue": cat, "dataset": dataset, "policy": policy, "trained": trained, "info": info,
             "reference": reference}  # fmt: skip
@@ -476,10 +482,11 @@ def _print_summary(console: Console, summary: dict[str, Any]) -> None:
         )
     reference = summary["reference_f1"]
     for group, f1 in summary["f1"].items():
-        zero, ik = (reference[n].get(group, {}).get("f1_mean", float("nan")) for n in ("zero", "ik"))
-        console.print(
-            f"{'F1 ' + group:>15}: zero policy {zero:.3f} · IK specialist {ik:.3f} · FMT {f1['f1_mean']:.3f}"
+        row = " · ".join(
+            f"{label} {reference[n].get(group, {}).get('f1_mean', float('nan')):.3f}"
+            for n, label in REFERENCES.items()
         )
+        console.print(f"{'F1 ' + group:>15}: {row} · FMT {f1['f1_mean']:.3f}")
     console.print(
         f"{'dataset':>15}: {summary['dataset_episodes']} episodes, {summary['dataset_frames']} frames; "
         f"specialist F1 median {summary['specialist_f1_median']}"
