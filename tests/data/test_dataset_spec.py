@@ -166,3 +166,16 @@ def test_missing_recipe_is_named(tmp_path: Path) -> None:
     card = load_card(CARDS / "rp1m-plus-plus-tiny")
     with pytest.raises(SpecError, match="specialists.train.recipe: 'recipes/nope.yaml' not found"):
         card.resolve_path("recipes/nope.yaml", "specialists.train.recipe")
+
+
+@pytest.mark.parametrize("expert", [{"ik": {}}, {"plan": {}}])
+def test_rollouts_of_a_deterministic_expert_must_be_able_to_differ(tmp_path: Path, expert: dict) -> None:
+    """The IK and the plan expert play one episode per start: several rollouts need noise or a random start."""
+    path = tmp_path / "build.yaml"
+    path.write_text(yaml.safe_dump({**GOOD, "specialists": expert, "rollouts": {"per_song": 2}}))
+    with pytest.raises(SpecError, match="would be copies of one episode"):
+        load_spec(path)
+    path.write_text(
+        yaml.safe_dump({**GOOD, "specialists": expert, "rollouts": {"per_song": 2, "action_noise": 0.05}})
+    )
+    assert load_spec(path).rollouts.per_song == 2

@@ -296,7 +296,7 @@ def _validate_rollouts(spec: BuildSpec, src: str) -> None:
     r = spec.rollouts
     _check(r.per_song >= 1, src, "rollouts.per_song", f"must be >= 1, got {r.per_song}")
     _check(r.action_noise >= 0.0, src, "rollouts.action_noise", "must be >= 0")
-    deterministic = spec.specialists.ik is not None or r.deterministic
+    deterministic = spec.specialists.ik is not None or spec.specialists.plan is not None or r.deterministic
     _check(
         r.per_song == 1 or not deterministic or r.action_noise > 0 or _random_start(spec),
         src,
