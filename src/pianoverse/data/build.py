@@ -186,7 +186,9 @@ def plan(card_dir: str | Path, out: str | Path, work_dir: str | Path | None = No
     elif sp.ik is not None:
         source = f"ik (pianoverse.control, no training; overrides {sp.ik or 'none'})"
     elif sp.plan is not None:
-        source = f"plan (pianoverse.control.plan, computed per song, no training; options {sp.plan or 'defaults'})"
+        source = (
+            f"plan (pianoverse.control.plan, computed per song, no training; options {sp.plan or 'defaults'})"
+        )
     else:
         assert sp.train is not None
         recipe = card.resolve_path(sp.train.recipe, "specialists.train.recipe")
