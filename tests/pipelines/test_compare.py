@@ -233,3 +233,36 @@ def test_shipped_recipes_load():
     offsets = EvalConfig.from_yaml(REPO / "recipes" / "eval_offsets.yaml")
     offsets.check()
     assert offsets.episodes == 5 and offsets.env == {"randomize_hand_positions": True}
+
+
+def test_a_worker_runs_a_second_cell_after_a_first_one_set_up_logging(tmp_path):
+    """A worker process runs cells one after another; the first one's trainer (lerobot's ``init_logging``) leaves a
+    root console handler on that cell's log, closed when the cell ends: the next cell must still start."""
+    import logging
+
+    from pianoverse.pipelines.compare import cell_task
+
+    cfg = load_compare_recipe(_recipe(tmp_path))
+    quality = {
+        f"{m}__{s}/eval_{c}": 0.5 for m in ("ddim", "fmt") for s in ("one", "two") for c in ("in", "ood")
+    }
+    evaluator = fake_evaluator(quality)
+
+    def trainer(cell, cfg, songs, episodes):
+        root = logging.getLogger()
+        root.handlers.clear()
+        root.addHandler(logging.StreamHandler())  # on the cell's redirected stderr, as init_logging does
+        logging.getLogger("pianoverse.test").warning("training %s", cell.key)
+        return Path("zero")
+
+    root = logging.getLogger()
+    saved = list(root.handlers)
+    try:
+        for cell in cfg.cells[:2]:
+            cell = type(cell)(**{**cell.__dict__, "dir": Path(cfg.out) / cell.dir})
+            cell.budget = {"steps": 7}
+            record = cell_task((cell, cfg, ["s1"], [0, 1], trainer, evaluator))
+            assert record["model"] == cell.model
+            assert f"training {cell.key}" in (cell.dir / "cell.log").read_text()
+    finally:
+        root.handlers[:] = saved

@@ -418,7 +418,8 @@ def cell_task(item: tuple[Cell, CompareConfig, list[str], list[int], Trainer, Ev
     ):
         for handler in logging.getLogger().handlers:  # a worker's console handlers from its previous cell
             if type(handler) is logging.StreamHandler:
-                handler.setStream(sys.stderr)
+                with handler.lock:  # not setStream(): it flushes the previous cell's log, closed by now
+                    handler.stream = sys.stderr
         if cfg.torch_threads:
             import torch
 
