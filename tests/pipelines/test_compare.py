@@ -266,3 +266,17 @@ def test_a_worker_runs_a_second_cell_after_a_first_one_set_up_logging(tmp_path):
             assert f"training {cell.key}" in (cell.dir / "cell.log").read_text()
     finally:
         root.handlers[:] = saved
+
+
+def test_one_seed_each_is_no_spread_to_compare_with():
+    """Two single-seed rows have no spread: their difference is reported as such, never 'beyond the seed spread'."""
+    from pianoverse.pipelines.compare_table import _versus
+
+    def row(f1: float, seeds: int, sd: float | None) -> dict:
+        return {"ood_f1_mean": f1, "ood_f1_sd_seeds": sd, "n_seeds": seeds}
+
+    assert _versus(row(0.05, 1, None), row(0.09, 1, None), "ood", "a − b").endswith(
+        "no seed spread to compare with"
+    )
+    assert _versus(row(0.30, 3, 0.01), row(0.09, 1, None), "ood", "a − b").endswith("beyond the seed spread")
+    assert _versus(row(0.10, 3, 0.05), row(0.09, 1, None), "ood", "a − b").endswith("within the seed spread")

@@ -201,8 +201,10 @@ def comparisons(rows: list[dict[str, Any]], columns: list[str]) -> list[str]:
 
 def _versus(a: dict[str, Any], b: dict[str, Any], c: str, label: str) -> str:
     diff = a[f"{c}_f1_mean"] - b[f"{c}_f1_mean"]
-    beyond = abs(diff) > _spread(a, c) + _spread(b, c)
     seeds = f"seeds {a['n_seeds']} / {b['n_seeds']}"
+    if max(a["n_seeds"], b["n_seeds"]) < 2:  # one seed each: no spread to measure a difference against
+        return f"{label}: {c} F1 {diff * 100:+.1f} points ({seeds}); no seed spread to compare with"
+    beyond = abs(diff) > _spread(a, c) + _spread(b, c)
     return (f"{label}: {c} F1 {diff * 100:+.1f} points ({seeds}); "
             f"{'beyond' if beyond else 'within'} the seed spread")  # fmt: skip
 
