@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from pianoverse.cli.common import USAGE, fail, reported
+from pianoverse.cli.follow import DeviceOption, MaxSecondsOption, PlayLiveOption, SeedOption
 
 Opt = typer.Option
 
@@ -35,12 +36,10 @@ def duet_command(
         str, Opt("--tempo-model", help="reactive, moving-average or linear.")
     ] = "moving-average",
     audio: Annotated[bool, Opt("--audio/--no-audio", help="Also write duet.wav (person + robot).")] = False,
-    seed: Annotated[int, Opt("--seed", help="Episode seed.")] = 0,
-    device: Annotated[str, Opt("--device", help="torch device for LeRobot policies.")] = "cpu",
-    live: Annotated[
-        str | None, Opt("--live", help="Play with a person on a mido input port instead of --performance.")
-    ] = None,
-    max_seconds: Annotated[float, Opt("--max-seconds", help="Live mode: stop after this long.")] = 120.0,
+    seed: SeedOption = 0,
+    device: DeviceOption = "cpu",
+    live: PlayLiveOption = None,
+    max_seconds: MaxSecondsOption = 120.0,
     revision: Annotated[str | None, Opt("--revision", help="Hub revision of --model.")] = None,
 ) -> None:
     """The follower tracks the melody, the chord model predicts each bar causally, the robot plays the chords."""

@@ -10,6 +10,13 @@ import typer
 from pianoverse.cli.common import USAGE, fail, reported
 
 Opt = typer.Option
+# Options the robot-playing commands (accompany, duet) share.
+SeedOption = Annotated[int, Opt("--seed", help="Episode seed.")]
+DeviceOption = Annotated[str, Opt("--device", help="torch device for LeRobot policies.")]
+PlayLiveOption = Annotated[
+    str | None, Opt("--live", help="Play with a person on a mido input port instead of --performance.")
+]
+MaxSecondsOption = Annotated[float, Opt("--max-seconds", help="Live mode: stop after this long.")]
 SCORE_HELP = "A catalogue segment id, a .mid file, or a .musicxml / .mxl file."
 METHOD_HELP = "Follower: oltw (parangonar OLTW), toltw (tempo-aware OLTW) or hmm (robust HMM)."
 TEMPO_HELP = "Tempo model: reactive, moving-average or linear."
@@ -100,12 +107,10 @@ def accompany_command(
         int, Opt("--lead-steps", help="Schedule the robot this many 50 ms steps early.")
     ] = 0,
     audio: Annotated[bool, Opt("--audio/--no-audio", help="Also write duet.wav (solo + robot).")] = False,
-    seed: Annotated[int, Opt("--seed", help="Episode seed.")] = 0,
-    device: Annotated[str, Opt("--device", help="torch device for LeRobot policies.")] = "cpu",
-    live: Annotated[
-        str | None, Opt("--live", help="Play with a person on a mido input port instead of --performance.")
-    ] = None,
-    max_seconds: Annotated[float, Opt("--max-seconds", help="Live mode: stop after this long.")] = 120.0,
+    seed: SeedOption = 0,
+    device: DeviceOption = "cpu",
+    live: PlayLiveOption = None,
+    max_seconds: MaxSecondsOption = 120.0,
 ) -> None:
     """The robot hands play the other part in the MuJoCo env, in time with a performance of the solo."""
     from pianoverse.accompany.run import run_accompany
