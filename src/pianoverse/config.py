@@ -191,3 +191,26 @@ def _convert(value: Any, tp: Any, src: str, name: str, error: type[Exception]) -
             raise error(f"{where}: expected a string, got {type(value).__name__} {value!r}")
         return value
     return value
+
+
+def known_options[T](cls: type[T], data: Mapping[str, Any] | None, what: str) -> T:
+    """``cls(**data)`` for a flat options dataclass (``IKConfig``, ``PlanConfig``), with one line naming any field
+    ``cls`` does not have: ``unknown {what} option(s) ...; known options: ...``."""
+    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data or {}) - known)
+    if unknown:
+        raise InputError(f"unknown {what} option(s) {unknown}; known options: {sorted(known)}")
+    return cls(**(data or {}))
+
+
+def json_options(text: str, what: str, cls_name: str) -> dict[str, Any]:
+    """The JSON object a ``--<x>-options`` flag gives, or one line saying why it is not one."""
+    import json
+
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"{what} options {text!r} are not JSON: {e}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{what} options must be a JSON object of {cls_name} fields, got {text!r}")
+    return data

@@ -38,14 +38,14 @@ labeller that is never reset still labels each episode as if it had been.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import mink
 import mujoco
 import numpy as np
 
+from pianoverse.config import json_options, known_options
 from pianoverse.control.hands import HandModel, KeyGeometry, hand_model, key_geometry
 from pianoverse.control.schedule import FINGERS_PER_HAND, MIN_LIFT_STEPS, Schedule
 from pianoverse.env import layout
@@ -107,11 +107,7 @@ class IKConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> IKConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data or {}) - known)
-        if unknown:
-            raise InputError(f"unknown IK option(s) {unknown}; known options: {sorted(known)}")
-        return cls(**(data or {}))
+        return known_options(cls, data, "IK")
 
 
 # Options kept for experiments, off by default.
@@ -122,12 +118,7 @@ EXPERIMENTAL = {
 
 def options_from_json(text: str) -> dict[str, Any]:
     """The IKConfig fields a JSON object names (``--ik-options``), as given and checked; ValueError saying why not."""
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"IK options {text!r} are not JSON: {e}") from None
-    if not isinstance(data, dict):
-        raise InputError(f"IK options must be a JSON object of IKConfig fields, got {text!r}")
+    data = json_options(text, "IK", "IKConfig")
     IKConfig.from_dict(data)
     return data
 

@@ -6,10 +6,10 @@ build keys its plan experts on them (with :data:`PLAN_VERSION`), so a changed op
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+from pianoverse.config import json_options, known_options
 from pianoverse.errors import InputError
 
 # The planner's behaviour version: bump it whenever a change makes the same options plan or act differently.
@@ -57,19 +57,9 @@ class PlanConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> PlanConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data or {}) - known)
-        if unknown:
-            raise InputError(f"unknown plan option(s) {unknown}; known options: {sorted(known)}")
-        return cls(**(data or {}))
+        return known_options(cls, data, "plan")
 
     @classmethod
     def from_json(cls, text: str) -> PlanConfig:
         """From ``--plan-options`` JSON; one-line errors."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise InputError(f"plan options {text!r} are not JSON: {e}") from None
-        if not isinstance(data, dict):
-            raise InputError(f"plan options must be a JSON object of PlanConfig fields, got {text!r}")
-        return cls.from_dict(data)
+        return cls.from_dict(json_options(text, "plan", "PlanConfig"))
