@@ -238,6 +238,7 @@ def test_shipped_recipes_load():
 def test_a_worker_runs_a_second_cell_after_a_first_one_set_up_logging(tmp_path):
     """A worker process runs cells one after another; the first one's trainer (lerobot's ``init_logging``) leaves a
     root console handler on that cell's log, closed when the cell ends: the next cell must still start."""
+    import dataclasses
     import logging
 
     from pianoverse.pipelines.compare import cell_task
@@ -259,7 +260,7 @@ def test_a_worker_runs_a_second_cell_after_a_first_one_set_up_logging(tmp_path):
     saved = list(root.handlers)
     try:
         for cell in cfg.cells[:2]:
-            cell = type(cell)(**{**cell.__dict__, "dir": Path(cfg.out) / cell.dir})
+            cell = dataclasses.replace(cell, dir=Path(cfg.out) / cell.dir)
             cell.budget = {"steps": 7}
             record = cell_task((cell, cfg, ["s1"], [0, 1], trainer, evaluator))
             assert record["model"] == cell.model
