@@ -27,6 +27,8 @@ and its loss, and at the end a checksum of the weights (to audit sharding and gr
 import json
 import logging
 import os
+import sys
+import threading
 import time
 from itertools import cycle
 from pathlib import Path
@@ -78,6 +80,40 @@ def _accelerator(cfg: TrainPipelineConfig) -> Any:
         kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)],
         cpu=cfg.policy.device == "cpu",
     )
+
+
+TEARDOWN_TIMEOUT_S = 60.0
+
+
+def _end_training(accelerator: Any, timeout_s: float = TEARDOWN_TIMEOUT_S) -> None:
+    """Every rank leaves together, and a hung process-group teardown cannot hold the launcher forever.
+
+    ``destroy_process_group`` on gloo now and then never returns on one rank once its peer has left (see
+    pytorch/pytorch#75097). The barrier makes the ranks enter the teardown together; should one still hang, the
+    run's outputs (checkpoint, progress ``done``) are already on disk, so after ``timeout_s`` the process logs
+    why and exits with status 0 rather than waiting for the launcher's timeout.
+    """
+    accelerator.wait_for_everyone()
+    if accelerator.num_processes == 1:
+        accelerator.end_training()
+        return
+
+    def _abandon() -> None:
+        logging.warning(
+            f"process-group teardown did not end within {timeout_s:g} s; exiting (the run is saved)"
+        )
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+
+    watchdog = threading.Timer(timeout_s, _abandon)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
+        accelerator.end_training()
+    finally:
+        watchdog.cancel()
 
 
 class _Trace:
@@ -274,15 +310,13 @@ def train(
             run.save_checkpoint()
     trace.close(accelerator.unwrap_model(policy))
     run.push_to_hub()
-    accelerator.wait_for_everyone()
     report(run.step, loss, done=True)
-    accelerator.end_training()
+    _end_training(accelerator)
 
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m pianoverse.train.loop --data_source=windowed <lerobot-train flags>``: what ``pianoverse
     train`` runs for a recipe whose data source is not ``lerobot`` (``--dry-run`` prints this command)."""
-    import sys
 
     from lerobot.utils.import_utils import register_third_party_plugins
 
