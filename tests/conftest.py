@@ -1,8 +1,12 @@
-"""Shared test set-up: offline Hub, headless MuJoCo, no wandb, single-threaded torch (2-core CI machines)."""
+"""Shared test set-up: offline Hub, headless MuJoCo, no wandb, a plan cache of the session's own, single-threaded
+torch (2-core CI machines)."""
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 import pytest
 
@@ -11,6 +15,11 @@ os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("WANDB_MODE", "disabled")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+# Plans made by a test session are shared inside it (and its subprocesses), never with a developer's cache of plans
+# made by other code.
+if "PIANOVERSE_PLAN_CACHE" not in os.environ:
+    os.environ["PIANOVERSE_PLAN_CACHE"] = tempfile.mkdtemp(prefix="pianoverse-plans-")
+    atexit.register(shutil.rmtree, os.environ["PIANOVERSE_PLAN_CACHE"], ignore_errors=True)
 
 
 @pytest.fixture

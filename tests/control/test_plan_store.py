@@ -69,3 +69,33 @@ def test_bad_input_is_one_line(tmp_path) -> None:
     assert res.exit_code == 2 and "not a plan specialist" in res.output
     with pytest.raises(InputError):
         load(tmp_path / "other")
+
+
+def test_the_plan_cache_plans_a_song_once_and_keys_on_what_changes_the_plan(tmp_path, monkeypatch) -> None:
+    from pianoverse.control.plan import store
+
+    monkeypatch.setenv(store.CACHE_ENV, str(tmp_path / "cache"))
+    planned = []
+    real = store.compute
+    monkeypatch.setattr(store, "compute", lambda *a, **k: planned.append(a[1]) or real(*a, **k))
+    config = PlanConfig(iterations=0)
+    first = store.compute_cached(SONG, config, SHORT)
+    again = store.compute_cached(SONG, config, SHORT)
+    path = store.cache_path(SONG, config, SHORT)
+    assert planned == [path, path] and store.is_plan_dir(path)
+    assert np.array_equal(again.plan.command, first.plan.command)
+    assert (
+        again.cpu_s == store.load(path).cpu_s
+    )  # loaded as saved, not planned again (its CPU time would differ)
+    assert store.cache_path(SONG, config, {**SHORT, "hand_offset": 0.01}) != path
+    assert store.cache_path(SONG, PlanConfig(iterations=1), SHORT) != path
+    assert store.cache_path("seg-027d184bd438", config, SHORT) != path
+    midi = tmp_path / "song.mid"
+    midi.write_bytes(b"MThd one")
+    one = store.cache_path(str(midi), config, SHORT)
+    midi.write_bytes(b"MThd two")
+    assert store.cache_path(str(midi), config, SHORT) != one and one.name.startswith("song-")
+    monkeypatch.setenv(store.CACHE_ENV, "0")
+    assert store.cache_path(SONG, config, SHORT) is None
+    store.compute_cached(SONG, config, SHORT)
+    assert planned[-1] is None  # no cache: planned in memory

@@ -3,7 +3,8 @@
 * ``--policy DIR`` (a saved plan, :mod:`~.store`): the adaptor tracks that plan; bound to an env
   (:meth:`PlanPolicy.bind_env`) it checks that the env plays the plan's song and uses the env's kinematics.
 * ``--policy plan``: the adaptor plans the song of each env it is bound to (all its learning iterations, on that
-  env), then tracks it; one plan per song, kept for the process.
+  env), then tracks it; one plan per song, kept for the process and in the plan cache
+  (:func:`~.store.compute_cached`).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from pianoverse.control.plan.config import PlanConfig
 from pianoverse.control.plan.score import SongScore
-from pianoverse.control.plan.store import SavedPlan, compute, load
+from pianoverse.control.plan.store import SavedPlan, compute_cached, load
 from pianoverse.control.plan.tracker import PlanController, plan_controller
 from pianoverse.errors import InputError
 
@@ -57,7 +58,7 @@ class PlanPolicy:
     def _plan_for(self, base: Any) -> SavedPlan:
         key = f"{base.task}|{sorted(base.options.to_dict().items())}"
         if key not in self._plans:
-            self._plans[key] = compute(base.task, None, self.config, base.options.to_dict())
+            self._plans[key] = compute_cached(base.task, self.config, base.options.to_dict())
         return self._plans[key]
 
     def reset(self, seed: int) -> None:
@@ -72,17 +73,14 @@ class PlanPolicy:
         return self._ctrl.act(obs)
 
 
-def plan_labeller(
-    song: str, options: dict[str, Any] | None, env: Any, out: Path | None = None
-) -> PlanController:
+def plan_labeller(song: str, options: dict[str, Any] | None, env: Any) -> PlanController:
     """The plan expert of ``song`` as a labeller of any state of ``env`` (DAgger): planned with PlanConfig
-    ``options`` at the nominal start of ``env``'s options (kept under ``out`` when given), tracked with its
-    kinematics."""
+    ``options`` at the nominal start of ``env``'s options (through the plan cache), tracked with its kinematics."""
     from pianoverse.control import IKController
 
     base = getattr(env, "unwrapped", env)
     config = PlanConfig.from_dict(options)
-    saved = compute(song, out, config, nominal_options(base.options.to_dict()))
+    saved = compute_cached(song, config, nominal_options(base.options.to_dict()))
     return PlanController(saved.plan, IKController.from_env(base), config)
 
 

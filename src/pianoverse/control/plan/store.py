@@ -12,11 +12,20 @@ A plan directory holds:
 :func:`compute` plans the song (iteration 0 is the plan as computed) and runs the learning iterations; killed, it
 continues from its last finished iteration, and since each iteration starts from the best one so far, the resumed
 run ends where an uninterrupted one would. A directory made with other options (``iterations`` aside) is refused.
+
+:func:`compute_cached` is :func:`compute` for callers with no directory of their own (``--policy plan``, the DAgger
+labeller): the plan is kept under ``$PIANOVERSE_PLAN_CACHE`` (default ``$PIANOVERSE_HOME/plans``; ``0`` turns it
+off), keyed on the song (and a MIDI file's bytes), the env options, the options and ``PLAN_VERSION``, so an eval,
+each DAgger worker and the next run share one planning of a song instead of repeating it.
 """
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
+import os
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +44,7 @@ from pianoverse.control.schedule import Note
 from pianoverse.errors import InputError
 
 KIND = "plan"
+CACHE_ENV = "PIANOVERSE_PLAN_CACHE"
 CONFIG = "config.json"
 PLAN = "plan.npz"
 METRICS = "metrics.json"
@@ -205,3 +215,38 @@ def _resumable(out: Path | None, song: str, config: PlanConfig) -> SavedPlan | N
     if mine != theirs:
         raise InputError(f"--out {out}: a plan made with other options {theirs}; choose a new directory")
     return prior
+
+
+def cache_path(song: str, config: PlanConfig, env_options: dict[str, Any] | None = None) -> Path | None:
+    """The cache directory of this plan (see :func:`compute_cached`); None when ``$PIANOVERSE_PLAN_CACHE`` is 0."""
+    from pianoverse.music._io import pianoverse_home
+
+    root = os.environ.get(CACHE_ENV)
+    if root == "0":
+        return None
+    midi = Path(song)
+    key = {
+        "song": song,
+        "midi_sha256": hashlib.sha256(midi.read_bytes()).hexdigest() if midi.is_file() else None,
+        "env": dict(sorted((env_options or {}).items())),
+        "plan": config.to_dict(),
+        "version": PLAN_VERSION,
+    }
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", midi.stem if midi.is_file() else song)[:60]
+    return (Path(root).expanduser() if root else pianoverse_home() / "plans") / f"{name}-{digest}"
+
+
+def compute_cached(song: str, config: PlanConfig, env_options: dict[str, Any] | None = None) -> SavedPlan:
+    """:func:`compute` through the plan cache: planned once, then loaded (a process that finds another one planning
+    the same song waits for it under a file lock rather than planning it again)."""
+    path = cache_path(song, config, env_options)
+    if path is None:
+        return compute(song, None, config, env_options)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            return compute(song, path, config, env_options)
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
