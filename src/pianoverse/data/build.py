@@ -366,31 +366,45 @@ def failed_songs(build_info: dict[str, Any]) -> list[str]:
 
 @dataclass
 class _Advance:
+    """Called once per finished song: advances the bar, or (output not a terminal: a log file, CI) prints a line."""
+
     bar: Any
     task: Any
+    total: int = 0
+    done: int = 0
+    t0: float = 0.0
 
     def __call__(self, song: str, err: str | None) -> None:
+        self.done += 1
         if self.bar is not None:
             self.bar.advance(self.task)
             if err:
                 self.bar.console.print(f"[yellow]skipped {song}: {err}")
+        elif self.total:
+            note = f" skipped: {err}" if err else ""
+            print(f"[{self.done}/{self.total}] {song}{note} ({time.monotonic() - self.t0:.0f} s)", flush=True)
 
 
 class _progress:
-    """A rich progress bar over songs (or nothing)."""
+    """A rich progress bar over songs when the output is a terminal, one line per song when it is not, or nothing."""
 
     def __init__(self, enabled: bool, total: int, name: str) -> None:
         self.enabled, self.total, self.name = enabled, total, name
+        self.bar: Any = None
 
     def __enter__(self) -> _Advance:
         if not self.enabled:
             return _Advance(None, None)
+        from rich.console import Console
         from rich.progress import Progress
 
+        if not Console().is_terminal:
+            print(f"building {self.name}: {self.total} songs", flush=True)
+            return _Advance(None, None, total=self.total, t0=time.monotonic())
         self.bar = Progress()
         self.bar.__enter__()
         return _Advance(self.bar, self.bar.add_task(f"building {self.name} (songs)", total=self.total))
 
     def __exit__(self, *exc: object) -> None:
-        if self.enabled:
+        if self.bar is not None:
             self.bar.__exit__(*exc)
