@@ -166,25 +166,20 @@ def test_a_normaliser_without_its_floor_is_found(built: Path, monkeypatch: pytes
     assert all(F.STATE in p for p in found)
 
 
-def test_the_student_scaling_is_checked_only_where_a_student_was_trained(built: Path, tmp_path: Path) -> None:
-    """A dimension whose spread sits just above the relabel student's floor fails the student's check in an RP1M++
-    dataset; an RP1M dataset (expert episodes only) trains no student, so the same stats pass there."""
+def test_a_rarely_lit_goal_dimension_passes_verify(built: Path, tmp_path: Path) -> None:
+    """A goal dim lit in one frame of a large RP1M++ dataset has a std just above 1e-3 (the 300-song build's case):
+    no normaliser that reads ``meta/stats.json`` divides by it (the policies leave the environment state as it is;
+    the relabel student scales by its own song's frames), so verify passes it."""
     import json
-
-    import pyarrow as pa
 
     copy = tmp_path / "ds"
     shutil.copytree(built, copy)
     stats_path = copy / "meta" / "stats.json"
     stats = json.loads(stats_path.read_text())
-    stats[F.ENV_STATE]["std"][0] = 1e-3
-    stats[F.ENV_STATE]["max"][0] = stats[F.ENV_STATE]["mean"][0] + 1e-3
+    p = 1 / 530_000
+    stats[F.ENV_STATE]["mean"][0], stats[F.ENV_STATE]["std"][0] = p, (p * (1 - p)) ** 0.5
+    stats[F.ENV_STATE]["min"][0], stats[F.ENV_STATE]["max"][0] = 0.0, 1.0
     stats_path.write_text(json.dumps(stats))
-    assert any("relabel student" in p for p in normaliser_problems(copy))
-    side = copy / F.EPISODES_TABLE
-    table = pq.read_table(side)
-    assert "relabel" in set(table.column("label_source").to_pylist())
-    experts = pa.array(["expert"] * table.num_rows)
-    table = table.set_column(table.schema.get_field_index("label_source"), "label_source", experts)
-    pq.write_table(table, side)
-    assert not any("relabel student" in p for p in normaliser_problems(copy))
+    side = pq.read_table(copy / F.EPISODES_TABLE)
+    assert "relabel" in set(side.column("label_source").to_pylist())
+    assert normaliser_problems(copy) == []

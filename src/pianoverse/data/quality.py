@@ -6,10 +6,12 @@
   :data:`SIGNATURE_STRIDE`-th frame and the last (near-duplicates). A deterministic policy rolled out from a reset
   that ignores its seed gives such copies; they add frames, not coverage.
 * **Normalisers that divide by (nearly) zero**: each pianoverse policy's pre/post-processors (``fmt``, ``fm_unet``,
-  ``ddim_unet``, built from ``meta/stats.json`` exactly as training builds them) and, in a dataset with relabelled
-  episodes, the RP1M++ relabel student's input scaling must map a value one unit beyond the data to at most :data:`MAX_NORMALISED`, and every action
-  in [-1, 1] back to a finite one. A dimension that never moves (a key no song presses, the sustain pedal the
-  IK never uses) has zero std; LeRobot's bare ``eps`` (1e-8) would turn the first unseen value into ~1e8.
+  ``ddim_unet``, built from ``meta/stats.json`` exactly as training builds them) must map a value one unit beyond
+  the data to at most :data:`MAX_NORMALISED`, and every action in [-1, 1] back to a finite one. A dimension that
+  never moves (a key no song presses, the sustain pedal the IK never uses) has zero std; LeRobot's bare ``eps``
+  (1e-8) would turn the first unseen value into ~1e8. Only what reads ``meta/stats.json`` is judged here: the
+  RP1M++ relabel student scales by its own song's training frames, never by the dataset's statistics
+  (:func:`pianoverse.data.relabel.input_scale`, tested where it is trained).
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ from pianoverse.data.columns import column_array
 
 NEAR_DUPLICATE_ATOL = 1e-3  # m / rad: two rollouts that never part by more are one demonstration
 SIGNATURE_STRIDE = 8  # frames: a 550-frame episode is compared at 70 of them
-# An input one unit beyond the data may grow this much at most: the normalisers' floors (1e-2 for the policies,
-# 1e-3 for the student) allow it; a division by LeRobot's bare eps does not.
+# An input one unit beyond the data may grow this much at most: the policies' floors (1e-2) allow it; a division by
+# LeRobot's bare eps does not.
 MAX_NORMALISED = 1e3
 _HASHED = (F.STATE, F.ENV_STATE, F.ACTION)
 
@@ -173,22 +175,6 @@ def policy_normaliser_problems(stats: dict[str, dict[str, Any]]) -> list[str]:
     return out
 
 
-def student_normaliser_problems(stats: dict[str, dict[str, Any]]) -> list[str]:
-    """The relabel student's input scaling (:func:`pianoverse.data.relabel.input_scale`) on the same probe."""
-    from pianoverse.data.relabel import input_scale
-
-    out = []
-    for key in (F.STATE, F.ENV_STATE):
-        mean, mx = np.asarray(stats[key]["mean"], np.float64), np.asarray(stats[key]["max"], np.float64)
-        scale = input_scale(np.asarray(stats[key]["std"], np.float32)).astype(np.float64)
-        worst = float(np.max(np.abs((mx + 1.0 - mean) / scale)))
-        if not np.isfinite(worst) or worst > MAX_NORMALISED:
-            out.append(
-                f"meta/stats.json: the relabel student's scaling maps {key} one unit beyond the data to {worst:.3g}"
-            )
-    return out
-
-
 def normaliser_problems(root: Path) -> list[str]:
     """Every normaliser's verdict on ``root``'s ``meta/stats.json`` (empty: none divides by a vanishing spread)."""
     try:
@@ -197,18 +183,4 @@ def normaliser_problems(root: Path) -> list[str]:
         return []  # the format checks report an unreadable stats.json
     if not all(k in stats for k in (F.STATE, F.ENV_STATE, F.ACTION)):
         return []  # not the RP1M layout the policies read
-    problems = policy_normaliser_problems(stats)
-    if _relabelled(root):  # a student was trained for this data (RP1M++); an RP1M build has none
-        problems += student_normaliser_problems(stats)
-    return problems
-
-
-def _relabelled(root: Path) -> bool:
-    """Whether any episode of ``root`` is a relabelled one (its side table's ``label_source``); True if unknown."""
-    import pyarrow.parquet as pq
-
-    try:
-        sources = pq.read_table(root / F.EPISODES_TABLE, columns=["label_source"]).column("label_source")
-    except (OSError, KeyError, ValueError):
-        return True  # the format checks report a missing or unreadable side table
-    return "relabel" in set(sources.to_pylist())
+    return policy_normaliser_problems(stats)
