@@ -9,7 +9,9 @@ mkdir -p "$OUT/rounds2"
 .venv/bin/python experiments/demo_seeds/demo_seeds.py --recipe recipes/demo.yaml --out "$OUT/rounds2"
 if [ "${ROUNDS6:-0}" = 1 ]; then
   mkdir -p "$OUT/rounds6"
-  sed -e 's/^  rounds: 2 /  rounds: 6 /' recipes/demo.yaml > "$OUT/demo_rounds6.yaml"
+  # the copy names the card and the training recipe by absolute path: it lives outside recipes/
+  sed -e 's/^  rounds: 2 /  rounds: 6 /' -e "s|^dataset_card: dataset_cards/|dataset_card: $PWD/dataset_cards/|" \
+    -e "s|^  recipe: recipes/|  recipe: $PWD/recipes/|" recipes/demo.yaml > "$OUT/demo_rounds6.yaml"
   grep -q '^  rounds: 6 ' "$OUT/demo_rounds6.yaml" || { echo "recipes/demo.yaml: no '  rounds: 2 ' line" >&2; exit 1; }
   for d in "$OUT"/rounds2/rp1m-plus-plus-tiny "$OUT"/rounds2/eval_zero "$OUT"/rounds2/eval_ik \
     "$OUT"/rounds2/eval_plan "$OUT"/rounds2/fmt_seed*; do

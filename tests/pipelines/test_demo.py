@@ -7,7 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from pianoverse.pipelines.demo import DemoConfig, DemoError, DemoFailed, demo_songs, stage_dataset
+from pianoverse.pipelines.demo import (
+    DemoConfig,
+    DemoError,
+    DemoFailed,
+    dagger_seed,
+    demo_songs,
+    stage_dataset,
+)
 from pianoverse.resources import demo_recipe
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,6 +28,18 @@ def test_default_recipe_points_at_real_files(monkeypatch: pytest.MonkeyPatch, tm
     assert cfg.train_recipe.is_file()
     assert cfg.train_steps > 0 and cfg.ood_count > 0
     assert cfg.dagger.rounds > 0  # the demo runs DAgger on its FMT
+
+
+def test_the_default_demo_runs_dagger_on_the_training_recipes_seed() -> None:
+    """``pianoverse demo`` and ``pianoverse demo --seed N`` (N the training recipe's seed) are the same run: the
+    training uses the recipe's seed either way, and so do the DAgger rounds."""
+    from pianoverse.train.recipe import load_recipe
+
+    cfg = DemoConfig.load(demo_recipe())
+    recipe_seed = load_recipe(cfg.train_recipe).train["seed"]
+    assert cfg.seed is None and dagger_seed(cfg) == recipe_seed
+    assert dagger_seed(DemoConfig.load(demo_recipe(), seed=recipe_seed)) == recipe_seed
+    assert dagger_seed(DemoConfig.load(demo_recipe(), seed=7)) == 7
 
 
 def test_bad_dagger_block_names_the_file_and_field(tmp_path: Path) -> None:

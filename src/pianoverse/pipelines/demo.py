@@ -302,8 +302,22 @@ def stage_dagger(console: Console, cfg: DemoConfig, dataset: Path, policy: Path)
 
     return run_rounds(
         policy, dataset, songs, out, d.rounds, steps=d.steps, episodes=d.episodes, max_steps=d.max_steps,
-        on_round=progress, workers=cfg.workers, seed=cfg.seed or 0,
+        on_round=progress, workers=cfg.workers, seed=dagger_seed(cfg),
     )  # fmt: skip
+
+
+def dagger_seed(cfg: DemoConfig) -> int:
+    """The DAgger rounds' seed: the demo's seed, else the training recipe's (as the training itself), else 0; so
+    ``pianoverse demo`` and ``pianoverse demo --seed N`` with N the recipe's seed run the same rounds."""
+    if cfg.seed is not None:
+        return cfg.seed
+    from pianoverse.train.recipe import RecipeError, load_recipe
+
+    try:
+        seed = load_recipe(cfg.train_recipe).train.get("seed", 0)
+    except RecipeError as e:
+        raise DemoError(str(e)) from None
+    return int(seed) if seed is not None else 0
 
 
 def demo_songs(cfg: DemoConfig) -> list[tuple[str, str]]:
