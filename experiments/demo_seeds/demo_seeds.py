@@ -20,8 +20,6 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-GROUPS = ("in", "ood")
-
 
 def summary_path(out: Path, seed: int) -> Path:
     return out / f"demo_summary_seed{seed}.json"

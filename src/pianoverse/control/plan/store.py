@@ -244,9 +244,6 @@ def compute_cached(song: str, config: PlanConfig, env_options: dict[str, Any] | 
     if path is None:
         return compute(song, None, config, env_options)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_name(path.name + ".lock"), "w") as lock:
+    with open(path.with_name(path.name + ".lock"), "w") as lock:  # closing the file releases the lock
         fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            return compute(song, path, config, env_options)
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+        return compute(song, path, config, env_options)
