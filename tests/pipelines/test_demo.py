@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -40,6 +41,20 @@ def test_the_default_demo_runs_dagger_on_the_training_recipes_seed() -> None:
     assert cfg.seed is None and dagger_seed(cfg) == recipe_seed
     assert dagger_seed(DemoConfig.load(demo_recipe(), seed=recipe_seed)) == recipe_seed
     assert dagger_seed(DemoConfig.load(demo_recipe(), seed=7)) == 7
+
+
+def test_a_training_recipe_without_a_seed_gives_dagger_lerobot_trains_default(tmp_path: Path) -> None:
+    """No ``train.seed``: lerobot-train runs on its default seed, and the DAgger rounds follow it."""
+    from lerobot.configs.train import TrainPipelineConfig
+
+    recipe = ROOT / "recipes" / "train_fmt_cpu.yaml"
+    seedless = tmp_path / "train_fmt_cpu.yaml"
+    text = re.sub(r"\n  seed: \d+", "", recipe.read_text())
+    text = text.replace("preset: ../", f"preset: {ROOT}/")  # the preset path is relative to the recipe
+    seedless.write_text(text)
+    assert "seed:" not in text
+    cfg = dataclasses.replace(DemoConfig.load(demo_recipe()), train_recipe=seedless)
+    assert dagger_seed(cfg) == TrainPipelineConfig.__dataclass_fields__["seed"].default
 
 
 def test_bad_dagger_block_names_the_file_and_field(tmp_path: Path) -> None:

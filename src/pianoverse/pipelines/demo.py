@@ -307,16 +307,20 @@ def stage_dagger(console: Console, cfg: DemoConfig, dataset: Path, policy: Path)
 
 
 def dagger_seed(cfg: DemoConfig) -> int:
-    """The DAgger rounds' seed: the demo's seed, else the training recipe's (as the training itself), else 0; so
-    ``pianoverse demo`` and ``pianoverse demo --seed N`` with N the recipe's seed run the same rounds."""
+    """The DAgger rounds' seed: the demo's seed, else the one the training runs on (the training recipe's
+    ``train.seed``, or lerobot-train's default when the recipe has none), else 0 (``seed: null``, unseeded); so
+    ``pianoverse demo`` and ``pianoverse demo --seed N`` with N the training's seed run the same rounds."""
     if cfg.seed is not None:
         return cfg.seed
+    from lerobot.configs.train import TrainPipelineConfig
+
     from pianoverse.train.recipe import RecipeError, load_recipe
 
     try:
-        seed = load_recipe(cfg.train_recipe).train.get("seed", 0)
+        train = load_recipe(cfg.train_recipe).train
     except RecipeError as e:
         raise DemoError(str(e)) from None
+    seed = train.get("seed", TrainPipelineConfig.__dataclass_fields__["seed"].default)
     return int(seed) if seed is not None else 0
 
 
