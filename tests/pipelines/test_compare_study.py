@@ -187,6 +187,20 @@ def test_shipped_study_recipe() -> None:
         "fmt": "train_fmt_cpu.yaml", "fm_unet": "train_fm_unet_cpu.yaml", "ddim": "train_ddim_cpu.yaml"}  # fmt: skip
 
 
+def test_one_seed_pass_is_the_first_part_of_the_study() -> None:
+    """compare_scale_cpu_seed1000.yaml runs cells of the full study, in the same folders with the same budget and
+    eval, so the full recipe run afterwards skips them and trains only the rest."""
+    full = load_compare_recipe(REPO / "recipes" / "compare_scale_cpu.yaml")
+    part = load_compare_recipe(REPO / "recipes" / "compare_scale_cpu_seed1000.yaml")
+    dirs = {c.key: c.dir for c in full.cells}
+    assert all(dirs.get(c.key) == c.dir for c in part.cells)
+    rows = {(c.model, c.dataset, c.size.name) for c in full.cells}
+    assert {(c.model, c.dataset, c.size.name) for c in part.cells} == rows  # every row of the table once
+    assert {c.seed for c in part.cells if c.size.name == "train-300"} == {1000}
+    assert (part.out, part.budget, part.eval, part.train_overrides, part.datasets, part.models) == (
+        full.out, full.budget, full.eval, full.train_overrides, full.datasets, full.models)  # fmt: skip
+
+
 def test_cpu_recipe_names_the_tiny_cards_songs() -> None:
     """compare_cpu.yaml trains on songs of the tiny card as the dataset names them (its segment ids)."""
     card = yaml.safe_load((REPO / "dataset_cards" / "rp1m-plus-plus-tiny" / "build.yaml").read_text())
