@@ -4,11 +4,11 @@
 # Same songs, expert, env, seeds and noise as rp1m-plus-plus-300, so its episodes are that build's expert
 # episodes (label_source "expert"), frame for frame.
 name: rp1m-300
-version: 1.0.0
+version: 2.0.0
 codebase_version: v3.0
 repo_id: pianoverse/rp1m-300
 description: >-
-  300 in-distribution catalogue segments (train-300) played by the IK specialist from seeded random hand
+  300 in-distribution catalogue segments (train-300) played by the plan expert from seeded random hand
   offsets with action noise (RP1M's recipe: expert rollouts only, no relabelling).
 fps: 20
 env:
@@ -17,7 +17,7 @@ env:
 songs:
   select: train-300
 specialists:
-  ik: {}                          # the best expert today (pianoverse.control IK); the plan expert: `plan: {}`
+  plan: {}                        # the best expert today (pianoverse.control.plan); 1.0.0 had the IK: `ik: {}`
   min_f1: 0.0                     # keep every song and ship its F1 (RP1M keeps every agent)
 rollouts:
   per_song: 2                     # RP1M: 500; 2 distinct starts per song keep a build on 2 shared cores to hours

@@ -5,11 +5,11 @@
 # train-100: every seed derives from the song id, so its episodes are those of this build's first 100 songs.
 # rp1m-300 is this spec without relabelling (the RP1M row of the study): same expert episodes.
 name: rp1m-plus-plus-300
-version: 1.0.0
+version: 2.0.0
 codebase_version: v3.0
 repo_id: pianoverse/rp1m-plus-plus-300
 description: >-
-  300 in-distribution catalogue segments (train-300) played by the IK specialist from seeded random hand
+  300 in-distribution catalogue segments (train-300) played by the plan expert from seeded random hand
   offsets with action noise, plus DAgger-relabelled rollouts of a per-song MLP student.
 fps: 20
 env:
@@ -18,7 +18,7 @@ env:
 songs:
   select: train-300
 specialists:
-  ik: {}                          # the best expert today (pianoverse.control IK); the plan expert: `plan: {}`
+  plan: {}                        # the best expert today (pianoverse.control.plan); 1.0.0 had the IK: `ik: {}`
   min_f1: 0.0                     # keep every song and ship its F1 (RP1M keeps every agent)
 rollouts:
   per_song: 2                     # RP1M: 500; 2 distinct starts per song keep a build on 2 shared cores to hours

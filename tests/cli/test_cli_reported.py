@@ -12,6 +12,8 @@ from typer.testing import CliRunner
 from pianoverse.cli import app
 from pianoverse.cli.common import FAILED, USAGE, fail, reported
 
+REPO = Path(__file__).resolve().parents[2]
+
 
 def _one_command(raise_it) -> typer.Typer:
     cmd = typer.Typer()
@@ -51,13 +53,18 @@ def test_also_types_get_the_given_code_and_exits_pass_through() -> None:
     [
         (["train", "{tmp}/missing.yaml"], USAGE, "recipe file"),
         (["compare", "{tmp}/missing.yaml"], USAGE, "missing.yaml"),
+        (
+            ["compare", "{repo}/recipes/compare_scale_cpu.yaml", "--cells", "nope*"],
+            USAGE,
+            "['nope*'] match(es) no cell",
+        ),
         (["demo", "--recipe", "{tmp}/missing.yaml"], USAGE, "demo recipe not found"),
         (["songs", "show", "seg-000000000000", "--no-build"], USAGE, "unknown segment id"),
         (["env", "info", "--song", "seg-000000000000"], USAGE, "seg-000000000000"),
     ],
 )
 def test_commands_print_one_line(tmp_path: Path, args: list[str], code: int, says: str) -> None:
-    res = CliRunner().invoke(app, [a.format(tmp=tmp_path) for a in args])
+    res = CliRunner().invoke(app, [a.format(tmp=tmp_path, repo=REPO) for a in args])
     assert res.exit_code == code, res.output
     lines = res.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and says in lines[0], res.stderr

@@ -40,7 +40,11 @@ def test_the_cards_differ_only_where_they_should() -> None:
     same = ("env", "specialists", "rollouts", "fps", "parquet")
     assert all(getattr(pp300, k) == getattr(pp100, k) == getattr(rp300, k) for k in same)
     assert pp300.relabel == pp100.relabel and pp300.relabel.enabled and not rp300.relabel.enabled
-    assert pp300.specialists.ik == {} and pp300.env["randomize_hand_positions"] is True
+    assert (
+        pp300.specialists.plan == {}
+        and pp300.specialists.ik is None
+        and pp300.env["randomize_hand_positions"] is True
+    )
     assert pp300.rollouts.action_noise > 0 and pp300.rollouts.per_song >= 2 and pp300.relabel.rounds >= 2
 
 

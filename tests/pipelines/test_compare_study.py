@@ -5,13 +5,20 @@ parallel. Trainer and evaluator are module-level fakes (picklable, so the parall
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
 import yaml
 
 from pianoverse.eval.aggregate import PIANO_METRICS, EpisodeResult, build_eval_info, write_json_atomic
-from pianoverse.pipelines.compare import CompareError, load_compare_recipe, run_compare, write_cell_recipe
+from pianoverse.pipelines.compare import (
+    CompareError,
+    load_compare_recipe,
+    run_compare,
+    select_cells,
+    write_cell_recipe,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 SONGS = [f"s{i:03d}" for i in range(300)]
@@ -187,18 +194,39 @@ def test_shipped_study_recipe() -> None:
         "fmt": "train_fmt_cpu.yaml", "fm_unet": "train_fm_unet_cpu.yaml", "ddim": "train_ddim_cpu.yaml"}  # fmt: skip
 
 
-def test_one_seed_pass_is_the_first_part_of_the_study() -> None:
-    """compare_scale_cpu_seed1000.yaml runs cells of the full study, in the same folders with the same budget and
-    eval, so the full recipe run afterwards skips them and trains only the rest."""
+def test_one_seed_pass_of_the_shipped_study() -> None:
+    """The README's one-seed pass (every row once, the 12-song FMT over its 3 seeds) is the full recipe with
+    --cells: the same cell folders, so the full run afterwards trains only the 300-song seeds 1001 / 1002."""
     full = load_compare_recipe(REPO / "recipes" / "compare_scale_cpu.yaml")
-    part = load_compare_recipe(REPO / "recipes" / "compare_scale_cpu_seed1000.yaml")
-    dirs = {c.key: c.dir for c in full.cells}
-    assert all(dirs.get(c.key) == c.dir for c in part.cells)
-    rows = {(c.model, c.dataset, c.size.name) for c in full.cells}
-    assert {(c.model, c.dataset, c.size.name) for c in part.cells} == rows  # every row of the table once
-    assert {c.seed for c in part.cells if c.size.name == "train-300"} == {1000}
-    assert (part.out, part.budget, part.eval, part.train_overrides, part.datasets, part.models) == (
-        full.out, full.budget, full.eval, full.train_overrides, full.datasets, full.models)  # fmt: skip
+    part = select_cells(load_compare_recipe(REPO / "recipes" / "compare_scale_cpu.yaml"),
+                        ["*__seed1000", "fmt__train-12__*"])  # fmt: skip
+    assert [c.key for c in part.cells] == [
+        c.key for c in full.cells if c.seed == 1000 or c.size.name == "train-12"
+    ]
+    assert {(c.model, c.dataset, c.size.name) for c in part.cells} == {
+        (c.model, c.dataset, c.size.name) for c in full.cells}  # every row of the table once  # fmt: skip
+    assert {c.seed for c in part.cells if c.size.name == "train-300"} == {1000} and len(part.cells) == 8
+
+
+def test_a_part_of_the_study_then_the_rest(tmp_path: Path) -> None:
+    """--cells runs and tabulates only the matching cells; the whole recipe afterwards skips them."""
+    part = select_cells(load_compare_recipe(_study(tmp_path)), ["*__seed1000"])
+    result = run_compare(part, trainer=fake_trainer, evaluator=fake_evaluator, by_song=BY_SONG, frames=FRAMES)
+    assert [r["n_seeds"] for r in result.rows if r["model"] != "zero"] == [1] * 5
+    done = sorted(p.parent.name for p in (Path(part.out) / "cells").glob("*/cell.json"))
+    assert done == sorted(c.key for c in part.cells) and all(k.endswith("seed1000") for k in done)
+    trained = {k: (Path(part.out) / "cells" / k / "trained.json").stat().st_mtime_ns for k in done}
+    result = run_compare(load_compare_recipe(_study(tmp_path)), trainer=fake_trainer, evaluator=fake_evaluator,
+                         by_song=BY_SONG, frames=FRAMES)  # fmt: skip
+    assert {k: (Path(part.out) / "cells" / k / "trained.json").stat().st_mtime_ns for k in done} == trained
+    assert {r["train_size"]: r["n_seeds"] for r in result.rows if r["model"] == "fmt" and r["dataset"] ==
+            "rp1m-plus-plus"} == {"t12": 3, "t100": 1, "t300": 3}  # fmt: skip
+
+
+def test_cells_pattern_that_matches_nothing_names_the_recipe(tmp_path: Path) -> None:
+    path = _study(tmp_path)
+    with pytest.raises(CompareError, match=re.escape("study.yaml: --cells ['*__seed7'] match(es) no cell")):
+        select_cells(load_compare_recipe(path), ["fmt__*", "*__seed7"])
 
 
 def test_cpu_recipe_names_the_tiny_cards_songs() -> None:

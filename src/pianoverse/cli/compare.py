@@ -25,10 +25,19 @@ def compare_command(
             "datasets (repeatable); overrides the recipe's root.",
         ),
     ] = None,
+    cells: Annotated[
+        list[str] | None,
+        Opt(
+            "--cells",
+            help="Run only the cells whose folder name (cells/<model>__<size>[__<dataset>][__seed<N>]) matches "
+            "this shell glob (repeatable), e.g. --cells '*__seed1000'; the table has those cells. A later run "
+            "without it skips them.",
+        ),
+    ] = None,
 ) -> None:
     """Train each cell (model x dataset x training-set size x seed), evaluate in- and out-of-distribution,
     tabulate over seeds beside the paper's figures (resumable)."""
-    from pianoverse.pipelines.compare import CompareError, load_compare_recipe, run_compare
+    from pianoverse.pipelines.compare import CompareError, load_compare_recipe, run_compare, select_cells
 
     with reported(ValueError, FileNotFoundError, RuntimeError, code=USAGE):
         cfg = load_compare_recipe(recipe)
@@ -43,6 +52,8 @@ def compare_command(
                     f"--dataset-root {given}: the recipe has no dataset {name!r} ({list(cfg.datasets)})"
                 )
             (cfg.datasets[name] if sep else cfg.dataset)["root"] = root
+        if cells:
+            select_cells(cfg, cells)
         result = run_compare(cfg)
     typer.echo(result.markdown)
     typer.echo(

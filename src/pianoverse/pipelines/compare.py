@@ -53,13 +53,14 @@ from pianoverse.pipelines.compare_recipe import (
     EvalSettings,
     TrainSize,
     load_compare_recipe,
+    select_cells,
 )
 from pianoverse.pipelines.compare_table import CompareResult, write_table
 from pianoverse.policies.checkpoint import LAST_CHECKPOINT
 from pianoverse.train.progress import OnProgress
 
 __all__ = ["Budget", "Cell", "CompareConfig", "CompareError", "EvalSettings", "TrainSize", "load_compare_recipe",
-           "run_compare", "size_songs", "write_cell_recipe"]  # fmt: skip
+           "run_compare", "select_cells", "size_songs", "write_cell_recipe"]  # fmt: skip
 CELL_FILE = "cell.json"
 CELL_LOG = "cell.log"
 

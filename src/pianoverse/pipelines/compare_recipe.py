@@ -17,6 +17,7 @@ selection, read when the study runs), or the dataset's ``first`` N songs.
 
 from __future__ import annotations
 
+import fnmatch
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -299,6 +300,21 @@ def load_compare_recipe(path: str | Path) -> CompareConfig:
         budget=budget,
         parallel=_parallel(raw.get("parallel", 1), path),
     )
+
+
+def select_cells(cfg: CompareConfig, patterns: list[str]) -> CompareConfig:
+    """Keep the cells whose key (their folder name under ``cells/``) matches one of ``patterns``, shell globs.
+
+    Why: a part of a study (one seed of every row, say) runs in the study's own folders with its budget and eval,
+    so running the whole recipe afterwards skips that part and trains only the rest. Recipe order is kept; a
+    pattern that matches no cell is an error naming the recipe and its cells.
+    """
+    keys = [c.key for c in cfg.cells]
+    unmatched = [p for p in patterns if not fnmatch.filter(keys, p)]
+    if unmatched:
+        raise CompareError(f"{cfg.path}: --cells {unmatched} match(es) no cell; its cells: {keys}")
+    cfg.cells = [c for c in cfg.cells if any(fnmatch.fnmatchcase(c.key, p) for p in patterns)]
+    return cfg
 
 
 def _parallel(value: Any, path: Path) -> int:
