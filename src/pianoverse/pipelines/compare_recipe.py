@@ -310,7 +310,7 @@ def select_cells(cfg: CompareConfig, patterns: list[str]) -> CompareConfig:
     pattern that matches no cell is an error naming the recipe and its cells.
     """
     keys = [c.key for c in cfg.cells]
-    unmatched = [p for p in patterns if not fnmatch.filter(keys, p)]
+    unmatched = [p for p in patterns if not any(fnmatch.fnmatchcase(k, p) for k in keys)]
     if unmatched:
         raise CompareError(f"{cfg.path}: --cells {unmatched} match(es) no cell; its cells: {keys}")
     cfg.cells = [c for c in cfg.cells if any(fnmatch.fnmatchcase(c.key, p) for p in patterns)]
