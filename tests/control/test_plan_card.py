@@ -31,6 +31,13 @@ def test_card_plan_expert(tmp_path: Path) -> None:
     expert = get_expert(Card(dir=tmp_path, spec=spec, readme="", front_matter={}), SONG, tmp_path)
     assert expert.specialist_id.startswith("plan:")
     assert (tmp_path / "specialists" / "plan").is_dir()  # computed under the build's work dir (resumable)
+    from pianoverse.control.plan.store import load
+    from pianoverse.data.episodes import song_dirname
+
+    twin = get_expert(Card(dir=tmp_path, spec=spec, readme="", front_matter={}), SONG, tmp_path / "twin")
+    mine, theirs = (w / "specialists" / "plan" / song_dirname(SONG) for w in (tmp_path, tmp_path / "twin"))
+    assert load(theirs).cpu_s == load(mine).cpu_s  # another build of the song (the twin) reuses the plan
+    assert twin.specialist_id == expert.specialist_id
     env = make(SONG, options=expert.env_kwargs)
     obs, _ = env.reset(seed=0)
     np.testing.assert_array_equal(expert.act(obs, np.random.default_rng(0)), expert.label(obs))

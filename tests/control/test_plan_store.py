@@ -99,3 +99,39 @@ def test_the_plan_cache_plans_a_song_once_and_keys_on_what_changes_the_plan(tmp_
     assert store.cache_path(SONG, config, SHORT) is None
     store.compute_cached(SONG, config, SHORT)
     assert planned[-1] is None  # no cache: planned in memory
+
+
+def test_builds_share_finished_plans_through_the_cache(tmp_path, monkeypatch) -> None:
+    """A build's plan (its work dir's own copy) is published to the cache once finished, and the next build of the
+    song (a nested card, the RP1M twin) copies it in instead of planning it again."""
+    from pianoverse.control.plan import planner, store
+
+    monkeypatch.setenv(store.CACHE_ENV, str(tmp_path / "cache"))
+    planned = []
+    real_plan, real_compute = planner.plan_song, store.compute
+    monkeypatch.setattr(planner, "plan_song", lambda *a, **k: planned.append(a[1]) or real_plan(*a, **k))
+    config = PlanConfig(iterations=1)
+    cached = store.cache_path(SONG, config, SHORT)
+
+    def kill_after_first(it) -> None:
+        if it.index == 0:
+            raise Killed
+
+    monkeypatch.setattr(store, "compute", lambda *a, **k: real_compute(*a, progress=kill_after_first))
+    with pytest.raises(Killed):
+        store.compute_shared(SONG, tmp_path / "a" / "plan", config, SHORT)
+    assert not cached.exists()  # a killed build publishes nothing
+    monkeypatch.setattr(store, "compute", real_compute)
+    first = store.compute_shared(SONG, tmp_path / "a" / "plan", config, SHORT)  # resumed in its work dir
+    spent = store.load(tmp_path / "a" / "plan").cpu_s
+    assert planned == [SONG] and first.finished and store.load(cached).cpu_s == spent
+    again = store.compute_shared(SONG, tmp_path / "b" / "plan", config, SHORT)
+    assert planned == [SONG]  # copied in, not planned
+    assert again.cpu_s == spent and np.array_equal(again.plan.command, first.plan.command)
+    assert store.is_plan_dir(tmp_path / "b" / "plan") and not list((tmp_path / "b").glob("*.tmp-*"))
+    assert store.compute_cached(SONG, config, SHORT).cpu_s == spent  # the cache's own callers see it too
+    store.compute_shared(SONG, tmp_path / "c" / "plan", PlanConfig(iterations=0), SHORT)
+    assert planned == [SONG, SONG]  # other options: planned anew
+    monkeypatch.setenv(store.CACHE_ENV, "0")
+    store.compute_shared(SONG, tmp_path / "d" / "plan", config, SHORT)
+    assert planned == [SONG, SONG, SONG]  # no cache: each build plans its own

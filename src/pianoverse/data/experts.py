@@ -102,15 +102,16 @@ def ik_expert(spec: BuildSpec) -> Expert:
 
 def plan_expert(spec: BuildSpec, song_id: str, path: Path) -> Expert:
     """The plan expert of ``song_id`` (PlanConfig ``spec.specialists.plan``), computed under ``path`` at the nominal
-    start of the build's env (resumed, or reused, by a later build): deterministic like the IK, and like it one
+    start of the build's env (resumed, or reused, by a later build, and shared through the plan cache with other
+    builds of the song: nested cards and the RP1M twin plan it once): deterministic like the IK, and like it one
     controller acts and another labels (each follows its own episode)."""
     from pianoverse.control.plan.config import PLAN_VERSION, PlanConfig
     from pianoverse.control.plan.policy import nominal_options
-    from pianoverse.control.plan.store import compute
+    from pianoverse.control.plan.store import compute_shared
     from pianoverse.control.plan.tracker import plan_controller
 
     cfg = PlanConfig.from_dict(spec.specialists.plan)
-    saved = compute(song_id, path, cfg, nominal_options(spec.env))
+    saved = compute_shared(song_id, path, cfg, nominal_options(spec.env))
     actor, labeller = (plan_controller(saved.plan, None, cfg) for _ in range(2))
     key = json.dumps({**cfg.to_dict(), "version": PLAN_VERSION}, sort_keys=True)
     return Expert(

@@ -17,6 +17,10 @@ run ends where an uninterrupted one would. A directory made with other options (
 labeller): the plan is kept under ``$PIANOVERSE_PLAN_CACHE`` (default ``$PIANOVERSE_HOME/plans``; ``0`` turns it
 off), keyed on the song (and a MIDI file's bytes), the env options, the options and ``PLAN_VERSION``, so an eval,
 each DAgger worker and the next run share one planning of a song instead of repeating it.
+
+:func:`compute_shared` is :func:`compute` into a directory of the caller's own (a dataset build's work dir, kept
+self-contained) that also goes through the cache: a finished plan there is copied in rather than planned again, and a
+plan finished here is published to it, so nested cards and a card's RP1M twin plan each of their songs once.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import hashlib
 import json
 import os
 import re
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -247,3 +252,45 @@ def compute_cached(song: str, config: PlanConfig, env_options: dict[str, Any] | 
     with open(path.with_name(path.name + ".lock"), "w") as lock:  # closing the file releases the lock
         fcntl.flock(lock, fcntl.LOCK_EX)
         return compute(song, path, config, env_options)
+
+
+def compute_shared(
+    song: str, out: Path, config: PlanConfig, env_options: dict[str, Any] | None = None
+) -> SavedPlan:
+    """:func:`compute` under ``out``, sharing finished plans with the plan cache both ways (see the module
+    docstring); with the cache off (``$PIANOVERSE_PLAN_CACHE=0``) it is :func:`compute` as it is."""
+    out = Path(out)
+    path = cache_path(song, config, env_options)
+    if path is None:
+        return compute(song, out, config, env_options)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(
+        path.with_name(path.name + ".lock"), "w"
+    ) as lock:  # the lock compute_cached takes for this plan
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / PLAN).is_file() and _finished(path):
+            _copy_dir(path, out)
+        saved = compute(song, out, config, env_options)
+        if saved.finished and not _finished(path):
+            _copy_dir(out, path)
+    return saved
+
+
+def _finished(path: Path) -> bool:
+    """Whether ``path`` holds a finished plan of this version (a foreign, old or broken one counts as not)."""
+    try:
+        return (path / PLAN).is_file() and load(path).finished
+    except (InputError, KeyError, ValueError, OSError):
+        return False
+
+
+def _copy_dir(src: Path, dst: Path) -> None:
+    """Copy a plan directory to ``dst`` through a sibling temporary and a rename, replacing what was there, so a
+    reader never sees half a plan."""
+    tmp = dst.with_name(f"{dst.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copytree(src, tmp)
+    if dst.exists():
+        shutil.rmtree(dst)
+    os.replace(tmp, dst)
