@@ -94,11 +94,22 @@ def test_the_build_reports_its_frames_per_cpu_second(built: Path) -> None:
 
 
 def test_a_build_that_wrote_nothing_new_reports_no_rate() -> None:
-    from pianoverse.data.report import build_cost
+    """A work dir seeded with every episode (the RP1M twin) rolls out nothing: its rate is null in strict JSON."""
+    import json
+
+    from pianoverse.data.report import _cost_lines, build_cost
 
     cost = build_cost([{"cost": {"cpu_s": 2.0, "frames": 0}}], frames=100, merge_cpu_s=1.0)
-    assert np.isnan(cost["songs_frames_per_cpu_s"]) and np.isnan(cost["frames_per_cpu_s"])
+    assert cost["songs_frames_per_cpu_s"] is None and cost["frames_per_cpu_s"] is None
     assert cost["merge_frames_per_cpu_s"] == 100.0
+    json.dumps(cost, allow_nan=False)
+    assert (
+        "no frame rolled out" in _cost_lines(cost)[0]
+        and "merge 1 s (100 frames/CPU-s)" in _cost_lines(cost)[0]
+    )
+    unmeasured = build_cost([{"cost": {"cpu_s": 2.0, "frames": 50}}], frames=100, merge_cpu_s=float("nan"))
+    json.dumps(unmeasured, allow_nan=False)
+    assert unmeasured["songs_frames_per_cpu_s"] == 25.0 and unmeasured["frames_per_cpu_s"] is None
 
 
 def _table(states: list[np.ndarray]):

@@ -136,23 +136,25 @@ def _distribution(x: list[float]) -> dict[str, float]:
     return out
 
 
-def build_cost(built: list[dict[str, Any]], frames: int, merge_cpu_s: float) -> dict[str, float]:
+def build_cost(built: list[dict[str, Any]], frames: int, merge_cpu_s: float) -> dict[str, float | None]:
     """CPU cost of the build: the songs' (expert, env and student: each song's last run, as its song.json
-    records it) and the merge's, and frames per CPU-second of each and of both together."""
+    records it) and the merge's, and frames per CPU-second of each and of both together. A rate that is not
+    defined (no frame rolled out: a work dir seeded with finished episodes; an unmeasured merge) is None, so
+    ``build_report.json`` stays strict JSON."""
     costs = [s["cost"] for s in built if s.get("cost")]
     cpu = float(sum(c["cpu_s"] for c in costs))
     new_frames = int(sum(c["frames"] for c in costs))
-    songs_rate = new_frames / cpu if cpu > 0 and new_frames > 0 else float("nan")
-    merge_rate = frames / merge_cpu_s if merge_cpu_s > 0 else float("nan")
-    both = 1.0 / (1.0 / songs_rate + 1.0 / merge_rate)  # CPU per frame adds up; nan when either is unknown
+    songs_rate = new_frames / cpu if cpu > 0 and new_frames > 0 else None
+    merge_rate = frames / merge_cpu_s if merge_cpu_s > 0 and np.isfinite(merge_cpu_s) else None
+    both = None if songs_rate is None or merge_rate is None else 1.0 / (1.0 / songs_rate + 1.0 / merge_rate)
     return {
         "songs_measured": float(len(costs)),
         "songs_cpu_s": cpu,
         "songs_frames": float(new_frames),
         "songs_frames_per_cpu_s": songs_rate,
-        "merge_cpu_s": merge_cpu_s,
+        "merge_cpu_s": merge_cpu_s if np.isfinite(merge_cpu_s) else None,
         "merge_frames_per_cpu_s": merge_rate,
-        "frames_per_cpu_s": both,
+        "frames_per_cpu_s": both,  # CPU per frame adds up
     }
 
 
@@ -207,15 +209,27 @@ def _fmt(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def _cost_lines(cost: dict[str, float] | None) -> list[str]:
-    if not cost or not np.isfinite(cost.get("songs_frames_per_cpu_s", float("nan"))):
+def _cost_lines(cost: dict[str, float | None] | None) -> list[str]:
+    if not cost or cost.get("songs_cpu_s") is None:
         return []
-    return [
-        f"- CPU: songs {cost['songs_cpu_s']:.0f} s for {cost['songs_frames']:.0f} frames "
-        f"({cost['songs_frames_per_cpu_s']:.1f} frames per CPU-second, expert included), merge "
-        f"{cost['merge_cpu_s']:.0f} s ({cost['merge_frames_per_cpu_s']:.0f} frames/CPU-s); "
-        f"together {cost['frames_per_cpu_s']:.1f} frames per CPU-second"
-    ]
+    if cost.get("songs_frames_per_cpu_s") is None:
+        songs = f"songs {cost['songs_cpu_s']:.0f} s, no frame rolled out (every episode was in the work dir)"
+    else:
+        songs = (
+            f"songs {cost['songs_cpu_s']:.0f} s for {cost['songs_frames']:.0f} frames "
+            f"({cost['songs_frames_per_cpu_s']:.1f} frames per CPU-second, expert included)"
+        )
+    merge = (
+        ""
+        if cost.get("merge_frames_per_cpu_s") is None
+        else f", merge {cost['merge_cpu_s']:.0f} s ({cost['merge_frames_per_cpu_s']:.0f} frames/CPU-s)"
+    )
+    both = (
+        ""
+        if cost.get("frames_per_cpu_s") is None
+        else f"; together {cost['frames_per_cpu_s']:.1f} frames per CPU-second"
+    )
+    return [f"- CPU: {songs}{merge}{both}"]
 
 
 def render_report_md(rep: dict[str, Any]) -> str:
