@@ -3,6 +3,10 @@
 #   nice -n 5 pianoverse dataset build dataset_cards/rp1m-300 --out runs/datasets/rp1m-300 --workers 2
 # Same songs, expert, env, seeds and noise as rp1m-plus-plus-300, so its episodes are that build's expert
 # episodes (label_source "expert"), frame for frame.
+# Built after rp1m-plus-plus-300 on the same machine, it takes that build's finished plans from the plan cache
+# ($PIANOVERSE_PLAN_CACHE) instead of planning each song again; seeding its work dir with that build's expert shards
+# (copy runs/datasets/rp1m-plus-plus-300.work/songs/<song>/expert/ into runs/datasets/rp1m-300.work/songs/<song>/) also
+# skips the rollouts, and the build only merges (docs/results/datasets.md).
 name: rp1m-300
 version: 2.0.0
 codebase_version: v3.0
