@@ -264,9 +264,8 @@ def compute_shared(
     if path is None:
         return compute(song, out, config, env_options)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(
-        path.with_name(path.name + ".lock"), "w"
-    ) as lock:  # the lock compute_cached takes for this plan
+    # the lock compute_cached takes for this plan: one process plans or copies it, the others wait and then copy
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (out / PLAN).is_file() and _finished(path):
             _copy_dir(path, out)
