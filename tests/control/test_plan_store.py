@@ -104,6 +104,7 @@ def test_the_plan_cache_plans_a_song_once_and_keys_on_what_changes_the_plan(tmp_
 def test_builds_share_finished_plans_through_the_cache(tmp_path, monkeypatch) -> None:
     """A build's plan (its work dir's own copy) is published to the cache once finished, and the next build of the
     song (a nested card, the RP1M twin) copies it in instead of planning it again."""
+    from pianoverse.atomic import leftovers
     from pianoverse.control.plan import planner, store
 
     monkeypatch.setenv(store.CACHE_ENV, str(tmp_path / "cache"))
@@ -128,7 +129,7 @@ def test_builds_share_finished_plans_through_the_cache(tmp_path, monkeypatch) ->
     again = store.compute_shared(SONG, tmp_path / "b" / "plan", config, SHORT)
     assert planned == [SONG]  # copied in, not planned
     assert again.cpu_s == spent and np.array_equal(again.plan.command, first.plan.command)
-    assert store.is_plan_dir(tmp_path / "b" / "plan") and not list((tmp_path / "b").glob("*.tmp-*"))
+    assert store.is_plan_dir(tmp_path / "b" / "plan") and not leftovers(tmp_path / "b" / "plan")
     assert store.compute_cached(SONG, config, SHORT).cpu_s == spent  # the cache's own callers see it too
     store.compute_shared(SONG, tmp_path / "c" / "plan", PlanConfig(iterations=0), SHORT)
     assert planned == [SONG, SONG]  # other options: planned anew

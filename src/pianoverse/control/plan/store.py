@@ -32,14 +32,15 @@ import os
 import re
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pianoverse.atomic import atomic_file, atomic_write_json
+from pianoverse.atomic import atomic_dir, atomic_file, atomic_write_json
 from pianoverse.control.plan.config import PLAN_VERSION, PlanConfig
 from pianoverse.control.plan.fingering import Fingering
 from pianoverse.control.plan.learning import Iteration
@@ -248,10 +249,17 @@ def compute_cached(song: str, config: PlanConfig, env_options: dict[str, Any] | 
     path = cache_path(song, config, env_options)
     if path is None:
         return compute(song, None, config, env_options)
+    with _locked(path):
+        return compute(song, path, config, env_options)
+
+
+@contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """Hold the cache's file lock of one plan: one process plans (or copies) it, the others wait for it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path.with_name(path.name + ".lock"), "w") as lock:  # closing the file releases the lock
         fcntl.flock(lock, fcntl.LOCK_EX)
-        return compute(song, path, config, env_options)
+        yield
 
 
 def compute_shared(
@@ -263,10 +271,7 @@ def compute_shared(
     path = cache_path(song, config, env_options)
     if path is None:
         return compute(song, out, config, env_options)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # the lock compute_cached takes for this plan: one process plans or copies it, the others wait and then copy
-    with open(path.with_name(path.name + ".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with _locked(path):
         if not (out / PLAN).is_file() and _finished(path):
             _copy_dir(path, out)
         saved = compute(song, out, config, env_options)
@@ -284,12 +289,7 @@ def _finished(path: Path) -> bool:
 
 
 def _copy_dir(src: Path, dst: Path) -> None:
-    """Copy a plan directory to ``dst`` through a sibling temporary and a rename, replacing what was there, so a
-    reader never sees half a plan."""
-    tmp = dst.with_name(f"{dst.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(src, tmp)
-    if dst.exists():
-        shutil.rmtree(dst)
-    os.replace(tmp, dst)
+    """Copy a plan directory to ``dst`` atomically (:func:`~pianoverse.atomic.atomic_dir`), replacing what was there,
+    so a reader never sees half a plan."""
+    with atomic_dir(dst) as tmp:
+        shutil.copytree(src, tmp, dirs_exist_ok=True)
