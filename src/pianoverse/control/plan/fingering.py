@@ -16,7 +16,8 @@ The costs are geometric, in metres of hand travel, like the OT solver's:
   time since the hand was last pinned by a key (the hand must arrive before its notes);
 * **order**: a hand's present notes keep its finger order (no finger crosses a neighbour that holds a key), the
   two hands never cross, and their forearms never touch (the thumbs of the ready pose keep HAND_GAP apart; an
-  idle hand is pushed aside, at its travel cost);
+  idle hand is pushed aside, at its travel cost; where neither hand can make room, both stay where they were, a
+  last resort so that skipping the onset's new notes is always feasible);
 * **re-use**: a finger may take a new note before it has been up MIN_LIFT_STEPS since its last one, even while
   that one sounds: the last one is then let go of early, CUT_COST per step cut (a chord change with no rest
   between: cutting a step of the old chord beats skipping the new one);
@@ -203,24 +204,49 @@ class _Planner:
 
     def _stage(self, states: list[_State], s: int, present: list[int], new: list[int]) -> list[_State]:
         for n_skip in range(len(new) + 1):
-            key = (len(new), n_skip)
-            if key not in self._cands:
-                self._cands[key] = _candidates(len(new), n_skip)
-            best: dict[tuple, _State] = {}
-            for st in states:
-                for cand in self._cands[key]:
-                    nxt = self._step(st, s, present, new, cand, n_skip)
-                    if nxt is None:
-                        continue
-                    sig = tuple(sorted(nxt.assign.items()))
-                    if sig not in best or nxt.cost < best[sig].cost:
-                        best[sig] = nxt
+            best = self._best(states, s, present, new, n_skip)
             if best:
-                return sorted(best.values(), key=lambda x: x.cost)[:BEAM]
+                return best
+        # Last resort: each hand's best spot clashes with its neighbour's, so both stay where they were (see _stay).
+        # Only here, so that every song planned without it keeps its plan.
+        best = self._best(states, s, present, new, len(new), stay=True)
+        if best:
+            return best
         raise AssertionError("skipping every new note is always feasible")
 
+    def _best(
+        self,
+        states: list[_State],
+        s: int,
+        present: list[int],
+        new: list[int],
+        n_skip: int,
+        stay: bool = False,
+    ) -> list[_State]:
+        """The BEAM cheapest states that leave ``n_skip`` of the new notes out."""
+        key = (len(new), n_skip)
+        if key not in self._cands:
+            self._cands[key] = _candidates(len(new), n_skip)
+        best: dict[tuple, _State] = {}
+        for st in states:
+            for cand in self._cands[key]:
+                nxt = self._step(st, s, present, new, cand, n_skip, stay)
+                if nxt is None:
+                    continue
+                sig = tuple(sorted(nxt.assign.items()))
+                if sig not in best or nxt.cost < best[sig].cost:
+                    best[sig] = nxt
+        return sorted(best.values(), key=lambda x: x.cost)[:BEAM]
+
     def _step(
-        self, st: _State, s: int, present: list[int], new: list[int], cand: tuple[int, ...], n_skip: int
+        self,
+        st: _State,
+        s: int,
+        present: list[int],
+        new: list[int],
+        cand: tuple[int, ...],
+        n_skip: int,
+        stay: bool = False,
     ):
         """The state after ``st`` with the new notes on ``cand``'s fingers, or None when infeasible."""
         assign = {i: st.assign[i] for i in present if i in st.assign}
@@ -255,7 +281,7 @@ class _Planner:
             ys[h] = [float(self.lay.key_y[k]) for k, _ in pairs]
         if ys[0] and ys[1] and min(ys[0]) <= max(ys[1]):
             return None  # the hands would cross
-        placed = self._place(st, s, released, poses)
+        placed = self._place(st, s, released, poses, stay)
         if placed is None:
             return None
         tx, c = placed
@@ -283,9 +309,10 @@ class _Planner:
         )
 
     def _place(
-        self, st: _State, s: int, released: list[int], poses: list
+        self, st: _State, s: int, released: list[int], poses: list, stay: bool = False
     ) -> tuple[tuple[float, float], float] | None:
-        """Both hands' slide positions and their cost; the thumbs keep HAND_GAP apart (an idle hand moves aside)."""
+        """Both hands' slide positions and their cost; the thumbs keep HAND_GAP apart (an idle hand moves aside).
+        ``stay``: when neither hand can make room for the other, both may stay where they were."""
         gap = self.lay.min_gap  # least tx_right - tx_left
         windows = [max(s - released[h], 1) * CONTROL_DT for h in range(2)]
         best = [None if p is None else _best_position(p, st.tx[h], windows[h]) for h, p in enumerate(poses)]
@@ -305,11 +332,26 @@ class _Planner:
             moved = _best_position(poses[h], st.tx[h], windows[h], lo, hi)
             if moved is not None:
                 options.append((h, moved[0], moved[1] - best[h][1]))
-        if not options:
+        if options:
+            h, x, extra = min(options, key=lambda o: o[2])
+            tx[h] = x
+            return (tx[0], tx[1]), cost + extra
+        return self._stay(st, poses) if stay else None
+
+    def _stay(self, st: _State, poses: list) -> tuple[tuple[float, float], float] | None:
+        """Both hands where they were: the previous stage's positions keep the gap and fit every pose that keeps
+        some of its notes (fewer notes reach further), so skipping every new note is feasible."""
+        if st.tx[0] - st.tx[1] < self.lay.min_gap - 1e-12:
             return None
-        h, x, extra = min(options, key=lambda o: o[2])
-        tx[h] = x
-        return (tx[0], tx[1]), cost + extra
+        cost = 0.0
+        for h, pose in enumerate(poses):
+            if pose is None:
+                continue
+            xs, c = pose
+            if not xs[0] - 1e-12 <= st.tx[h] <= xs[-1] + 1e-12:
+                return None
+            cost += float(np.interp(st.tx[h], xs, c))
+        return (st.tx[0], st.tx[1]), cost
 
     def _ordered(self, hand: int, pairs: tuple[tuple[int, int], ...]) -> bool:
         """Whether the hand's fingers follow its keys' order (pairs sorted by key)."""
