@@ -47,9 +47,8 @@ def test_both_hands_stay_when_neither_can_make_room(layout) -> None:
     fingering = plan_fingering(notes, layout, (0.0, 0.0))
     assert fingering.n_skipped <= 1
     assert fingering.tx.shape == (len(fingering.onsets), 2)
-    assert np.all(
-        fingering.tx[:, 0] - fingering.tx[:, 1] >= layout.min_gap - 1e-9
-    )  # the forearms never touch
+    # the forearms never touch
+    assert np.all(fingering.tx[:, 0] - fingering.tx[:, 1] >= layout.min_gap - 1e-9)
     right = {f for f in fingering.fingers if 0 <= f < FINGERS_PER_HAND}
     left = {f for f in fingering.fingers if f >= FINGERS_PER_HAND}
     assert right and left
